@@ -1,0 +1,55 @@
+cmake_minimum_required(VERSION 3.25)
+project(moreflow VERSION 0.1.0 LANGUAGES C CXX)
+
+# MoReFlow in C++: unpaired motion retargeting (VQ-VAE tokenizers + discrete codebook flow).
+# One library target per folder; `moreflow` (cli/) and `moreflow-bench` (bench/) programs.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(MF_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+option(MF_BUILD_TESTS "Build the doctest suite" ON)
+option(MF_BUILD_BENCH "Build moreflow-bench" ON)
+
+# No -march=native: the binaries run on any x86-64 with AVX2; kernels pick their ISA at run time.
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG")
+if(MF_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(OpenMP REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(pugixml REQUIRED)
+find_package(mujoco QUIET)
+if(NOT mujoco_FOUND)
+  find_library(MUJOCO_LIB NAMES mujoco REQUIRED)
+  find_path(MUJOCO_INC mujoco/mujoco.h REQUIRED)
+  add_library(mujoco::mujoco UNKNOWN IMPORTED)
+  set_target_properties(mujoco::mujoco PROPERTIES IMPORTED_LOCATION ${MUJOCO_LIB}
+                        INTERFACE_INCLUDE_DIRECTORIES ${MUJOCO_INC})
+endif()
+
+include(cmake/MultiIsa.cmake)
+
+add_subdirectory(core)
+foreach(dir nn vq flow coupling kinematics)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()
+add_subdirectory(cli)
+if(MF_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+if(MF_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

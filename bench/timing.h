@@ -1,0 +1,32 @@
+// Timing helpers for benchmarks: run a callable `repeats` times after a warm-up and report the
+// median / min / max in milliseconds. Benchmarks validate results before timing them.
+#pragma once
+#include <algorithm>
+#include <chrono>
+#include <vector>
+
+namespace mf::bench {
+
+struct Timing {
+  double median_ms = 0, min_ms = 0, max_ms = 0;
+};
+
+template <class F>
+Timing time_repeats(int repeats, F&& f, int warmup = 1) {
+  for (int i = 0; i < warmup; ++i) f();
+  std::vector<double> ms;
+  for (int i = 0; i < repeats; ++i) {
+    auto t0 = std::chrono::steady_clock::now();
+    f();
+    auto t1 = std::chrono::steady_clock::now();
+    ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+  }
+  std::sort(ms.begin(), ms.end());
+  Timing t;
+  t.min_ms = ms.front();
+  t.max_ms = ms.back();
+  t.median_ms = ms.size() % 2 ? ms[ms.size() / 2] : 0.5 * (ms[ms.size() / 2 - 1] + ms[ms.size() / 2]);
+  return t;
+}
+
+}  // namespace mf::bench

@@ -1,0 +1,11 @@
+# The `moreflow` program. Every cli/cmd_*.cpp registers one subcommand (command_registry.h);
+# they are compiled straight into the executable so their static registrations are kept.
+find_package(CLI11 REQUIRED)
+file(GLOB MF_CLI_COMMANDS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp)
+add_executable(moreflow main.cpp ${MF_CLI_COMMANDS})
+target_link_libraries(moreflow PRIVATE mf_core CLI11::CLI11)
+foreach(lib mf_nn mf_vq mf_flow mf_coupling mf_kinematics)
+  if(TARGET ${lib})
+    target_link_libraries(moreflow PRIVATE ${lib})
+  endif()
+endforeach()

@@ -1,0 +1,28 @@
+// Instruction-set selection for the SIMD kernels.
+//
+// Every kernel family is compiled three times (cmake/MultiIsa.cmake): scalar (x86-64 baseline),
+// AVX2+FMA and AVX-512. At run time the best level the CPU supports is used, unless the
+// environment variable MOREFLOW_ISA=scalar|avx2|avx512 asks for a lower one (a higher one than
+// the CPU has is refused with a warning). Tests switch levels with set_isa_for_testing().
+#pragma once
+#include <string>
+#include <vector>
+
+namespace mf {
+
+enum class Isa : int { Scalar = 0, Avx2 = 1, Avx512 = 2 };
+
+// The level kernels dispatch to now.
+Isa active_isa();
+// The best level this CPU supports (cpuid + OS xsave state).
+Isa cpu_max_isa();
+// "scalar", "avx2", "avx512".
+const char* isa_name(Isa isa);
+// Parses a name as above; throws std::invalid_argument naming the accepted values.
+Isa parse_isa(const std::string& name);
+// All levels this CPU can run, lowest first (for tests that cover every path).
+std::vector<Isa> available_isas();
+// Forces a level (must be <= cpu_max_isa(), else throws). Not thread-safe: tests only.
+void set_isa_for_testing(Isa isa);
+
+}  // namespace mf

@@ -1,0 +1,4 @@
+#pragma once
+namespace mf {
+const char* version_string();  // "0.1.0"
+}

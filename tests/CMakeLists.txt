@@ -1,0 +1,34 @@
+# One doctest executable per module folder (tests/<module>/*.cpp), each test case registered
+# with ctest. Fixtures live in tests/fixtures (written by tests/fixtures/make_fixtures.py).
+find_package(doctest REQUIRED)
+include(doctest)
+
+add_library(mf_test_main STATIC support/test_main.cpp)
+target_link_libraries(mf_test_main PUBLIC doctest::doctest mf_core)
+target_include_directories(mf_test_main PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(mf_test_main PUBLIC
+  MF_FIXTURE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fixtures"
+  MF_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data"
+  MF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# mf_add_test_suite(<module> <libs>...): builds tests/<module>/*.cpp into mf_tests_<module>.
+function(mf_add_test_suite module)
+  file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/*.cpp)
+  if(NOT srcs)
+    return()
+  endif()
+  add_executable(mf_tests_${module} ${srcs})
+  target_link_libraries(mf_tests_${module} PRIVATE mf_test_main ${ARGN})
+  doctest_discover_tests(mf_tests_${module} TEST_PREFIX "${module}: "
+    PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")
+endfunction()
+
+mf_add_test_suite(core mf_core)
+foreach(module nn vq flow coupling kinematics)
+  if(TARGET mf_${module})
+    mf_add_test_suite(${module} mf_${module})
+  endif()
+endforeach()
+if(TARGET mf_cli_lib)
+  mf_add_test_suite(cli mf_cli_lib)
+endif()
