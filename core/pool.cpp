@@ -58,7 +58,8 @@ void* BufferPool::acquire(size_t bytes) {
     im->free_lists[cls] = b->next;
     return b;
   }
-  void* p = std::aligned_alloc(kAlign, rounded);
+  // aligned_alloc needs a size that is a multiple of the alignment.
+  void* p = std::aligned_alloc(kAlign, (rounded + kAlign - 1) & ~(kAlign - 1));
   if (!p) throw std::bad_alloc();
   im->stats.system_allocs++;
   im->stats.bytes_reserved += rounded;

@@ -21,7 +21,7 @@ TEST_CASE("tensor: creation, shape and element access") {
   CHECK_THROWS_AS(Tensor::empty({2, -1}), ShapeError);
 }
 
-TEST_CASE("tensor: views share storage; contiguous copies only when needed") {
+TEST_CASE("tensor: views share storage, contiguous copies only when needed") {
   const float v[6] = {1, 2, 3, 4, 5, 6};
   Tensor t = Tensor::from({2, 3}, v);
   Tensor tt = t.transpose_last2();

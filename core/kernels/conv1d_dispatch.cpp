@@ -1,0 +1,218 @@
+// conv1d (im2col + GEMM, chunked over samples) and nearest x2 upsampling kernels; see
+// core/kernels/conv1d.h for the method, the layouts and why. Compiled once: the arithmetic is in
+// mf::gemm, which dispatches on the ISA itself; the loops here are copies, permutes and sums.
+#include "core/kernels/conv1d.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "core/kernels/gemm.h"
+#include "core/parallel.h"
+
+namespace mf {
+
+namespace {
+
+// Columns per GEMM chunk the sample chunking aims for (see conv1d.h: large enough that the GEMM
+// runs at full speed, small enough that col + ybuf stay ~10 MB at C = 512, K = 4).
+constexpr int64_t kChunkColumns = 1024;
+
+// Valid output range [t_begin, t_end) of tap offset `off` = k*d - p: those t with
+// 0 <= t*s + off < T (outside it the tap reads zero padding).
+struct TapRange {
+  int64_t begin, end;
+};
+inline TapRange tap_range(int64_t off, const Conv1dGeometry& g, int64_t To) {
+  const int64_t s = g.stride;
+  int64_t begin = off >= 0 ? 0 : (-off + s - 1) / s;
+  const int64_t rest = g.in_length - off;  // t*s < rest
+  int64_t end = rest <= 0 ? 0 : (rest + s - 1) / s;
+  begin = std::min(begin, To);
+  end = std::clamp(end, begin, To);
+  return {begin, end};
+}
+
+// The 1x1 conv without padding or stride: col of one sample is x[n] itself ([C_in, T], T_out = T).
+inline bool is_pointwise(const Conv1dGeometry& g) {
+  return g.kernel_size == 1 && g.stride == 1 && g.padding == 0;
+}
+
+// dst[co, n*To + t] = src[n0 + n, co, t]:  dst [C, nb*To], src [N, C, To].
+template <class T>
+void gather_channel_major(T* dst, const T* src, int64_t C, int64_t To, int64_t n0, int64_t nb) {
+  const int64_t cols = nb * To;
+#pragma omp parallel for schedule(static) if (worth_parallel(C * cols))
+  for (int64_t c = 0; c < C; ++c)
+    for (int64_t n = 0; n < nb; ++n) std::memcpy(dst + c * cols + n * To, src + ((n0 + n) * C + c) * To, sizeof(T) * To);
+}
+
+}  // namespace
+
+int64_t Conv1dGeometry::chunk_samples() const {
+  const int64_t To = std::max<int64_t>(out_length(), 1);
+  return std::max<int64_t>(1, std::min<int64_t>(batch, kChunkColumns / To));
+}
+
+int64_t conv1d_workspace_size(const Conv1dGeometry& g) {
+  return (g.in_channels * g.kernel_size + g.out_channels) * g.chunk_samples() * g.out_length();
+}
+
+template <class T>
+void conv1d_im2col(T* col, const T* x, const Conv1dGeometry& g, int64_t n0, int64_t nb) {
+  const int64_t To = g.out_length(), K = g.kernel_size, Ci = g.in_channels, Tin = g.in_length;
+  const int64_t rows = Ci * K, cols = nb * To, s = g.stride;
+#pragma omp parallel for schedule(static) if (worth_parallel(rows * cols))
+  for (int64_t r = 0; r < rows; ++r) {
+    const int64_t ci = r / K, k = r % K;
+    const int64_t off = k * g.dilation - g.padding;
+    const TapRange tr = tap_range(off, g, To);
+    for (int64_t n = 0; n < nb; ++n) {
+      T* dst = col + r * cols + n * To;           // [To]
+      const T* src = x + ((n0 + n) * Ci + ci) * Tin;  // [T]
+      std::fill(dst, dst + tr.begin, T(0));
+      if (s == 1) {
+        std::memcpy(dst + tr.begin, src + tr.begin + off, sizeof(T) * (tr.end - tr.begin));
+      } else {
+        for (int64_t t = tr.begin; t < tr.end; ++t) dst[t] = src[t * s + off];
+      }
+      std::fill(dst + tr.end, dst + To, T(0));
+    }
+  }
+}
+
+template <class T>
+void conv1d_col2im(T* dx, const T* col, const Conv1dGeometry& g, int64_t n0, int64_t nb) {
+  const int64_t To = g.out_length(), K = g.kernel_size, Ci = g.in_channels, Tin = g.in_length;
+  const int64_t cols = nb * To, s = g.stride;
+  // One (sample, input channel) row of dx per iteration: threads never share an output row; the
+  // taps are added in k order, the same for any thread count.
+#pragma omp parallel for schedule(static) if (worth_parallel(Ci * K * cols))
+  for (int64_t row = 0; row < nb * Ci; ++row) {
+    const int64_t n = row / Ci, ci = row % Ci;
+    T* dst = dx + ((n0 + n) * Ci + ci) * Tin;  // [T]
+    for (int64_t k = 0; k < K; ++k) {
+      const int64_t off = k * g.dilation - g.padding;
+      const TapRange tr = tap_range(off, g, To);
+      const T* src = col + (ci * K + k) * cols + n * To;  // [To]
+      for (int64_t t = tr.begin; t < tr.end; ++t) dst[t * s + off] += src[t];
+    }
+  }
+}
+
+template <class T>
+void conv1d_forward(T* y, const T* x, const T* w, const T* bias, const Conv1dGeometry& g, T* workspace) {
+  const int64_t To = g.out_length(), CK = g.in_channels * g.kernel_size, Co = g.out_channels;
+  const int64_t nb_max = g.chunk_samples();
+  T* col = workspace;                    // [C_in*K, nb*To]
+  T* ybuf = workspace + CK * nb_max * To;  // [C_out, nb*To]
+  for (int64_t n0 = 0; n0 < g.batch; n0 += nb_max) {
+    const int64_t nb = std::min(nb_max, g.batch - n0), cols = nb * To;
+    const T* B = col;
+    if (is_pointwise(g) && nb == 1) B = x + n0 * g.in_channels * g.in_length;
+    else conv1d_im2col(col, x, g, n0, nb);
+    // With one sample per chunk ybuf's layout [C_out, To] is y[n0]'s: write there directly.
+    T* Y = nb == 1 ? y + n0 * Co * To : ybuf;
+    gemm(false, false, Co, cols, CK, T(1), w, CK, B, cols, T(0), Y, cols);
+    // y[n0 + n, co, :] = ybuf[co, n*To : (n+1)*To] + bias[co]
+#pragma omp parallel for schedule(static) if (worth_parallel(Co * cols))
+    for (int64_t co = 0; co < Co; ++co) {
+      const T b = bias ? bias[co] : T(0);
+      for (int64_t n = 0; n < nb; ++n) {
+        T* dst = y + ((n0 + n) * Co + co) * To;
+        const T* src = Y + co * cols + n * To;
+        if (dst != src) std::memcpy(dst, src, sizeof(T) * To);
+        if (bias)
+          for (int64_t t = 0; t < To; ++t) dst[t] += b;
+      }
+    }
+  }
+}
+
+template <class T>
+void conv1d_backward_input(T* dx, const T* dy, const T* w, const Conv1dGeometry& g, T* workspace) {
+  const int64_t To = g.out_length(), CK = g.in_channels * g.kernel_size, Co = g.out_channels;
+  const int64_t nb_max = g.chunk_samples();
+  T* dcol = workspace;                     // [C_in*K, nb*To]
+  T* dybuf = workspace + CK * nb_max * To;  // [C_out, nb*To]
+  for (int64_t n0 = 0; n0 < g.batch; n0 += nb_max) {
+    const int64_t nb = std::min(nb_max, g.batch - n0), cols = nb * To;
+    const T* DY = dybuf;
+    if (nb == 1) DY = dy + n0 * Co * To;
+    else gather_channel_major(dybuf, dy, Co, To, n0, nb);
+    if (is_pointwise(g) && nb == 1) {
+      // dx[n0] [C_in, T] += w^T [C_in, C_out] · dy[n0] [C_out, T]
+      gemm(true, false, g.in_channels, cols, Co, T(1), w, CK, DY, cols, T(1), dx + n0 * g.in_channels * g.in_length,
+           cols);
+    } else {
+      // dcol [C_in*K, cols] = w^T · dybuf, then scatter-add into dx
+      gemm(true, false, CK, cols, Co, T(1), w, CK, DY, cols, T(0), dcol, cols);
+      conv1d_col2im(dx, dcol, g, n0, nb);
+    }
+  }
+}
+
+template <class T>
+void conv1d_backward_weight(T* dw, T* dbias, const T* dy, const T* x, const Conv1dGeometry& g, T* workspace) {
+  const int64_t To = g.out_length(), CK = g.in_channels * g.kernel_size, Co = g.out_channels;
+  if (dbias) {
+    // dbias[co] += sum over (n, t) in that order, one channel per iteration.
+#pragma omp parallel for schedule(static) if (worth_parallel(Co * g.batch * To))
+    for (int64_t co = 0; co < Co; ++co) {
+      T acc = 0;
+      for (int64_t n = 0; n < g.batch; ++n) {
+        const T* row = dy + (n * Co + co) * To;
+        for (int64_t t = 0; t < To; ++t) acc += row[t];
+      }
+      dbias[co] += acc;
+    }
+  }
+  if (!dw) return;
+  const int64_t nb_max = g.chunk_samples();
+  T* col = workspace;                      // [C_in*K, nb*To]
+  T* dybuf = workspace + CK * nb_max * To;  // [C_out, nb*To]
+  for (int64_t n0 = 0; n0 < g.batch; n0 += nb_max) {
+    const int64_t nb = std::min(nb_max, g.batch - n0), cols = nb * To;
+    const T* DY = dybuf;
+    if (nb == 1) DY = dy + n0 * Co * To;
+    else gather_channel_major(dybuf, dy, Co, To, n0, nb);
+    const T* B = col;
+    if (is_pointwise(g) && nb == 1) B = x + n0 * g.in_channels * g.in_length;
+    else conv1d_im2col(col, x, g, n0, nb);
+    // dw [C_out, C_in*K] += dybuf [C_out, cols] · col^T; chunks accumulate in sample order.
+    gemm(false, true, Co, CK, cols, T(1), DY, cols, B, cols, T(1), dw, CK);
+  }
+}
+
+template <class T>
+void upsample_nearest_x2_forward(T* y, const T* x, int64_t rows, int64_t length) {
+#pragma omp parallel for schedule(static) if (worth_parallel(rows * length))
+  for (int64_t r = 0; r < rows; ++r) {
+    const T* src = x + r * length;
+    T* dst = y + r * 2 * length;
+    for (int64_t t = 0; t < length; ++t) dst[2 * t] = dst[2 * t + 1] = src[t];
+  }
+}
+
+template <class T>
+void upsample_nearest_x2_backward(T* dx, const T* dy, int64_t rows, int64_t length) {
+#pragma omp parallel for schedule(static) if (worth_parallel(rows * length))
+  for (int64_t r = 0; r < rows; ++r) {
+    const T* src = dy + r * 2 * length;
+    T* dst = dx + r * length;
+    for (int64_t t = 0; t < length; ++t) dst[t] += src[2 * t] + src[2 * t + 1];
+  }
+}
+
+#define MF_CONV1D_INSTANTIATE(T)                                                                         \
+  template void conv1d_im2col<T>(T*, const T*, const Conv1dGeometry&, int64_t, int64_t);                 \
+  template void conv1d_col2im<T>(T*, const T*, const Conv1dGeometry&, int64_t, int64_t);                 \
+  template void conv1d_forward<T>(T*, const T*, const T*, const T*, const Conv1dGeometry&, T*);          \
+  template void conv1d_backward_input<T>(T*, const T*, const T*, const Conv1dGeometry&, T*);             \
+  template void conv1d_backward_weight<T>(T*, T*, const T*, const T*, const Conv1dGeometry&, T*);        \
+  template void upsample_nearest_x2_forward<T>(T*, const T*, int64_t, int64_t);                          \
+  template void upsample_nearest_x2_backward<T>(T*, const T*, int64_t, int64_t);
+MF_CONV1D_INSTANTIATE(float)
+MF_CONV1D_INSTANTIATE(double)
+#undef MF_CONV1D_INSTANTIATE
+
+}  // namespace mf
