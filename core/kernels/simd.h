@@ -14,6 +14,10 @@
 #include <cstdint>
 
 #if MF_ISA_LEVEL >= 1
+// GCC 12 warns "__Y may be used uninitialized" inside its own AVX-512 headers (GCC bug 105593):
+// a false positive, silenced for the kernel translation units that include this header.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <immintrin.h>
 #endif
 
@@ -129,7 +133,8 @@ inline vf vscale_pow2(vf a, vf n) { return std::ldexp(a, static_cast<int>(n)); }
 // polynomial for e^r (Cephes expf coefficients), relative error ~2 ulp; inputs are clamped to
 // [-87.3, 88.7] so the result stays finite and normal.
 inline vf vexp(vf x) {
-  x = vmin(vmax(x, vset1(-87.3f)), vset1(88.7f));
+  // Operand order keeps NaN lanes NaN (max/min return their second operand on NaN).
+  x = vmin(vset1(88.7f), vmax(vset1(-87.3f), x));
   const vf n = vround_nearest(vmul(x, vset1(1.44269504088896341f)));
   vf r = vfnmadd(n, vset1(0.693359375f), x);
   r = vfnmadd(n, vset1(-2.12194440e-4f), r);
