@@ -20,7 +20,9 @@ function(mf_add_test_suite module)
   add_executable(mf_tests_${module} ${srcs})
   target_link_libraries(mf_tests_${module} PRIVATE mf_test_main ${ARGN})
   doctest_discover_tests(mf_tests_${module} TEST_PREFIX "${module}: "
-    PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE")
+    PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE"
+    # An entry that ran no test case (e.g. a name that ctest split) fails instead of passing.
+    FAIL_REGULAR_EXPRESSION "test cases: *0 [|]")
 endfunction()
 
 mf_add_test_suite(core mf_core)

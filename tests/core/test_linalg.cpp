@@ -156,7 +156,7 @@ TEST_CASE("matmul/bmm: float results match the naive reference on awkward sizes,
   }
 }
 
-TEST_CASE("matmul/linear: empty inner dimension gives zeros (or the bias); empty batch gives an empty result") {
+TEST_CASE("matmul/linear: empty inner dimension gives zeros (or the bias), empty batch gives an empty result") {
   Tensor y = matmul(Tensor::full({2, 3, 0}, 1.0f), Tensor::full({0, 4}, 1.0f));
   REQUIRE(y.shape() == Shape{2, 3, 4});
   CHECK_ALLCLOSE(y, Tensor::zeros({2, 3, 4}), 0.0, 0.0);

@@ -279,7 +279,7 @@ TEST_CASE("lsap: tie rule (free column first, then lowest index) is deterministi
   check_certificate(ones, 6, 6, a);
 }
 
-TEST_CASE("lsap: tall matrices are solved transposed; free rows get -1") {
+TEST_CASE("lsap: tall matrices are solved transposed, free rows get -1") {
   // 3 rows compete for 1 column: the cheapest row wins.
   const float c[3] = {5.0f, 2.0f, 9.0f};
   const LsapResult r = linear_sum_assignment(c, 3, 1);
