@@ -75,6 +75,13 @@ class Character {
   virtual double standing_root_height() const = 0;                 // metres, rest pose
   virtual double leg_length() const = 0;                           // metres, for scaling root motion
 
+  // The character's reference frame (X forward, Y left, Z up when standing) in the root body's
+  // frame: R_reference = pose.root_rotation * root_reference(). The heading (yaw) and the root
+  // tilt of the motion features are taken from R_reference. Identity when the root body's own
+  // axes are already X forward, Z up (MJCF robots); BVH skeletons set it from the spec's
+  // root_forward / root_up.
+  virtual Eigen::Quaterniond root_reference() const { return Eigen::Quaterniond::Identity(); }
+
   int body_index(const std::string& name) const;  // -1 if absent
   int num_bodies() const { return static_cast<int>(body_names().size()); }
 };

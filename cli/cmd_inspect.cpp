@@ -1,0 +1,182 @@
+// `moreflow inspect FILE`: what a BVH file, a character spec (.json or a built-in name such as
+// "human") or an MJCF model (.xml) contains: joints, frames, fps, duration, end-effectors and
+// the motion feature layout (names and offsets).
+#include <cctype>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "cli/command_registry.h"
+#include "kinematics/bvh.h"
+#include "kinematics/conditions.h"
+#include "kinematics/motion_features.h"
+#include "kinematics/skeleton_character.h"
+#include "kinematics/spec.h"
+
+#if __has_include("kinematics/mjcf_character.h")
+#include "kinematics/mjcf_character.h"
+#define MF_INSPECT_MJCF 1
+#else
+#define MF_INSPECT_MJCF 0
+#endif
+
+namespace {
+
+using namespace mf::kin;
+namespace fs = std::filesystem;
+
+const char* kind_name(JointKind k) {
+  switch (k) {
+    case JointKind::Ball: return "ball";
+    case JointKind::Hinge: return "hinge";
+    case JointKind::Slide: return "slide";
+  }
+  return "?";
+}
+
+// Contiguous runs of the layout as "offset..end  block" lines, then every name when `all`.
+void print_layout(const Character& c, bool all) {
+  const FeatureLayout L = make_feature_layout(c);
+  std::printf("feature layout: %d channels per frame\n", L.dim);
+  std::printf("  [%4d, %4d)  p  body positions relative to the root, heading frame (%d bodies x 3)\n", L.position_offset,
+              L.root_tilt_offset, L.num_bodies - 1);
+  std::printf("  [%4d, %4d)  r  root tilt 6-D, then per joint 6-D (ball) or angle (hinge/slide)\n", L.rotation_offset,
+              L.rotation_offset + L.rotation_count);
+  std::printf("  [%4d, %4d)  v  vx vy vz (heading frame, m/s), yaw rate (rad/s), root height (m)\n",
+              L.root_velocity_offset, L.root_height_offset + 1);
+  std::printf("  [%4d, %4d)  c  foot contacts (%d)\n", L.contact_offset, L.contact_offset + L.contact_count,
+              L.contact_count);
+  if (all)
+    for (int i = 0; i < L.dim; ++i) std::printf("    %4d  %s\n", i, L.names[i].c_str());
+}
+
+void print_character(const Character& c, bool all) {
+  std::printf("character: %s\n", c.name().c_str());
+  std::printf("bodies: %d (root %s)\n", c.num_bodies(), c.body_names()[0].c_str());
+  for (int b = 0; b < c.num_bodies(); ++b) {
+    const int p = c.body_parent()[b];
+    std::printf("  %3d  %-24s parent %s\n", b, c.body_names()[b].c_str(), p < 0 ? "-" : c.body_names()[p].c_str());
+  }
+  std::printf("joints: %zu (%d values; the free root is not counted)\n", c.joints().size(), c.num_joint_values());
+  for (const JointInfo& j : c.joints()) {
+    std::printf("  %-24s %-5s body %s", j.name.c_str(), kind_name(j.kind), c.body_names()[j.body].c_str());
+    if (j.limited) std::printf("  range [%g, %g]", j.lower, j.upper);
+    std::printf("\n");
+  }
+  std::printf("end-effectors: %zu\n", c.end_effectors().size());
+  for (const EndEffector& e : c.end_effectors())
+    std::printf("  %-20s body %-20s anchor %-20s limb %.4f m\n", e.name.c_str(), c.body_names()[e.body].c_str(),
+                c.body_names()[e.anchor_body].c_str(), e.limb_length);
+  std::printf("feet:");
+  for (int f : c.foot_bodies()) std::printf(" %s", c.body_names()[f].c_str());
+  std::printf("%s\n", c.foot_bodies().empty() ? " (none)" : "");
+  std::printf("standing root height: %.4f m, leg length: %.4f m\n", c.standing_root_height(), c.leg_length());
+  print_layout(c, all);
+}
+
+void inspect_bvh(const std::string& path, bool all) {
+  const Bvh b = read_bvh(path);
+  const double mpu = infer_bvh_metres_per_unit(b);
+  std::printf("BVH: %s\n", path.c_str());
+  std::printf("joints: %zu, channels per frame: %d\n", b.joints.size(), b.num_channels);
+  std::printf("frames: %d, frame time: %g s (%.3f fps), duration: %.3f s\n", b.num_frames, b.frame_time, b.fps(),
+              b.num_frames > 0 ? (b.num_frames - 1) * b.frame_time : 0.0);
+  std::printf("skeleton extent: %g units -> inferred %s (declare \"units\" in a spec otherwise)\n", bvh_skeleton_extent(b),
+              mpu == 1.0 ? "metres" : mpu == 0.01 ? "centimetres" : "millimetres");
+  for (size_t j = 0; j < b.joints.size(); ++j) {
+    const BvhJoint& jt = b.joints[j];
+    std::string ch;
+    for (BvhChannel c : jt.channels) ch += std::string(ch.empty() ? "" : " ") + bvh_channel_name(c);
+    std::printf("  %3zu  %-20s parent %-20s offset (%g, %g, %g)  %s%s\n", j, jt.name.c_str(),
+                jt.parent < 0 ? "-" : b.joints[jt.parent].name.c_str(), jt.offset.x(), jt.offset.y(), jt.offset.z(),
+                ch.empty() ? "(no channels)" : ch.c_str(), jt.end_sites.empty() ? "" : "  + end site");
+  }
+  // As a bare character (BVH root as root, no spec): bodies and the feature layout.
+  SkeletonOptions opt;
+  opt.name = fs::path(path).stem().string();
+  const SkeletonCharacter c(b, opt);
+  std::printf("as a character without a spec (root %s, units inferred, Y up):\n", c.body_names()[0].c_str());
+  print_layout(c, all);
+}
+
+void inspect_spec(const std::string& name_or_path, const SpecSearchPaths& search, bool all) {
+  const LoadedCharacter lc = load_character_by_name(name_or_path, search);
+  const CharacterSpec& s = lc.spec;
+  std::printf("character spec: %s\n", s.origin().c_str());
+  std::printf("source: %s %s -> %s\n", s.source_kind == SourceKind::Bvh ? "bvh" : "mjcf", s.source_path.c_str(),
+              s.resolved_source.string().c_str());
+  print_character(*lc.character, all);
+  std::printf("contact thresholds: height %.3f m, speed %.3f m/s\n", lc.contact.height, lc.contact.speed);
+  std::printf("limbs:");
+  for (const auto& [n, m] : s.limbs) {
+    std::printf(" %s(", n.c_str());
+    for (size_t i = 0; i < m.size(); ++i) std::printf("%s%s", i ? "," : "", m[i].c_str());
+    std::printf(")");
+  }
+  std::printf("%s\n", s.limbs.empty() ? " (none)" : "");
+  if (!s.correspondence.empty()) {
+    std::printf("correspondence (human -> %s):", s.name.c_str());
+    for (const auto& [k, v] : s.correspondence) std::printf(" %s->%s", k.c_str(), v.c_str());
+    std::printf("\n");
+  }
+  std::printf("conditions:");
+  for (const auto& c : s.conditions) {
+    std::string dims = "?";
+    try {
+      dims = std::to_string(resolve_condition(lc, c).dim());
+    } catch (const std::exception&) {
+      // names whose source set exists only on the human side stay unresolved here
+    }
+    std::printf(" %s[%s]", c.c_str(), dims.c_str());
+  }
+  std::printf("%s\n", s.conditions.empty() ? " (none)" : "");
+}
+
+void inspect_mjcf(const std::string& path, bool all) {
+#if MF_INSPECT_MJCF
+  auto c = load_mjcf_character(path, MjcfCharacterOptions{});
+  const MjcfModel& m = c->model();
+  std::printf("MJCF: %s\n", path.c_str());
+  std::printf("MuJoCo: nq %d, nv %d, bodies %d (with the world), joints %zu: free %d, ball %d, hinge %d, slide %d\n", m.nq(),
+              m.nv(), m.nbody(), m.joints().size(), m.count_joints(MjcfJointType::Free), m.count_joints(MjcfJointType::Ball),
+              m.count_joints(MjcfJointType::Hinge), m.count_joints(MjcfJointType::Slide));
+  print_character(*c, all);
+#else
+  (void)all;
+  throw std::runtime_error(path + ": MJCF support is not built into this moreflow");
+#endif
+}
+
+bool has_ext(const std::string& p, const char* ext) {
+  std::string e = fs::path(p).extension().string();
+  for (auto& ch : e) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return e == ext;
+}
+
+void add_inspect(CLI::App& app) {
+  auto* cmd = app.add_subcommand("inspect", "Print what a BVH, MJCF (.xml) or character spec (.json or built-in name) contains");
+  static std::string file;
+  static std::vector<std::string> roots;
+  static bool all = false;
+  cmd->add_option("FILE", file, "a .bvh, .xml (MJCF), .json (character spec) or a built-in character name (human, ...)")
+      ->required();
+  cmd->add_option("--models-root", roots, "folder to resolve a spec's relative model paths against (repeatable)");
+  cmd->add_flag("--all", all, "list every feature channel name");
+  cmd->callback([] {
+    const SpecSearchPaths search = search_paths_with_env(std::vector<fs::path>(roots.begin(), roots.end()));
+    if (has_ext(file, ".bvh")) {
+      inspect_bvh(file, all);
+    } else if (has_ext(file, ".xml")) {
+      inspect_mjcf(file, all);
+    } else if (has_ext(file, ".json") || fs::path(file).extension().empty()) {
+      inspect_spec(file, search, all);
+    } else {
+      throw std::runtime_error(file + ": unknown file type (expected .bvh, .xml, .json or a built-in character name)");
+    }
+  });
+}
+
+}  // namespace
+
+MF_REGISTER_COMMAND(add_inspect);

@@ -1,0 +1,81 @@
+// BVH (Biovision hierarchy) reader and writer, and forward kinematics in the file's own units
+// and axes. Any channel order and rotation order per joint, 0..6 channels, End Sites, any frame
+// time. A malformed or truncated file throws BvhError naming the file and the line; the reader
+// never trusts declared counts for allocation.
+//
+// Conventions of the format as read here:
+// - A joint's rotation channels, listed left to right c0 c1 c2, give R = R_c0 * R_c1 * R_c2 in
+//   the parent's frame (column vectors), angles in degrees.
+// - Position channels replace the matching OFFSET component (so a root with OFFSET 0 is placed
+//   by its channels; Bandai's non-root joints carry position channels equal to their offsets).
+// - Joint names are single tokens; "End Site" blocks hold one OFFSET and no channels.
+// Unit and axis conversion to the engine's Z-up metres happens in SkeletonCharacter, not here.
+#pragma once
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace mf::kin {
+
+struct BvhError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+enum class BvhChannel : uint8_t { Xposition, Yposition, Zposition, Xrotation, Yrotation, Zrotation };
+const char* bvh_channel_name(BvhChannel c);
+inline bool is_rotation(BvhChannel c) { return c >= BvhChannel::Xrotation; }
+inline int channel_axis(BvhChannel c) { return static_cast<int>(c) % 3; }  // 0 = X, 1 = Y, 2 = Z
+
+struct BvhJoint {
+  std::string name;
+  int parent = -1;                       // index into Bvh::joints, -1 for the root
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // file units, parent frame
+  std::vector<BvhChannel> channels;      // in file order
+  int channel_offset = 0;                // first column of this joint in a frame row
+  std::vector<Eigen::Vector3d> end_sites;  // End Site offsets (file units, this joint's frame)
+};
+
+struct Bvh {
+  std::string source;                    // file name, for messages
+  std::vector<BvhJoint> joints;          // file (depth-first) order: parent index < child index
+  int num_channels = 0;                  // sum of channels over joints
+  int num_frames = 0;
+  double frame_time = 1.0 / 30.0;        // seconds
+  std::vector<double> values;            // [num_frames, num_channels] row-major, raw (degrees, file units)
+
+  const double* frame(int t) const { return values.data() + static_cast<size_t>(t) * num_channels; }
+  double* frame(int t) { return values.data() + static_cast<size_t>(t) * num_channels; }
+  double fps() const { return 1.0 / frame_time; }
+  int find_joint(const std::string& name) const;  // -1 if absent
+  std::vector<int> children(int joint) const;
+};
+
+// Reads and parses a file (throws BvhError "<path>:<line>: <what>").
+Bvh read_bvh(const std::string& path);
+Bvh parse_bvh(std::string_view text, const std::string& source_name);
+
+// Shortest decimal that reads back to the same double for every number, so that
+// parse(format(b)) reproduces b exactly.
+std::string format_bvh(const Bvh& bvh);
+void write_bvh(const Bvh& bvh, const std::string& path);
+
+// Local transform of one joint for one frame row: translation (offset with position channels
+// substituted) and rotation (rotation channels in order).
+void bvh_local_transform(const Bvh& bvh, int joint, const double* frame_row, Eigen::Vector3d& translation,
+                         Eigen::Quaterniond& rotation);
+// World (file frame, file units) positions and rotations of every joint: [num_joints] each.
+void bvh_forward_kinematics(const Bvh& bvh, const double* frame_row, std::vector<Eigen::Vector3d>& position,
+                            std::vector<Eigen::Quaterniond>& rotation);
+
+// Sum of offset lengths on the longest path between two joints (or end sites) of the tree: the
+// skeleton's extent, independent of the rest pose's joint angles.
+double bvh_skeleton_extent(const Bvh& bvh);
+// Units inference (docs/kinematics.md): extent > 3 units ⇒ centimetres (0.01 m per unit),
+// otherwise metres. Declare the units in the spec for anything else (inches, CMU, mm).
+double infer_bvh_metres_per_unit(const Bvh& bvh);
+
+}  // namespace mf::kin

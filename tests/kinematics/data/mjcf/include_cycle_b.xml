@@ -1,0 +1,3 @@
+<mujoco model="cycle_b">
+  <include file="include_cycle_a.xml"/>
+</mujoco>

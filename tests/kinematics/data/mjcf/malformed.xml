@@ -1,0 +1,7 @@
+<mujoco model="malformed">
+  <worldbody>
+    <body name="a">
+      <geom type="sphere" size="0.1">
+    </body>
+  </worldbody>
+</mujoco>
