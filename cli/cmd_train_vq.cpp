@@ -1,0 +1,77 @@
+// `moreflow train-vq --dataset DATASET --config CONFIG --out RUN_DIR [--resume] [--threads N]`:
+// trains one character's motion tokenizer (vq/trainer.h) on the dataset's training windows,
+// printing the progress line and writing RUN_DIR/log.csv and checkpoints, then evaluates the
+// held-out (eval split) windows: MPJPE in mm after de-normalisation and codebook usage.
+#include <cstdio>
+#include <sstream>
+#include <string>
+
+#include "cli/command_registry.h"
+#include "core/parallel.h"
+#include "kinematics/dataset.h"
+#include "vq/config.h"
+#include "vq/trainer.h"
+
+namespace {
+
+using namespace mf;
+using namespace mf::vq;
+
+std::string hex64(uint64_t v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "0x%016llx", static_cast<unsigned long long>(v));
+  return buf;
+}
+
+void add_train_vq(CLI::App& app) {
+  auto* cmd = app.add_subcommand("train-vq", "Train a character's VQ-VAE motion tokenizer");
+  static std::string dataset_path, config = "cpu", out;
+  static bool resume = false;
+  static int threads = 0, window_stride = 4;
+  static int64_t iterations = 0;
+  cmd->add_option("--dataset", dataset_path, "dataset file (moreflow prepare / dataset build)")->required();
+  cmd->add_option("--config", config, "tokenizer config: paper, cpu or a .json file")->default_val("cpu");
+  cmd->add_option("--out", out, "run directory (config.json, log.csv, checkpoints/)")->required();
+  cmd->add_flag("--resume", resume, "continue from RUN_DIR's latest checkpoint (bit-identical to an uninterrupted run)");
+  cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
+  cmd->add_option("--window-stride", window_stride, "frames between training window starts")->default_val(4);
+  cmd->add_option("--iterations", iterations, "override the config's iteration count (0: keep)")->default_val(0);
+  cmd->callback([] {
+    if (threads > 0) set_num_threads(threads);
+    const kin::Dataset ds = kin::Dataset::load(dataset_path);
+    VqConfig cfg = load_vq_config(config, ds.character());
+    if (iterations > 0) cfg.train.iterations = iterations;
+    const kin::FeatureLayout& layout = ds.layout();
+    cfg.arch.input_dim = layout.dim;
+    if (window_stride < 1) throw std::runtime_error("--window-stride must be >= 1");
+    VqTrainData data;
+    data.train = ds.windows(kin::SplitPart::Train, static_cast<int>(cfg.train.window), window_stride).data;
+    if (data.train.size(0) == 0) throw std::runtime_error(dataset_path + ": no training windows of " +
+                                                          std::to_string(cfg.train.window) + " frames");
+    data.eval = ds.windows(kin::SplitPart::Eval, static_cast<int>(cfg.train.window), static_cast<int>(cfg.train.eval_stride)).data;
+    data.position_offset = layout.position_offset;
+    data.position_count = 3 * (layout.num_bodies - 1);
+    for (int64_t c = 0; c < data.position_count; ++c) data.position_std.push_back(ds.stats().std[data.position_offset + c]);
+    VqRunOptions o;
+    o.run_dir = out;
+    o.resume = resume;
+    const double fps = ds.clips().empty() ? 30.0 : ds.clips()[0].fps;
+    o.identity = {{"character", ds.character()}, {"spec_hash", hex64(ds.spec_hash())}, {"dim", layout.dim},
+                  {"fps", fps}, {"stats", ds.stats().to_json()}};
+    std::fprintf(stderr, "train-vq: %s, config %s (width %lld, codes %lld x %lld), %lld training windows, %lld held out, %d threads\n",
+                 ds.character().c_str(), cfg.name.c_str(), (long long)cfg.arch.width, (long long)cfg.arch.nb_code,
+                 (long long)cfg.arch.code_dim, (long long)data.train.size(0),
+                 (long long)(data.eval.defined() ? data.eval.size(0) : 0), num_threads());
+    VqTrainResult r = train_vq(cfg, data, o);
+    std::printf("steps %lld in %.1f s\n", (long long)r.steps, r.seconds);
+    std::printf("%s reconstruction: MPJPE %.2f mm over %lld windows, smooth-L1 %.5f\n",
+                r.eval.held_out ? "held-out" : "training (no eval split)", r.eval.mpjpe_mm, (long long)r.eval.windows,
+                r.eval.recon_loss);
+    std::printf("codebook usage: %lld / %lld codes (%.1f %%), perplexity %.1f\n", (long long)r.eval.codes_used,
+                (long long)cfg.arch.nb_code, 100.0 * r.eval.usage, r.eval.perplexity);
+  });
+}
+
+}  // namespace
+
+MF_REGISTER_COMMAND(add_train_vq);

@@ -1,0 +1,102 @@
+// Tokenizer on motion files (see motion_io.h).
+#include "vq/motion_io.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include "kinematics/bvh.h"
+#include "kinematics/mjcf_character.h"
+#include "kinematics/qpos_csv.h"
+#include "kinematics/resample.h"
+#include "kinematics/skeleton_character.h"
+
+namespace mf::vq {
+
+namespace {
+bool ends_with(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+}  // namespace
+
+kin::LoadedCharacter load_tokenizer_character(const LoadedTokenizer& tok, const kin::SpecSearchPaths& search) {
+  const std::string name = tok.config.at("identity").value("character", "");
+  if (name.empty()) throw std::runtime_error(tok.path + ": the tokenizer does not name its character");
+  return kin::load_character_by_name(name, search);
+}
+
+kin::FeatureStats tokenizer_stats(const LoadedTokenizer& tok) {
+  return kin::FeatureStats::from_json(tok.config.at("identity").at("stats"), tok.path);
+}
+
+double tokenizer_fps(const LoadedTokenizer& tok) { return tok.config.at("identity").value("fps", 30.0); }
+
+kin::Motion read_character_motion(const kin::LoadedCharacter& lc, const std::string& path, double fps) {
+  kin::Motion m;
+  if (const auto* sc = dynamic_cast<const kin::SkeletonCharacter*>(lc.character.get())) {
+    m = sc->motion_from_bvh(kin::read_bvh(path));
+  } else if (const auto* mc = dynamic_cast<const kin::MjcfCharacter*>(lc.character.get())) {
+    m = kin::read_motion_qpos_csv(path, *mc);
+  } else {
+    throw std::runtime_error(path + ": cannot read motions for character '" + lc.character->name() + "'");
+  }
+  if (fps > 0 && std::fabs(fps - m.fps) > 1e-6 * fps) m = kin::resample_motion(*lc.character, m, fps);
+  return m;
+}
+
+void write_character_motion(const kin::LoadedCharacter& lc, const kin::Motion& motion, const std::string& path) {
+  if (const auto* sc = dynamic_cast<const kin::SkeletonCharacter*>(lc.character.get())) {
+    if (!ends_with(path, ".bvh")) throw std::runtime_error(path + ": skeleton characters write .bvh files");
+    kin::write_bvh(sc->motion_to_bvh(motion), path);
+  } else if (const auto* mc = dynamic_cast<const kin::MjcfCharacter*>(lc.character.get())) {
+    if (!ends_with(path, ".csv")) throw std::runtime_error(path + ": MJCF characters write qpos .csv files");
+    kin::write_motion_qpos_csv(path, *mc, motion);
+  } else {
+    throw std::runtime_error(path + ": cannot write motions for character '" + lc.character->name() + "'");
+  }
+}
+
+Tensor tokenizer_input(const LoadedTokenizer& tok, const kin::LoadedCharacter& lc, const kin::Motion& motion,
+                       const std::string& what) {
+  const VqArch& arch = tok.model->arch;
+  Tensor f = kin::encode_motion(*lc.character, motion, lc.contact);  // [T, D]
+  if (f.size(1) != arch.input_dim)
+    throw std::invalid_argument(what + ": " + std::to_string(f.size(1)) + " features per frame, the tokenizer expects " +
+                                std::to_string(arch.input_dim));
+  const int64_t fac = arch.downsample_factor();
+  const int64_t T = f.size(0) / fac * fac;
+  if (T < fac)
+    throw std::invalid_argument(what + ": " + std::to_string(f.size(0)) + " frames, fewer than " + std::to_string(fac));
+  Tensor n = kin::normalize_features(f.narrow0(0, T).contiguous(), tokenizer_stats(tok));
+  return n.transpose_last2().contiguous().reshape({1, arch.input_dim, T});
+}
+
+Reconstruction reconstruct_motion(const LoadedTokenizer& tok, const kin::LoadedCharacter& lc, const kin::Motion& motion,
+                                  const std::string& what) {
+  Reconstruction r;
+  Tensor x = tokenizer_input(tok, lc, motion, what);
+  r.codes = tok.model->encode(x);
+  Tensor y = tok.model->decode(r.codes);  // [1, D, T]
+  const int64_t D = y.size(1), T = y.size(2);
+  const kin::FeatureStats stats = tokenizer_stats(tok);
+  Tensor rows = kin::denormalize_features(y.reshape({D, T}).transpose_last2().contiguous(), stats);  // [T, D]
+  Tensor ref = kin::denormalize_features(x.reshape({D, T}).transpose_last2().contiguous(), stats);
+  r.motion = kin::decode_motion(*lc.character, rows, motion.fps, kin::trajectory_start(*lc.character, motion));
+  const kin::FeatureLayout layout = kin::make_feature_layout(*lc.character);
+  double sum = 0;
+  int64_t terms = 0;
+  for (int64_t t = 0; t < T; ++t)
+    for (int b = 1; b < layout.num_bodies; ++b) {
+      double sq = 0;
+      for (int a = 0; a < 3; ++a) {
+        const int c = layout.position_index(b, a);
+        const double d = double(rows.data()[t * D + c]) - double(ref.data()[t * D + c]);
+        sq += d * d;
+      }
+      sum += std::sqrt(sq);
+      ++terms;
+    }
+  r.mpjpe_mm = terms ? 1000.0 * sum / terms : 0.0;
+  return r;
+}
+
+}  // namespace mf::vq

@@ -1,0 +1,285 @@
+// The tokenizer trainer (see trainer.h).
+#include "vq/trainer.h"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+#include "core/autograd.h"
+#include "core/ops/elementwise.h"
+#include "core/ops/loss.h"
+#include "core/ops/nn.h"
+#include "nn/checkpoint.h"
+#include "nn/optim.h"
+#include "nn/schedule.h"
+#include "nn/training_utils.h"
+
+namespace mf::vq {
+
+namespace {
+
+// The channels [offset, offset + count) of x [N, D, T] as a tensor with its grad path.
+Tensor channel_slice(const Tensor& x, int64_t offset, int64_t count) {
+  const int64_t D = x.size(1);
+  if (offset == 0 && count == D) return x;
+  std::vector<int64_t> sizes;
+  int piece = 0;
+  if (offset > 0) {
+    sizes.push_back(offset);
+    piece = 1;
+  }
+  sizes.push_back(count);
+  if (offset + count < D) sizes.push_back(D - offset - count);
+  return split(x, sizes, 1)[piece];
+}
+
+// Windows rows[i] of src [N, D, W] into dst [B, D, W].
+void gather_windows(Tensor& dst, const Tensor& src, const std::vector<int64_t>& rows) {
+  const int64_t stride = src.size(1) * src.size(2);
+  for (size_t i = 0; i < rows.size(); ++i)
+    std::copy(src.data() + rows[i] * stride, src.data() + (rows[i] + 1) * stride, dst.data() + i * stride);
+}
+
+void check_data(const VqTrainData& data, const VqArch& arch, int64_t window) {
+  auto check = [&](const Tensor& t, const char* what) {
+    if (t.ndim() != 3 || t.size(1) != arch.input_dim || t.size(2) != window)
+      throw std::invalid_argument(std::string("train_vq: ") + what + " windows must be [N, " +
+                                  std::to_string(arch.input_dim) + ", " + std::to_string(window) + "], found " +
+                                  t.shape().str());
+  };
+  check(data.train, "training");
+  if (data.train.size(0) < 1) throw std::invalid_argument("train_vq: no training windows");
+  if (data.eval.defined()) check(data.eval, "held-out");
+  if (data.position_offset < 0 || data.position_count < 0 || data.position_offset + data.position_count > arch.input_dim ||
+      data.position_count % 3 || static_cast<int64_t>(data.position_std.size()) != data.position_count)
+    throw std::invalid_argument("train_vq: joint-position channels [" + std::to_string(data.position_offset) + ", +" +
+                                std::to_string(data.position_count) + ") with " +
+                                std::to_string(data.position_std.size()) + " stds do not fit D = " +
+                                std::to_string(arch.input_dim));
+}
+
+}  // namespace
+
+VqLoss vq_loss(const VqForward& fwd, const Tensor& target, const VqTrainOptions& o, int64_t position_offset,
+               int64_t position_count) {
+  VqLoss l;
+  Tensor recon = smooth_l1_loss(fwd.reconstruction, target, 1.0f);
+  Tensor total = add(recon, mul_scalar(fwd.q.commit_loss, static_cast<float>(o.commit_beta)));
+  l.recon = recon.item();
+  l.commit = fwd.q.commit_loss.item();
+  if (position_count > 0 && o.position_loss_weight > 0) {
+    Tensor pos = smooth_l1_loss(channel_slice(fwd.reconstruction, position_offset, position_count),
+                                channel_slice(target, position_offset, position_count), 1.0f);
+    l.position = pos.item();
+    total = add(total, mul_scalar(pos, static_cast<float>(o.position_loss_weight)));
+  }
+  l.total = total;
+  return l;
+}
+
+VqEvalResult evaluate_vq(VqVae& model, const Tensor& windows, const VqTrainData& layout, int64_t batch) {
+  VqEvalResult r;
+  const bool was_training = model.is_training();
+  model.eval();
+  NoGradGuard ng;
+  const int64_t M = windows.size(0), D = windows.size(1), W = windows.size(2), K = model.arch.nb_code;
+  const int64_t P = layout.position_count, off = layout.position_offset;
+  std::vector<double> hist(K, 0.0);
+  double err_sum = 0, loss_sum = 0;
+  int64_t err_terms = 0;
+  for (int64_t s = 0; s < M; s += batch) {
+    const int64_t B = std::min(batch, M - s);
+    Tensor x = windows.narrow0(s, B).contiguous();
+    IndexTensor codes = model.encode(x);
+    Tensor y = model.decode(codes);
+    for (int64_t i = 0; i < codes.numel(); ++i) hist[codes.data()[i]] += 1;
+    loss_sum += smooth_l1_loss(y, x, 1.0f).item() * static_cast<double>(B);
+    for (int64_t n = 0; n < B; ++n)
+      for (int64_t t = 0; t < W; ++t)
+        for (int64_t b = 0; b < P / 3; ++b) {
+          double sq = 0;
+          for (int64_t a = 0; a < 3; ++a) {
+            const int64_t c = off + 3 * b + a;
+            const double d = (double(y.data()[(n * D + c) * W + t]) - double(x.data()[(n * D + c) * W + t])) *
+                             layout.position_std[3 * b + a];
+            sq += d * d;
+          }
+          err_sum += std::sqrt(sq);
+          ++err_terms;
+        }
+  }
+  r.windows = M;
+  r.mpjpe_mm = err_terms ? 1000.0 * err_sum / err_terms : 0.0;
+  r.recon_loss = M ? loss_sum / M : 0.0;
+  double total = 0, h = 0;
+  for (double c : hist) total += c, r.codes_used += c > 0;
+  for (double c : hist)
+    if (c > 0) h -= c / total * std::log(c / total);
+  r.perplexity = total > 0 ? std::exp(h) : 0;
+  r.usage = static_cast<double>(r.codes_used) / K;
+  model.train(was_training);
+  return r;
+}
+
+nlohmann::json vq_checkpoint_config(const VqConfig& cfg, const nlohmann::json& identity) {
+  return {{"kind", "vq-tokenizer"}, {"config_name", cfg.name}, {"arch", cfg.arch.to_json()},
+          {"train", cfg.train.to_json()}, {"identity", identity}};
+}
+
+VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRunOptions& opt) {
+  const VqTrainOptions& o = cfg.train;
+  check_data(data, cfg.arch, o.window);
+  RunDir run(opt.run_dir);
+  const nlohmann::json ckpt_config = vq_checkpoint_config(cfg, opt.identity);
+
+  auto model = std::make_shared<VqVae>(cfg.arch, o.seed);
+  model->quantizer->mu = o.ema_mu;
+  model->train();
+  AdamWOptions ao;
+  ao.lr = o.lr;
+  ao.beta1 = o.beta1;
+  ao.beta2 = o.beta2;
+  ao.weight_decay = o.weight_decay;
+  const std::vector<NamedTensor> params = model->named_parameters();
+  const std::vector<Tensor> param_tensors = model->parameters();
+  AdamW optimizer(params, ao);
+  WarmupMultiStep schedule;
+  schedule.base_lr = o.lr;
+  schedule.warmup_steps = o.warmup;
+  schedule.milestones = o.milestones;
+  schedule.gamma = o.gamma;
+  schedule.milestones_from_warmup_end = true;
+  schedule.validate();
+  Rng data_rng(o.seed, 2);
+
+  int64_t step = 0;
+  if (opt.resume) {
+    if (auto path = run.find_resume_checkpoint()) {
+      Checkpoint ck = load_checkpoint(*path);
+      check_config(ck.config, ckpt_config, *path);
+      load_module_state(ck, *model);
+      load_optimizer_state(ck, optimizer);
+      data_rng = ck.rng("data");
+      step = ck.step;
+      if (opt.progress_out) std::fprintf(opt.progress_out, "train-vq: resuming from %s at step %lld\n", path->c_str(),
+                                         static_cast<long long>(step));
+    } else if (opt.progress_out) {
+      std::fprintf(opt.progress_out, "train-vq: --resume: no checkpoint in %s, starting fresh\n", run.path().c_str());
+    }
+  }
+  {
+    std::ofstream cj(run.config_json());
+    cj << cfg.document.dump(2) << "\n";
+  }
+  const int64_t total = o.iterations;
+  const int64_t end = opt.stop_after >= 0 ? std::min(total, opt.stop_after) : total;
+  CsvLog log(run.log_csv(),
+             {"step", "lr", "loss", "recon", "commit", "position", "perplexity", "codes_used", "grad_norm"},
+             opt.resume ? step : -1);
+  ProgressOptions po;
+  po.print_every = o.log_every;
+  std::unique_ptr<ProgressPrinter> progress;
+  if (opt.progress_out) progress = std::make_unique<ProgressPrinter>(total, opt.progress_out, po);
+  if (progress) progress->start(step);
+
+  auto save = [&](int64_t s) {
+    Checkpoint ck = make_checkpoint(*model, &optimizer, ckpt_config, s);
+    ck.add_rng("data", data_rng);
+    save_checkpoint(run.checkpoint(s), ck);
+    save_checkpoint(run.latest_checkpoint(), ck);
+  };
+
+  VqTrainResult res;
+  const int64_t N = data.train.size(0), B = o.batch;
+  std::vector<int64_t> rows(B);
+  const auto t0 = std::chrono::steady_clock::now();
+  for (; step < end; ++step) {
+    const int64_t s1 = step + 1;
+    optimizer.set_lr(schedule.lr(step));
+    for (int64_t i = 0; i < B; ++i) rows[i] = static_cast<int64_t>(data_rng.below(static_cast<uint64_t>(N)));
+    Tensor batch = Tensor::empty({B, cfg.arch.input_dim, o.window});
+    gather_windows(batch, data.train, rows);
+    if (opt.before_step) opt.before_step(s1, *model, batch);
+    check_finite(batch, "input batch", s1);
+
+    VqForward fwd;
+    fwd.latent = model->encoder->forward(batch);
+    check_finite(fwd.latent, "encoder output z", s1);  // before the quantizer's EMA sees it
+    fwd.q = model->quantizer->quantize(fwd.latent);
+    fwd.reconstruction = model->decoder->forward(fwd.q.quantized);
+    check_finite(fwd.reconstruction, "decoder output", s1);
+    VqLoss loss = vq_loss(fwd, batch, o, data.position_offset, data.position_count);
+    check_finite(loss.total.item(), "loss", s1);
+
+    optimizer.zero_grad();
+    backward(loss.total);
+    check_finite_gradients(params, s1);
+    const double gnorm = o.grad_clip > 0 ? clip_grad_norm(params, o.grad_clip) : grad_norm(param_tensors);
+    optimizer.step();
+
+    res.last_loss = loss.total.item();
+    res.last_recon = loss.recon;
+    res.last_commit = loss.commit;
+    res.last_position = loss.position;
+    res.last_perplexity = fwd.q.perplexity;
+    res.last_codes_used = fwd.q.codes_used;
+    if (s1 % o.log_every == 0 || s1 == end) {
+      log.write_row({double(s1), optimizer.lr(), res.last_loss, loss.recon, loss.commit, loss.position,
+                     fwd.q.perplexity, double(fwd.q.codes_used), gnorm});
+    }
+    if (progress)
+      progress->update(s1, {{"loss", res.last_loss}, {"rec", loss.recon}, {"commit", loss.commit},
+                            {"pos", loss.position}, {"ppl", fwd.q.perplexity}, {"used", double(fwd.q.codes_used)}});
+    if (s1 % o.checkpoint_every == 0 && s1 != end) save(s1);
+  }
+  if (progress) progress->finish();
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  res.steps = step;
+  save(step);
+  if (opt.evaluate && step == total) {
+    const bool held_out = data.eval.defined() && data.eval.size(0) > 0;
+    res.eval = evaluate_vq(*model, held_out ? data.eval : data.train, data);
+    res.eval.held_out = held_out;
+  }
+  res.model = model;
+  return res;
+}
+
+LoadedTokenizer load_tokenizer(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::string file = path;
+  if (fs::is_directory(path)) {
+    RunDir run(path, false);
+    auto p = run.find_resume_checkpoint();
+    if (!p) throw std::runtime_error(path + ": no checkpoint in " + run.checkpoint_dir() + " (is it a train-vq run directory?)");
+    file = *p;
+  }
+  Checkpoint ck = load_checkpoint(file);
+  if (!ck.config.is_object() || ck.config.value("kind", "") != "vq-tokenizer")
+    throw std::runtime_error(file + ": not a tokenizer checkpoint (config kind '" +
+                             (ck.config.is_object() ? ck.config.value("kind", "") : std::string()) +
+                             "', expected 'vq-tokenizer')");
+  VqArch arch;
+  const auto& a = ck.config.at("arch");
+  arch.input_dim = a.at("input_dim").get<int64_t>();
+  arch.nb_code = a.at("nb_code").get<int64_t>();
+  arch.code_dim = a.at("code_dim").get<int64_t>();
+  arch.width = a.at("width").get<int64_t>();
+  arch.depth = a.at("depth").get<int64_t>();
+  arch.down_t = a.at("down_t").get<int64_t>();
+  arch.stride_t = a.at("stride_t").get<int64_t>();
+  arch.dilation_growth = a.at("dilation_growth").get<int64_t>();
+  LoadedTokenizer t;
+  t.model = std::make_shared<VqVae>(arch, 0);
+  load_module_state(ck, *t.model);
+  if (!t.model->quantizer->initialised()) throw std::runtime_error(file + ": the tokenizer's codebook was never initialised");
+  t.model->eval();
+  t.config = ck.config;
+  t.step = ck.step;
+  t.path = file;
+  return t;
+}
+
+}  // namespace mf::vq
