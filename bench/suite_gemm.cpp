@@ -5,29 +5,37 @@
 // Cases are named MxNxK: C[M, N] = A[M, K] B[K, N], all row-major, no transposes, alpha 1,
 // beta 0. Default cases: 256x256x256, 512x512x512, 1024x1024x1024 and the workload shapes
 // 2048x512x1536 (M=2048, N=512, K=1536) and 4096x2048x512 (M=4096, N=2048, K=512).
-// Per case, implementation and thread count: one untimed warm-up, then --repeats (default 7,
-// at least 5) timed samples; a sample is a batch of calls lasting >= --min-sample-ms (default
-// 20) and reports ms per call. GFLOP/s = 2 M N K / median time; peak_pct relates it to the FP32
-// FMA peak measured first at the same thread count (fma_peak_probe, active ISA, 12 register
-// accumulators per thread).
+// Per case and thread count the three implementations are timed INTERLEAVED: one untimed
+// warm-up each (it also sizes the batch so a sample lasts >= --min-sample-ms, default 20), then
+// --repeats rounds (default 7, at least 5), each round one sample of every implementation in a
+// rotating order. On a shared, loaded machine this keeps the ratios fair: every
+// implementation sees the same load. A sample reports wall ms per call and process CPU ms per
+// call (all threads; spinning threads count). GFLOP/s = 2 M N K / median wall time; peak_pct
+// relates it to the FP32 FMA peak measured first at the same thread count (fma_peak_probe,
+// active ISA, 12 register accumulators per thread, rated by thread CPU time so the load does
+// not lower the ceiling).
 //
 // Peers (each validated against mf::gemm's result before it is timed):
 //   eigen     Eigen::Map of the row-major buffers, C.noalias() = A * B, Eigen::setNbThreads.
 //             Compiled with this file's flags (the project builds without -march, so Eigen's
 //             kernels here are its SSE2 baseline).
-//   openblas  cblas_sgemm, run in a child process (this program re-executed with
-//             --openblas-child) whose environment lacks OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE
-//             (they force slower Haswell kernels and are read when the library loads), so it
-//             runs its native kernel; the child prints openblas_get_corename() and
-//             openblas_get_config(), sets openblas_set_num_threads. Keeping OpenBLAS's pthread
-//             pool out of this process also keeps it from spinning while our OpenMP pool is timed.
-//             Skipped (with a message) when moreflow-bench was built without MF_HAVE_OPENBLAS.
+//   openblas  cblas_sgemm in a child process (this program re-executed with --openblas-child,
+//             talking over pipes: "case M N K", "warm NT", "sample NT BATCH", "quit") whose
+//             environment lacks OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE (they force slower Haswell
+//             kernels and are read when the library loads), so it runs its native kernel; the
+//             child reports openblas_get_corename() and openblas_get_config() and calls
+//             openblas_set_num_threads. Keeping OpenBLAS's pthread pool out of this process
+//             also keeps it from spinning while our OpenMP pool is timed. Skipped (with a
+//             message) when moreflow-bench was built without MF_HAVE_OPENBLAS.
 // With --json every line is one JSON object: result lines
 //   {"suite":"gemm","case":"512x512x512","impl":"moreflow","threads":2,"median_ms":..,"min_ms":..,
-//    "max_ms":..,"gflops":..,"peak_pct":..}
-// and "meta" lines (the case convention, the FMA peak per thread count, OpenBLAS's core).
+//    "max_ms":..,"gflops":..,"peak_pct":..,"cpu_ms":..}
+// "ratio" lines per case and thread count (moreflow's median GFLOP/s over each peer's, same
+// interleaved run), and "meta" lines (the case convention and blocking, the FMA peak per thread
+// count, OpenBLAS's core, the load average before and after and OMP_WAIT_POLICY).
 #include <spawn.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <Eigen/Core>
@@ -37,7 +45,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <omp.h>
@@ -90,10 +100,21 @@ std::vector<GemmCase> parse_cases(const std::string& list) {
   return cases;
 }
 
-std::string join_ints(const std::vector<int>& v) {
-  std::string s;
-  for (size_t i = 0; i < v.size(); ++i) s += (i ? "," : "") + std::to_string(v[i]);
-  return s;
+// Process CPU time in ms (all threads).
+double process_cpu_ms() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+}
+
+// The 1-minute load average from /proc/loadavg (-1 when unreadable).
+double load_average() {
+  double l = -1;
+  if (FILE* f = std::fopen("/proc/loadavg", "r")) {
+    if (std::fscanf(f, "%lf", &l) != 1) l = -1;
+    std::fclose(f);
+  }
+  return l;
 }
 
 // Operands of a case, filled from fixed seeds (the OpenBLAS child rebuilds the same ones).
@@ -109,7 +130,8 @@ struct Operands {
 };
 
 // Our result, the reference every peer is validated against (K-sum float rounding tolerance).
-bool validate(const char* impl, const GemmCase& c, const std::vector<float>& got, const std::vector<float>& ours) {
+// Returns an empty string when close, else what differs.
+std::string compare(const char* impl, const GemmCase& c, const std::vector<float>& got, const std::vector<float>& ours) {
   const double atol = 1e-5 * static_cast<double>(c.K), rtol = 1e-4;
   double worst = 0;
   int64_t worst_i = -1;
@@ -118,140 +140,239 @@ bool validate(const char* impl, const GemmCase& c, const std::vector<float>& got
     const double excess = d - (atol + rtol * std::fabs(static_cast<double>(ours[i])));
     if (!(excess <= worst)) worst = excess, worst_i = static_cast<int64_t>(i);
   }
-  if (worst_i >= 0) {
-    std::fprintf(stderr, "moreflow-bench gemm: %s result differs from mf::gemm on %s at %lld: %g vs %g\n", impl,
-                 c.name().c_str(), static_cast<long long>(worst_i), got[worst_i], ours[worst_i]);
-    return false;
-  }
-  return true;
+  if (worst_i < 0) return "";
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "%s result differs from mf::gemm on %s at %lld: %g vs %g", impl, c.name().c_str(),
+                static_cast<long long>(worst_i), got[worst_i], ours[worst_i]);
+  return buf;
 }
 
 void our_gemm(const GemmCase& c, const Operands& o, float* C) {
   mf::gemm(false, false, c.M, c.N, c.K, 1.0f, o.A.data(), c.K, o.B.data(), c.N, 0.0f, C, c.N);
 }
 
-// Times f: calls per sample chosen from the warm-up so a sample lasts >= min_sample_ms.
+struct Sample {
+  double wall_ms, cpu_ms;  // per call
+};
+
+// `batch` calls of f; wall and process CPU time per call.
 template <class F>
-mf::bench::Timing time_case(int repeats, double min_sample_ms, F&& f) {
+Sample sample_batch(int batch, F&& f) {
+  const double c0 = process_cpu_ms();
   const auto t0 = Clock::now();
-  f();  // warm-up (also sizes the batch)
-  const double once_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-  const int batch = std::max(1, static_cast<int>(std::ceil(min_sample_ms / std::max(once_ms, 1e-3))));
-  mf::bench::Timing t = mf::bench::time_repeats(
-      repeats,
-      [&] {
-        for (int b = 0; b < batch; ++b) f();
-      },
-      0);
-  t.median_ms /= batch;
-  t.min_ms /= batch;
-  t.max_ms /= batch;
-  return t;
+  for (int b = 0; b < batch; ++b) f();
+  const double wall = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  return {wall / batch, (process_cpu_ms() - c0) / batch};
 }
 
-void print_result(bool json, const GemmCase& c, const char* impl, int threads, const mf::bench::Timing& t,
-                  double peak_gflops) {
-  const double gflops = c.flops() / (t.median_ms * 1e6);
-  const double pct = peak_gflops > 0 ? 100.0 * gflops / peak_gflops : 0.0;
-  if (json)
-    std::printf("{\"suite\":\"gemm\",\"case\":\"%s\",\"impl\":\"%s\",\"threads\":%d,\"median_ms\":%.4f,"
-                "\"min_ms\":%.4f,\"max_ms\":%.4f,\"gflops\":%.1f,\"peak_pct\":%.1f}\n",
-                c.name().c_str(), impl, threads, t.median_ms, t.min_ms, t.max_ms, gflops, pct);
-  else
-    std::printf("%-16s %-9s %7d %10.3f %10.3f %10.3f %9.1f %7.1f\n", c.name().c_str(), impl, threads, t.median_ms,
-                t.min_ms, t.max_ms, gflops, pct);
-  std::fflush(stdout);
+int batch_for(double once_ms, double min_sample_ms) {
+  return std::max(1, static_cast<int>(std::ceil(min_sample_ms / std::max(once_ms, 1e-3))));
 }
 
-// FP32 FMA peak with `threads` threads: every thread runs the register-only probe, wall time of
-// the slowest, median of 5.
+double median_of(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t h = v.size() / 2;
+  return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
+}
+
+// FP32 FMA peak with `threads` threads: every thread runs the register-only probe and its rate
+// is its flops over its own thread CPU time, summed over the threads; median of 5. CPU time,
+// not wall time, because this is the hardware ceiling: on a loaded machine the wall clock
+// would charge other processes' time slices to the probe (the GEMM timings do see them).
+double thread_cpu_seconds() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 double measure_fma_peak(int threads) {
   const int64_t iterations = int64_t{1} << 23;
   std::vector<double> rates;
   float sink = 0.0f;
   for (int rep = 0; rep < 6; ++rep) {
-    int64_t flops = 0;
-    const auto t0 = Clock::now();
-#pragma omp parallel num_threads(threads) reduction(+ : flops)
+    double rate = 0;
+#pragma omp parallel num_threads(threads) reduction(+ : rate)
     {
       float s = 0.0f;
-      flops += mf::fma_peak_probe(iterations, &s);
+      const double c0 = thread_cpu_seconds();
+      const int64_t flops = mf::fma_peak_probe(iterations, &s);
+      rate += static_cast<double>(flops) / (thread_cpu_seconds() - c0) * 1e-9;
 #pragma omp atomic
       sink += s;
     }
-    const double s = std::chrono::duration<double>(Clock::now() - t0).count();
-    if (rep > 0) rates.push_back(static_cast<double>(flops) / s * 1e-9);  // rep 0 warms up
+    if (rep > 0) rates.push_back(rate);  // rep 0 warms up
   }
-  std::sort(rates.begin(), rates.end());
   if (!std::isfinite(sink)) std::fprintf(stderr, "moreflow-bench gemm: FMA probe produced %g\n", sink);
-  return rates[rates.size() / 2];
+  return median_of(rates);
 }
+
+// ---- the OpenBLAS peer: a child process on pipes ----
 
 #ifdef MF_HAVE_OPENBLAS
-// The child: OpenBLAS with its native kernel. peaks[i] belongs to threads[i].
-int run_openblas_child(const mf::bench::Args& a, const std::vector<GemmCase>& cases, const std::vector<double>& peaks,
-                       double min_sample_ms) {
-  if (a.json)
-    std::printf("{\"suite\":\"gemm\",\"meta\":\"openblas\",\"corename\":\"%s\",\"config\":\"%s\"}\n",
-                openblas_get_corename(), openblas_get_config());
-  else
-    std::printf("# OpenBLAS core %s, config: %s\n", openblas_get_corename(), openblas_get_config());
+// The child's command loop (stdin -> stdout, one line each way).
+int run_openblas_child() {
+  char line[256];
+  std::vector<float> ours, theirs;
+  GemmCase c{0, 0, 0};
+  Operands* o = nullptr;
+  auto call = [&] {
+    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, static_cast<int>(c.M), static_cast<int>(c.N),
+                static_cast<int>(c.K), 1.0f, o->A.data(), static_cast<int>(c.K), o->B.data(), static_cast<int>(c.N),
+                0.0f, theirs.data(), static_cast<int>(c.N));
+  };
+  std::printf("%s|%s\n", openblas_get_corename(), openblas_get_config());
   std::fflush(stdout);
-  mf::set_num_threads(1);  // our result for validation, on the calling thread only
-  for (const GemmCase& c : cases) {
-    const Operands o(c);
-    std::vector<float> ours(static_cast<size_t>(c.M * c.N)), theirs(ours.size());
-    our_gemm(c, o, ours.data());
-    for (size_t ti = 0; ti < a.threads.size(); ++ti) {
-      const int nt = a.threads[ti];
+  mf::set_num_threads(1);  // our reference result, on the calling thread only
+  while (std::fgets(line, sizeof line, stdin)) {
+    long long m, n, k;
+    int nt, batch;
+    if (std::sscanf(line, "case %lld %lld %lld", &m, &n, &k) == 3) {
+      delete o;
+      c = {m, n, k};
+      o = new Operands(c);
+      ours.assign(static_cast<size_t>(m * n), 0.0f);
+      theirs.assign(ours.size(), 0.0f);
+      our_gemm(c, *o, ours.data());
+      openblas_set_num_threads(1);
+      call();
+      const std::string err = compare("openblas", c, theirs, ours);
+      std::printf("%s\n", err.empty() ? "ok" : ("fail " + err).c_str());
+    } else if (o && std::sscanf(line, "warm %d", &nt) == 1) {
       openblas_set_num_threads(nt);
-      auto f = [&] {
-        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, static_cast<int>(c.M), static_cast<int>(c.N),
-                    static_cast<int>(c.K), 1.0f, o.A.data(), static_cast<int>(c.K), o.B.data(), static_cast<int>(c.N),
-                    0.0f, theirs.data(), static_cast<int>(c.N));
-      };
-      std::fill(theirs.begin(), theirs.end(), 0.0f);
-      f();
-      if (!validate("openblas", c, theirs, ours)) return 1;
-      print_result(a.json, c, "openblas", nt, time_case(a.repeats, min_sample_ms, f), ti < peaks.size() ? peaks[ti] : 0);
+      std::printf("%.6f\n", sample_batch(1, call).wall_ms);
+    } else if (o && std::sscanf(line, "sample %d %d", &nt, &batch) == 2) {
+      openblas_set_num_threads(nt);
+      const Sample smp = sample_batch(batch, call);
+      std::printf("%.6f %.6f\n", smp.wall_ms, smp.cpu_ms);
+    } else {
+      break;  // "quit" or anything unknown
     }
+    std::fflush(stdout);
   }
-  return 0;
-}
-
-// Re-executes this program as the OpenBLAS child without the two OPENBLAS_* overrides.
-int spawn_openblas_child(const mf::bench::Args& a, const std::string& cases, const std::vector<double>& peaks,
-                         double min_sample_ms) {
-  std::string peak_list;
-  for (size_t i = 0; i < peaks.size(); ++i) peak_list += (i ? "," : "") + std::to_string(peaks[i]);
-  std::vector<std::string> args = {"moreflow-bench", "gemm", "--openblas-child", "--repeats", std::to_string(a.repeats),
-                                   "--threads", join_ints(a.threads), "--cases", cases, "--peaks", peak_list,
-                                   "--min-sample-ms", std::to_string(min_sample_ms)};
-  if (a.json) args.push_back("--json");
-  std::vector<char*> argv;
-  for (auto& s : args) argv.push_back(s.data());
-  argv.push_back(nullptr);
-  std::vector<char*> envp;
-  for (char** e = environ; *e; ++e)
-    if (std::strncmp(*e, "OPENBLAS_CORETYPE=", 18) != 0 && std::strncmp(*e, "OPENBLAS_L2_SIZE=", 17) != 0)
-      envp.push_back(*e);
-  envp.push_back(nullptr);
-  std::fflush(stdout);
-  pid_t pid;
-  if (posix_spawn(&pid, "/proc/self/exe", nullptr, nullptr, argv.data(), envp.data()) != 0) {
-    std::perror("moreflow-bench gemm: posix_spawn of the OpenBLAS child");
-    return 1;
-  }
-  int status = 0;
-  if (waitpid(pid, &status, 0) < 0 || !WIFEXITED(status) || WEXITSTATUS(status) != 0) {
-    std::fprintf(stderr, "moreflow-bench gemm: the OpenBLAS child failed\n");
-    return 1;
-  }
+  delete o;
   return 0;
 }
 #endif
 
+// The parent's handle on the child: spawn without the two OPENBLAS_* overrides, then
+// one request line, one reply line.
+class OpenblasPeer {
+ public:
+  bool start() {
+#ifdef MF_HAVE_OPENBLAS
+    int to_child[2], from_child[2];
+    if (pipe(to_child) != 0 || pipe(from_child) != 0) return false;
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_adddup2(&fa, to_child[0], 0);
+    posix_spawn_file_actions_adddup2(&fa, from_child[1], 1);
+    posix_spawn_file_actions_addclose(&fa, to_child[1]);
+    posix_spawn_file_actions_addclose(&fa, from_child[0]);
+    std::vector<std::string> args = {"moreflow-bench", "gemm", "--openblas-child"};
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    std::vector<char*> envp;
+    for (char** e = environ; *e; ++e)
+      if (std::strncmp(*e, "OPENBLAS_CORETYPE=", 18) != 0 && std::strncmp(*e, "OPENBLAS_L2_SIZE=", 17) != 0)
+        envp.push_back(*e);
+    envp.push_back(nullptr);
+    std::fflush(stdout);
+    const int rc = posix_spawn(&pid_, "/proc/self/exe", &fa, nullptr, argv.data(), envp.data());
+    posix_spawn_file_actions_destroy(&fa);
+    close(to_child[0]);
+    close(from_child[1]);
+    if (rc != 0) {
+      close(to_child[1]);
+      close(from_child[0]);
+      pid_ = -1;
+      return false;
+    }
+    to_ = fdopen(to_child[1], "w");
+    from_ = fdopen(from_child[0], "r");
+    const std::string hello = reply();
+    const size_t bar = hello.find('|');
+    if (bar == std::string::npos) return false;
+    corename_ = hello.substr(0, bar);
+    config_ = hello.substr(bar + 1);
+    return true;
+#else
+    return false;
+#endif
+  }
+  std::string request(const std::string& line) {
+    if (!to_) return "";
+    std::fprintf(to_, "%s\n", line.c_str());
+    std::fflush(to_);
+    return reply();
+  }
+  void stop() {
+    if (to_) {
+      std::fprintf(to_, "quit\n");
+      std::fclose(to_);
+      to_ = nullptr;
+    }
+    if (from_) std::fclose(from_), from_ = nullptr;
+    if (pid_ > 0) {
+      int status = 0;
+      waitpid(pid_, &status, 0);
+      pid_ = -1;
+    }
+  }
+  ~OpenblasPeer() { stop(); }
+  const std::string& corename() const { return corename_; }
+  const std::string& config() const { return config_; }
+
+ private:
+  std::string reply() {
+    char buf[512];
+    if (!from_ || !std::fgets(buf, sizeof buf, from_)) return "";
+    std::string s(buf);
+    while (!s.empty() && (s.back() == '\n' || s.back() == '\r')) s.pop_back();
+    return s;
+  }
+  pid_t pid_ = -1;
+  FILE* to_ = nullptr;
+  FILE* from_ = nullptr;
+  std::string corename_, config_;
+};
+
+// One implementation in the interleaved loop: warm-up returns ms of one call, sample(batch).
+struct Impl {
+  Impl(const char* n, std::function<double()> w, std::function<Sample(int)> s)
+      : name(n), warm(std::move(w)), sample(std::move(s)) {}
+  const char* name;
+  std::function<double()> warm;
+  std::function<Sample(int)> sample;
+  int batch = 1;
+  std::vector<double> wall, cpu;
+  bool ok = true;
+};
+
+void print_result(bool json, const GemmCase& c, const Impl& im, int threads, double peak_gflops) {
+  const double med = median_of(im.wall);
+  const double mn = *std::min_element(im.wall.begin(), im.wall.end());
+  const double mx = *std::max_element(im.wall.begin(), im.wall.end());
+  const double gflops = c.flops() / (med * 1e6);
+  const double pct = peak_gflops > 0 ? 100.0 * gflops / peak_gflops : 0.0;
+  const double cpu = median_of(im.cpu);
+  if (json)
+    std::printf("{\"suite\":\"gemm\",\"case\":\"%s\",\"impl\":\"%s\",\"threads\":%d,\"median_ms\":%.4f,"
+                "\"min_ms\":%.4f,\"max_ms\":%.4f,\"gflops\":%.1f,\"peak_pct\":%.1f,\"cpu_ms\":%.4f}\n",
+                c.name().c_str(), im.name, threads, med, mn, mx, gflops, pct, cpu);
+  else
+    std::printf("%-16s %-9s %7d %10.3f %10.3f %10.3f %9.1f %7.1f %10.3f\n", c.name().c_str(), im.name, threads, med,
+                mn, mx, gflops, pct, cpu);
+}
+
 int run_gemm_suite(const mf::bench::Args& a) {
+  if (std::find(a.rest.begin(), a.rest.end(), "--openblas-child") != a.rest.end()) {
+#ifdef MF_HAVE_OPENBLAS
+    return run_openblas_child();
+#else
+    return 1;
+#endif
+  }
   const std::string case_list = a.get("--cases", "256x256x256,512x512x512,1024x1024x1024,2048x512x1536,4096x2048x512");
   const std::vector<GemmCase> cases = parse_cases(case_list);
   const double min_sample_ms = std::stod(a.get("--min-sample-ms", "20"));
@@ -259,27 +380,51 @@ int run_gemm_suite(const mf::bench::Args& a) {
     std::fprintf(stderr, "moreflow-bench gemm: --repeats must be >= 5\n");
     return 2;
   }
-  const bool child = std::find(a.rest.begin(), a.rest.end(), "--openblas-child") != a.rest.end();
-  if (child) {
-#ifdef MF_HAVE_OPENBLAS
-    std::vector<double> peaks;
-    for (const std::string& p : split(a.get("--peaks", ""), ',')) peaks.push_back(std::stod(p));
-    return run_openblas_child(a, cases, peaks, min_sample_ms);
-#else
-    return 1;
-#endif
-  }
 
   const mf::GemmBlocking blk = mf::gemm_blocking();
   const char* isa = mf::isa_name(mf::active_isa());
   if (a.json)
     std::printf("{\"suite\":\"gemm\",\"meta\":\"convention\",\"case\":\"MxNxK\",\"op\":\"C[M,N] = A[M,K] B[K,N], "
                 "row-major, alpha 1, beta 0\",\"isa\":\"%s\",\"mr\":%lld,\"nr\":%lld,\"mc\":%lld,\"kc\":%lld,"
-                "\"nc\":%lld}\n",
-                isa, (long long)blk.mr, (long long)blk.nr, (long long)blk.mc, (long long)blk.kc, (long long)blk.nc);
+                "\"nc\":%lld,\"timing\":\"interleaved rounds\",\"repeats\":%d}\n",
+                isa, (long long)blk.mr, (long long)blk.nr, (long long)blk.mc, (long long)blk.kc, (long long)blk.nc,
+                a.repeats);
   else
-    std::printf("# case MxNxK: C[M,N] = A[M,K] B[K,N], row-major; mf::gemm isa %s, tile %lldx%lld, mc %lld kc %lld nc %lld\n",
-                isa, (long long)blk.mr, (long long)blk.nr, (long long)blk.mc, (long long)blk.kc, (long long)blk.nc);
+    std::printf("# case MxNxK: C[M,N] = A[M,K] B[K,N], row-major; mf::gemm isa %s, tile %lldx%lld, mc %lld kc %lld "
+                "nc %lld; %d interleaved rounds\n",
+                isa, (long long)blk.mr, (long long)blk.nr, (long long)blk.mc, (long long)blk.kc, (long long)blk.nc,
+                a.repeats);
+  const double load_before = load_average();
+  // OMP_WAIT_POLICY decides how our (and Eigen's) idle OpenMP threads wait: libgomp's default
+  // spins first, which on an oversubscribed machine burns the time slice the other thread
+  // needs; PASSIVE sleeps at once (docs/bench-gemm.md has runs with both).
+  const char* wait_policy = std::getenv("OMP_WAIT_POLICY");
+  if (!wait_policy || !*wait_policy) wait_policy = "unset (libgomp default: spin, then sleep)";
+  if (a.json)
+    std::printf("{\"suite\":\"gemm\",\"meta\":\"load\",\"when\":\"start\",\"loadavg1\":%.2f,"
+                "\"omp_wait_policy\":\"%s\"}\n",
+                load_before, wait_policy);
+  else std::printf("# load average (1 min) at start: %.2f; OMP_WAIT_POLICY %s\n", load_before, wait_policy);
+
+  OpenblasPeer blas;
+  const bool have_blas = blas.start();
+  if (a.json) {
+    if (have_blas)
+      std::printf("{\"suite\":\"gemm\",\"meta\":\"openblas\",\"corename\":\"%s\",\"config\":\"%s\"}\n",
+                  blas.corename().c_str(), blas.config().c_str());
+    else
+      std::printf("{\"suite\":\"gemm\",\"meta\":\"openblas\",\"skipped\":\"%s\"}\n",
+#ifdef MF_HAVE_OPENBLAS
+                  "the child process did not start"
+#else
+                  "built without MF_HAVE_OPENBLAS"
+#endif
+      );
+  } else {
+    if (have_blas) std::printf("# OpenBLAS core %s, config: %s\n", blas.corename().c_str(), blas.config().c_str());
+    else std::printf("# openblas peer skipped\n");
+  }
+
   std::vector<double> peaks;
   for (int nt : a.threads) {
     peaks.push_back(measure_fma_peak(nt));
@@ -290,52 +435,103 @@ int run_gemm_suite(const mf::bench::Args& a) {
       std::printf("# FP32 FMA peak (%s, %d threads): %.1f GFLOP/s\n", isa, nt, peaks.back());
   }
   if (!a.json)
-    std::printf("%-16s %-9s %7s %10s %10s %10s %9s %7s\n", "case", "impl", "threads", "median_ms", "min_ms", "max_ms",
-                "GFLOP/s", "%peak");
+    std::printf("%-16s %-9s %7s %10s %10s %10s %9s %7s %10s\n", "case", "impl", "threads", "median_ms", "min_ms",
+                "max_ms", "GFLOP/s", "%peak", "cpu_ms");
   std::fflush(stdout);
 
   const int saved_threads = mf::num_threads();
   int rc = 0;
   for (const GemmCase& c : cases) {
     const Operands o(c);
-    std::vector<float> ours(static_cast<size_t>(c.M * c.N)), theirs(ours.size());
+    std::vector<float> ours(static_cast<size_t>(c.M * c.N)), mine(ours.size()), theirs(ours.size());
     mf::set_num_threads(1);
     our_gemm(c, o, ours.data());
     using RowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
     Eigen::Map<const RowMajor> A(o.A.data(), c.M, c.K), B(o.B.data(), c.K, c.N);
     Eigen::Map<RowMajor> C(theirs.data(), c.M, c.N);
+    bool blas_ok = have_blas;
+    if (have_blas) {
+      const std::string r = blas.request("case " + std::to_string(c.M) + " " + std::to_string(c.N) + " " +
+                                         std::to_string(c.K));
+      if (r != "ok") {
+        std::fprintf(stderr, "moreflow-bench gemm: openblas peer: %s\n", r.empty() ? "no reply" : r.c_str());
+        blas_ok = false;
+        rc = 1;
+      }
+    }
     for (size_t ti = 0; ti < a.threads.size(); ++ti) {
       const int nt = a.threads[ti];
       mf::set_num_threads(nt);
-      // Ours at nt threads must equal ours at one thread bit for bit.
-      our_gemm(c, o, theirs.data());
-      if (std::memcmp(theirs.data(), ours.data(), ours.size() * sizeof(float)) != 0) {
+      Eigen::setNbThreads(nt);
+      // Ours at nt threads must equal ours at one thread bit for bit; Eigen must agree.
+      our_gemm(c, o, mine.data());
+      if (std::memcmp(mine.data(), ours.data(), ours.size() * sizeof(float)) != 0) {
         std::fprintf(stderr, "moreflow-bench gemm: mf::gemm at %d threads differs from 1 thread on %s\n", nt,
                      c.name().c_str());
         rc = 1;
       }
-      print_result(a.json, c, "moreflow", nt, time_case(a.repeats, min_sample_ms, [&] { our_gemm(c, o, theirs.data()); }),
-                   peaks[ti]);
-      Eigen::setNbThreads(nt);
       std::fill(theirs.begin(), theirs.end(), 0.0f);
       C.noalias() = A * B;
-      if (!validate("eigen", c, theirs, ours)) {
+      const std::string eigen_err = compare("eigen", c, theirs, ours);
+      if (!eigen_err.empty()) {
+        std::fprintf(stderr, "moreflow-bench gemm: %s\n", eigen_err.c_str());
         rc = 1;
-        continue;
       }
-      print_result(a.json, c, "eigen", nt, time_case(a.repeats, min_sample_ms, [&] { C.noalias() = A * B; }), peaks[ti]);
+      std::vector<Impl> impls;
+      impls.emplace_back("moreflow", [&] { return sample_batch(1, [&] { our_gemm(c, o, mine.data()); }).wall_ms; },
+                       [&](int b) { return sample_batch(b, [&] { our_gemm(c, o, mine.data()); }); });
+      if (eigen_err.empty())
+        impls.emplace_back("eigen", [&] { return sample_batch(1, [&] { C.noalias() = A * B; }).wall_ms; },
+                         [&](int b) { return sample_batch(b, [&] { C.noalias() = A * B; }); });
+      if (blas_ok)
+        impls.emplace_back("openblas",
+                         [&] { return std::atof(blas.request("warm " + std::to_string(nt)).c_str()); },
+                         [&](int b) {
+                           Sample s{-1, -1};
+                           const std::string r = blas.request("sample " + std::to_string(nt) + " " + std::to_string(b));
+                           if (std::sscanf(r.c_str(), "%lf %lf", &s.wall_ms, &s.cpu_ms) != 2) s = {-1, -1};
+                           return s;
+                         });
+      for (Impl& im : impls) im.batch = batch_for(im.warm(), min_sample_ms);
+      for (int r = 0; r < a.repeats; ++r)
+        for (size_t j = 0; j < impls.size(); ++j) {
+          Impl& im = impls[(j + static_cast<size_t>(r)) % impls.size()];  // rotating order
+          const Sample s = im.sample(im.batch);
+          if (s.wall_ms < 0) im.ok = false;
+          im.wall.push_back(s.wall_ms);
+          im.cpu.push_back(s.cpu_ms);
+        }
+      double ours_gflops = 0;
+      for (const Impl& im : impls) {
+        if (!im.ok) {
+          std::fprintf(stderr, "moreflow-bench gemm: %s lost its samples on %s\n", im.name, c.name().c_str());
+          rc = 1;
+          continue;
+        }
+        print_result(a.json, c, im, nt, peaks[ti]);
+        if (im.name == std::string("moreflow")) ours_gflops = c.flops() / (median_of(im.wall) * 1e6);
+      }
+      for (const Impl& im : impls) {
+        if (!im.ok || im.name == std::string("moreflow")) continue;
+        const double ratio = ours_gflops / (c.flops() / (median_of(im.wall) * 1e6));
+        if (a.json)
+          std::printf("{\"suite\":\"gemm\",\"meta\":\"ratio\",\"case\":\"%s\",\"threads\":%d,\"moreflow_over\":\"%s\","
+                      "\"ratio\":%.3f}\n",
+                      c.name().c_str(), nt, im.name, ratio);
+        else
+          std::printf("# %s, %d threads: moreflow / %s = %.3f\n", c.name().c_str(), nt, im.name, ratio);
+      }
+      std::fflush(stdout);
     }
   }
   mf::set_num_threads(saved_threads);
-#ifdef MF_HAVE_OPENBLAS
-  if (spawn_openblas_child(a, case_list, peaks, min_sample_ms) != 0) rc = 1;
-#else
-  if (a.json) std::printf("{\"suite\":\"gemm\",\"meta\":\"openblas\",\"skipped\":\"built without MF_HAVE_OPENBLAS\"}\n");
-  else std::printf("# openblas peer skipped: moreflow-bench was built without MF_HAVE_OPENBLAS\n");
-#endif
+  blas.stop();
+  const double load_after = load_average();
+  if (a.json) std::printf("{\"suite\":\"gemm\",\"meta\":\"load\",\"when\":\"end\",\"loadavg1\":%.2f}\n", load_after);
+  else std::printf("# load average (1 min) at end: %.2f\n", load_after);
   return rc;
 }
 
 }  // namespace
 
-MF_REGISTER_SUITE("gemm", "SGEMM: mf::gemm vs Eigen and OpenBLAS (native kernel, child process)", run_gemm_suite);
+MF_REGISTER_SUITE("gemm", "SGEMM: mf::gemm vs Eigen and OpenBLAS (native kernel, child process), interleaved", run_gemm_suite);

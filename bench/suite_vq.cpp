@@ -3,11 +3,13 @@
 //     backward, AdamW) of the VQ-VAE at the config's batch on random windows of the character's
 //     feature width, per thread count; and the process's peak resident memory.
 //   vq-infer [--config cpu|paper] [--character human]: encode + quantize + decode of one 32-frame
-//     window, batch 1, per thread count (the target is quoted at 1 thread).
+//     window, batch 1, per thread count (the target is quoted at 1 thread): the graph-free path
+//     (vq/fast_infer.h, "ours_ms") and the model's autograd-op path ("graph_ms").
 // bench/vq_torch_peer.py runs the same architecture in PyTorch, alternating with vq-train.
 // Results are validated (finite loss that decreases over the warm-up steps) before timing.
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
@@ -21,6 +23,7 @@
 #include "kinematics/spec.h"
 #include "nn/optim.h"
 #include "vq/config.h"
+#include "vq/fast_infer.h"
 #include "vq/model.h"
 #include "vq/trainer.h"
 
@@ -116,23 +119,36 @@ int run_vq_infer(const bench::Args& a) {
     model.forward_vq(random_windows(64, D, W, 3));
   }
   model.eval();
+  FastTokenizer fast(model);
   for (int threads : a.threads) {
     set_num_threads(threads);
-    Tensor y;
-    auto run = [&] { y = model.decode(model.encode(x)); };
-    run();
-    if (y.shape() != x.shape()) {
-      std::fprintf(stderr, "vq-infer: validation failed: output %s for input %s\n", y.shape().str().c_str(), x.shape().str().c_str());
+    Tensor y, yf;
+    auto run_graph = [&] { y = model.decode(model.encode(x)); };
+    auto run_fast = [&] { yf = fast.decode(fast.encode(x)); };
+    run_graph();
+    run_fast();
+    // validate: the fast path reproduces the model's reconstruction (float rounding only)
+    double worst = 0;
+    if (y.shape() == x.shape() && yf.shape() == x.shape())
+      for (int64_t i = 0; i < y.numel(); ++i) worst = std::max(worst, double(std::fabs(y.data()[i] - yf.data()[i])));
+    if (y.shape() != x.shape() || yf.shape() != x.shape() || !(worst < 1e-3)) {
+      std::fprintf(stderr, "vq-infer: validation failed: output %s / %s for input %s, max difference %g\n",
+                   y.shape().str().c_str(), yf.shape().str().c_str(), x.shape().str().c_str(), worst);
       return 1;
     }
-    const bench::Timing t = bench::time_repeats(std::max(a.repeats, 50), run, 5);
+    const int reps = std::max(a.repeats, 50);
+    const bench::Timing tg = bench::time_repeats(reps, run_graph, 5);
+    const bench::Timing t = bench::time_repeats(reps, run_fast, 5);
     if (a.json)
       std::printf("{\"suite\": \"vq-infer\", \"config\": \"%s\", \"threads\": %d, \"input_dim\": %lld, \"width\": %lld, "
-                  "\"ours_ms\": %.4f, \"ours_min_ms\": %.4f}\n",
-                  cfg.name.c_str(), threads, (long long)D, (long long)cfg.arch.width, t.median_ms, t.min_ms);
+                  "\"ours_ms\": %.4f, \"ours_min_ms\": %.4f, \"graph_ms\": %.4f, \"graph_min_ms\": %.4f}\n",
+                  cfg.name.c_str(), threads, (long long)D, (long long)cfg.arch.width, t.median_ms, t.min_ms, tg.median_ms,
+                  tg.min_ms);
     else
-      std::printf("vq-infer %-6s threads %d D %lld width %lld: %.3f ms per window (min %.3f)\n", cfg.name.c_str(), threads,
-                  (long long)D, (long long)cfg.arch.width, t.median_ms, t.min_ms);
+      std::printf("vq-infer %-6s threads %d D %lld width %lld: %.3f ms per window (min %.3f) fast path, %.3f (min %.3f) "
+                  "through the graph\n",
+                  cfg.name.c_str(), threads, (long long)D, (long long)cfg.arch.width, t.median_ms, t.min_ms, tg.median_ms,
+                  tg.min_ms);
     std::fflush(stdout);
   }
   return 0;

@@ -9,6 +9,9 @@ Each round runs `moreflow-bench vq-train --json` and then a PyTorch worker (this
 worker gets its best set-up: OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE are removed from its
 environment (OpenBLAS picks its native kernel), torch.set_num_threads(threads), and convolutions
 go wherever PyTorch sends them (mkldnn/oneDNN when torch.backends.mkldnn is available).
+Both processes inherit the rest of the environment: on a machine shared with other jobs set
+OMP_WAIT_POLICY=PASSIVE (libgomp's default spin-waiting slows both sides several-fold when the
+cores are oversubscribed); docs/vq.md has the measured table.
 Prints one JSON line per thread count:
   {"suite":"vq-train","config":…,"threads":…,"ours_ms":…,"torch_ms":…,"speedup":…,
    "ours_peak_rss_mb":…,"torch_peak_rss_mb":…}

@@ -4,7 +4,6 @@
 // e.g. root-vel: window,start_frame,vx,vy,vz,wx,wy,wz (m/s and rad/s, root-aligned frame, x
 // forward). The motion is a BVH clip for skeleton characters or a qpos CSV for MJCF ones; it is
 // resampled to --fps (30 by default) first. Formulas: docs/kinematics.md.
-#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -41,12 +40,6 @@ Motion load_motion(const LoadedCharacter& lc, const std::string& path) {
   throw std::runtime_error(path + ": cannot read motions for character '" + lc.character->name() + "'");
 }
 
-void append_number(std::string& out, double v) {
-  char buf[64];
-  auto [p, ec] = std::to_chars(buf, buf + sizeof(buf), v == 0 ? 0.0 : v);
-  out.append(buf, p);
-}
-
 void add_features(CLI::App& app) {
   auto* cmd = app.add_subcommand("features", "Print the windowed condition features of a motion as CSV");
   static std::string character, motion_path, condition, output;
@@ -75,20 +68,7 @@ void add_features(CLI::App& app) {
     if (static_cast<int>(m.frames.size()) < window)
       throw std::runtime_error(motion_path + ": " + std::to_string(m.frames.size()) + " frames, fewer than one window of " +
                                std::to_string(window));
-    const mf::TensorD phi = condition_windows(*lc.character, m, term, window, stride);
-    const std::vector<int> starts = window_starts(static_cast<int>(m.frames.size()), window, stride);
-    std::string out = "window,start_frame";
-    for (const auto& n : term.column_names(*lc.character)) out += "," + n;
-    out += "\n";
-    const int dim = term.dim();
-    for (size_t w = 0; w < starts.size(); ++w) {
-      out += std::to_string(w) + "," + std::to_string(starts[w]);
-      for (int k = 0; k < dim; ++k) {
-        out += ",";
-        append_number(out, phi.data()[w * dim + k]);
-      }
-      out += "\n";
-    }
+    const std::string out = condition_csv(*lc.character, m, term, window, stride);
     if (output.empty()) {
       std::fwrite(out.data(), 1, out.size(), stdout);
     } else {

@@ -1,6 +1,7 @@
 // `moreflow inspect FILE`: what a BVH file, a character spec (.json or a built-in name such as
-// "human") or an MJCF model (.xml) contains: joints, frames, fps, duration, end-effectors and
-// the motion feature layout (names and offsets).
+// "human"), an MJCF model (.xml) or a dataset file contains: joints, frames, fps, duration,
+// end-effectors and the motion feature layout (names and offsets). Datasets are recognised by
+// their magic and summarised by kinematics/dataset.h (print_dataset_summary).
 #include <cctype>
 #include <cstdio>
 #include <filesystem>
@@ -10,6 +11,7 @@
 #include "cli/command_registry.h"
 #include "kinematics/bvh.h"
 #include "kinematics/conditions.h"
+#include "kinematics/dataset.h"
 #include "kinematics/motion_features.h"
 #include "kinematics/skeleton_character.h"
 #include "kinematics/spec.h"
@@ -47,6 +49,7 @@ void print_layout(const Character& c, bool all) {
               L.root_velocity_offset, L.root_height_offset + 1);
   std::printf("  [%4d, %4d)  c  foot contacts (%d)\n", L.contact_offset, L.contact_offset + L.contact_count,
               L.contact_count);
+  std::printf("offsets (the form of docs/kinematics.md):\n%s", feature_layout_summary(c, L).c_str());
   if (all)
     for (int i = 0; i < L.dim; ++i) std::printf("    %4d  %s\n", i, L.names[i].c_str());
 }
@@ -83,7 +86,7 @@ void inspect_bvh(const std::string& path, bool all) {
   std::printf("frames: %d, frame time: %g s (%.3f fps), duration: %.3f s\n", b.num_frames, b.frame_time, b.fps(),
               b.num_frames > 0 ? (b.num_frames - 1) * b.frame_time : 0.0);
   std::printf("skeleton extent: %g units -> inferred %s (declare \"units\" in a spec otherwise)\n", bvh_skeleton_extent(b),
-              mpu == 1.0 ? "metres" : mpu == 0.01 ? "centimetres" : "millimetres");
+              bvh_units_name(mpu).c_str());
   for (size_t j = 0; j < b.joints.size(); ++j) {
     const BvhJoint& jt = b.joints[j];
     std::string ch;
@@ -155,24 +158,30 @@ bool has_ext(const std::string& p, const char* ext) {
 }
 
 void add_inspect(CLI::App& app) {
-  auto* cmd = app.add_subcommand("inspect", "Print what a BVH, MJCF (.xml) or character spec (.json or built-in name) contains");
+  auto* cmd = app.add_subcommand(
+      "inspect", "Print what a BVH, MJCF (.xml), character spec (.json or built-in name) or dataset file contains");
   static std::string file;
   static std::vector<std::string> roots;
   static bool all = false;
-  cmd->add_option("FILE", file, "a .bvh, .xml (MJCF), .json (character spec) or a built-in character name (human, ...)")
+  cmd->add_option("FILE", file,
+                  "a .bvh, .xml (MJCF), .json (character spec), a dataset file (.mfd) or a built-in character name (human, ...)")
       ->required();
   cmd->add_option("--models-root", roots, "folder to resolve a spec's relative model paths against (repeatable)");
   cmd->add_flag("--all", all, "list every feature channel name");
   cmd->callback([] {
     const SpecSearchPaths search = search_paths_with_env(std::vector<fs::path>(roots.begin(), roots.end()));
-    if (has_ext(file, ".bvh")) {
+    // Dataset files (kinematics/dataset.h) are recognised by their magic, whatever the name.
+    if (looks_like_dataset_file(file)) {
+      print_dataset_summary(file, stdout, all);
+    } else if (has_ext(file, ".bvh")) {
       inspect_bvh(file, all);
     } else if (has_ext(file, ".xml")) {
       inspect_mjcf(file, all);
     } else if (has_ext(file, ".json") || fs::path(file).extension().empty()) {
       inspect_spec(file, search, all);
     } else {
-      throw std::runtime_error(file + ": unknown file type (expected .bvh, .xml, .json or a built-in character name)");
+      throw std::runtime_error(file +
+                               ": unknown file type (expected .bvh, .xml, .json, a dataset file or a built-in character name)");
     }
   });
 }

@@ -2,8 +2,9 @@
 //
 // A training step allocates the same set of buffers every time. The pool rounds each request up
 // to a size class (4 classes per power of two, so at most 25 % slack), keeps freed blocks on an
-// intrusive free list per class and hands them out again, so after the first step a step makes
-// no system allocation (tests/core/test_pool.cpp checks this with the counters below).
+// intrusive free list per class and hands them out again, so once warm a step makes no system
+// allocation (tests/core/test_pool.cpp checks this with the counters below and a malloc hook;
+// warm means two steps: the first also creates the parameters' gradient buffers).
 // Blocks are 64-byte aligned. Thread-safe (one mutex; blocks are requested per op, not per
 // element, so contention is negligible).
 #pragma once

@@ -6,6 +6,7 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <functional>
 #include <sstream>
@@ -424,9 +425,21 @@ double bvh_skeleton_extent(const Bvh& bvh) {
 
 double infer_bvh_metres_per_unit(const Bvh& bvh) {
   const double extent = bvh_skeleton_extent(bvh);
-  if (extent > 1000.0) return 0.001;  // millimetres
-  if (extent > 3.0) return 0.01;      // centimetres
+  if (extent > 1000.0) return 0.001;            // millimetres
+  if (extent > 100.0) return 0.01;              // centimetres
+  if (extent > 15.0) return kCmuMetresPerUnit;  // a human in CMU ASF units (about 38 units)
+  if (extent > 3.0) return 0.01;                // a small skeleton in centimetres
   return 1.0;
+}
+
+std::string bvh_units_name(double metres_per_unit) {
+  if (metres_per_unit == 1.0) return "metres";
+  if (metres_per_unit == 0.01) return "centimetres";
+  if (metres_per_unit == 0.001) return "millimetres";
+  if (metres_per_unit == kCmuMetresPerUnit) return "CMU units (0.05644 m)";
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%g m per unit", metres_per_unit);
+  return buf;
 }
 
 }  // namespace mf::kin

@@ -74,8 +74,17 @@ void bvh_forward_kinematics(const Bvh& bvh, const double* frame_row, std::vector
 // Sum of offset lengths on the longest path between two joints (or end sites) of the tree: the
 // skeleton's extent, independent of the rest pose's joint angles.
 double bvh_skeleton_extent(const Bvh& bvh);
-// Units inference (docs/kinematics.md): extent > 3 units ⇒ centimetres (0.01 m per unit),
-// otherwise metres. Declare the units in the spec for anything else (inches, CMU, mm).
+// Units inference (docs/kinematics.md) from the extent E in file units; a standing adult's
+// extent (fingertip to toe tip) is about 2.1 m:
+//   E > 1000 -> millimetres;  100 < E <= 1000 -> centimetres;
+//   15 < E <= 100 -> CMU ASF units (1/0.45 inch = 0.05644 m; the CMU BVH conversions, whose
+//                    humans measure about 38 units);
+//   3 < E <= 15 -> centimetres;  E <= 3 -> metres.
+// Declare the units in the spec for anything else (inches, a 15-100 cm creature, ...).
 double infer_bvh_metres_per_unit(const Bvh& bvh);
+// Metres per CMU ASF length unit (0.0254 / 0.45).
+inline constexpr double kCmuMetresPerUnit = 0.0254 / 0.45;
+// "metres", "centimetres", "millimetres", "CMU units (0.05644 m)" or "<x> m per unit".
+std::string bvh_units_name(double metres_per_unit);
 
 }  // namespace mf::kin

@@ -2,6 +2,8 @@
 // differentiable form on normalised feature tensors (definitions in conditions.h).
 #include "kinematics/conditions.h"
 
+#include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <stdexcept>
 
@@ -235,7 +237,10 @@ void window_phi(const Character& c, const FrameKinematics& k, double fps, const 
                 double* out) {
   const int T = static_cast<int>(k.pos.size());
   const auto& ees = c.end_effectors();
-  std::vector<double> acc(static_cast<size_t>(term.dim()), 0.0);
+  // Accumulates straight into out[dim] (no allocation per window).
+  const int dim = term.dim();
+  double* acc = out;
+  std::fill(acc, acc + dim, 0.0);
   const Eigen::Matrix3d Hs_inv = yaw_rotation(-k.yaw[s]).toRotationMatrix();
   const Eigen::Vector3d origin(k.pos[s][0].x(), k.pos[s][0].y(), 0.0);
   for (int t = s; t < s + W; ++t) {
@@ -278,12 +283,11 @@ void window_phi(const Character& c, const FrameKinematics& k, double fps, const 
       case ConditionFamily::WorldZ: acc[0] += k.pos[t][0].z(); break;
     }
   }
-  for (double& a : acc) a /= W;
+  for (int i = 0; i < dim; ++i) acc[i] /= W;
   if (term.family == ConditionFamily::RootVel) {
     acc[3] = W > 1 ? wrap_angle(k.roll[s + W - 1] - k.roll[s]) * fps / (W - 1) : 0.0;
     acc[4] = W > 1 ? wrap_angle(k.pitch[s + W - 1] - k.pitch[s]) * fps / (W - 1) : 0.0;
   }
-  for (size_t i = 0; i < acc.size(); ++i) out[i] = acc[i];
 }
 
 void check_term(const Character& c, const ConditionTerm& term, const char* fn) {
@@ -316,6 +320,40 @@ std::vector<double> condition_window(const Character& c, const Motion& m, const 
   const FrameKinematics k = frame_kinematics(c, m);
   std::vector<double> out(static_cast<size_t>(term.dim()));
   window_phi(c, k, m.fps, term, start, window, out.data());
+  return out;
+}
+
+// --- CSV (moreflow features) ---
+
+namespace {
+void append_shortest(std::string& out, double v) {
+  char buf[64];
+  const auto res = std::to_chars(buf, buf + sizeof(buf), v == 0 ? 0.0 : v);  // -0 prints as 0
+  out.append(buf, res.ptr);
+}
+}  // namespace
+
+std::string condition_csv(const Character& c, const Motion& m, const ConditionTerm& term, int window, int stride) {
+  if (window < 1 || stride < 1)
+    throw std::invalid_argument("condition_csv(" + c.name() + "): window and stride must be at least 1, found " +
+                                std::to_string(window) + " and " + std::to_string(stride));
+  if (static_cast<int>(m.frames.size()) < window)
+    throw std::invalid_argument("condition_csv(" + c.name() + "): the motion has " + std::to_string(m.frames.size()) +
+                                " frames, fewer than one window of " + std::to_string(window));
+  const TensorD phi = condition_windows(c, m, term, window, stride);
+  const std::vector<int> starts = window_starts(static_cast<int>(m.frames.size()), window, stride);
+  const int dim = term.dim();
+  std::string out = "window,start_frame";
+  for (const auto& n : term.column_names(c)) out += "," + n;
+  out += "\n";
+  for (size_t w = 0; w < starts.size(); ++w) {
+    out += std::to_string(w) + "," + std::to_string(starts[w]);
+    for (int k = 0; k < dim; ++k) {
+      out += ",";
+      append_shortest(out, phi.data()[w * dim + k]);
+    }
+    out += "\n";
+  }
   return out;
 }
 

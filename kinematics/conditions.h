@@ -81,6 +81,13 @@ TensorD condition_windows(const Character& character, const Motion& motion, cons
 std::vector<double> condition_window(const Character& character, const Motion& motion, const ConditionTerm& term,
                                      int start, int window);
 
+// The CSV `moreflow features` prints: a header "window,start_frame,<column_names>" (root-vel:
+// window,start_frame,vx,vy,vz,wx,wy,wz), then one row per window of condition_windows, numbers in
+// the shortest form that reads back to the same double. Throws std::invalid_argument for a
+// window or stride below 1 or a motion shorter than one window.
+std::string condition_csv(const Character& character, const Motion& motion, const ConditionTerm& term, int window = 32,
+                          int stride = 1);
+
 // --- differentiable form ---
 
 // normalized: [B, W, D] (D = layout dim); stats: the dataset's; returns [B, dim]. Gradients

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <exception>
 #include <filesystem>
@@ -700,6 +702,25 @@ void print_block_stats(std::FILE* out, const FeatureStats& s, const char* block,
 
 void print_dataset_summary(const std::string& path, std::FILE* out, bool all) {
   print_dataset_summary(Dataset::load(path), out, all);
+}
+
+std::string describe_dataset_file(const std::string& path, bool all) {
+  const Dataset d = Dataset::load(path);  // throws before any text is produced
+  char* buf = nullptr;
+  size_t len = 0;
+  std::FILE* mem = open_memstream(&buf, &len);
+  if (!mem) throw DatasetError(DatasetError::Kind::Io, path + ": describe_dataset_file: cannot open a memory stream");
+  try {
+    print_dataset_summary(d, mem, all);
+  } catch (...) {
+    std::fclose(mem);
+    std::free(buf);
+    throw;
+  }
+  std::fclose(mem);
+  std::string text(buf ? buf : "", len);
+  std::free(buf);
+  return text;
 }
 
 void print_dataset_summary(const Dataset& d, std::FILE* out, bool all) {

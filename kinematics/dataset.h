@@ -232,6 +232,8 @@ bool looks_like_dataset_file(const std::string& path);
 // and std when `all`). Throws DatasetError like Dataset::load.
 void print_dataset_summary(const std::string& path, std::FILE* out, bool all = false);
 void print_dataset_summary(const Dataset& dataset, std::FILE* out, bool all = false);
+// The same summary as text, for `moreflow inspect DATASET` (throws DatasetError like load).
+std::string describe_dataset_file(const std::string& path, bool all = false);
 
 struct NpzExportOptions {
   bool compress = true;        // DEFLATE members (np.savez_compressed); false: stored (np.savez)

@@ -1,7 +1,7 @@
 // IK retargeting: human motion -> a target character, frame by frame (the dataset builder of
 // MoReFlow App. A.5: each target domain is made by IK from human clips). MINK-like
 // differential IK on the MuJoCo model of an MJCF robot; a direct rotation copy for skeleton
-// (BVH) targets. docs/ik.md has the method, the spec's "ik" section and measured numbers.
+// (BVH) targets. docs/ik.md has the method and the spec's "ik" section; docs/datasets.md the measured numbers.
 //
 // Per frame, for an MJCF target (kinematics/ik_solver.cpp):
 //   targets from the source frame (kinematics/ik_tasks.cpp): the root (pelvis position scaled by
@@ -14,8 +14,10 @@
 //   (joint limits and a velocity limit), solved exactly by a small active-set method on the
 //   normal equations; warm-started from the previous frame; feet below the ground are pushed up
 //   by a unilateral task; after the steps, MuJoCo's contacts between the robot's own geoms are
-//   pushed apart by a collision task (a few rounds); finally the root is shifted vertically so
-//   that a foot in stance touches z = 0 and no collision geom is below it.
+//   pushed apart by a collision task (a few rounds, each kept only if it does not deepen the
+//   deepest penetration); feet lower than the stance foot are pushed up to its height (stance
+//   rounds); finally the root is shifted vertically so that a foot in stance touches z = 0 and
+//   no collision geom is below it.
 // Joint values in the output always lie within their limits (clamped after every step).
 //
 // Conventions: world Z up, metres; qpos/dof layout is MuJoCo's (mjcf_model.h). Jacobians are
@@ -218,6 +220,14 @@ class IkRetargeter {
 
 // One-shot helper: make_ik_config + IkRetargeter::retarget.
 IkResult retarget_motion(const LoadedCharacter& source, const LoadedCharacter& target, const Motion& source_motion);
+
+// The posture the retargeter treats as a character's rest (kinematics/ik_reference_pose.cpp):
+// MJCF characters and skeletons whose zero pose is already a T-pose like the built-in human's
+// (every bone within 10 degrees) -> Character::rest_pose(); other skeletons (the Bandai Namco
+// capture's zero pose is a straight line) -> a T-pose built from the built-in human's bone
+// directions, with the twist of the nearest frame of the character's own source clip, standing
+// on z = 0.
+Pose ik_reference_pose(const LoadedCharacter& character);
 
 // --- pieces exposed for tests and benchmarks ---
 

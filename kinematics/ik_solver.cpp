@@ -25,6 +25,7 @@ namespace mf::kin {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kStanceTolerance = 0.01;  // m: a stance foot within this of the ground touches it (issue 4)
 
 double thread_cpu_seconds() {
   timespec ts;
@@ -303,7 +304,7 @@ struct IkRetargeter::Impl {
   std::vector<int> foot_mjbody;               // robot feet for the ground task (unique)
   std::vector<int> stance_mjbody;             // [P] MuJoCo body of a stance task's target (-1: not a stance task)
   // Scratch, [nv] or [nv, nv] / [3, nv].
-  std::vector<double> H, g, dq, lo, hi, qp_work, J, e, w, q_prev, q_first;
+  std::vector<double> H, g, dq, lo, hi, qp_work, J, e, w, q_prev, q_first;  // q_first: [nq] a collision round's start
   std::vector<int> qp_state, merged;
   std::vector<MjcfContact> contacts;
 
@@ -331,6 +332,9 @@ struct IkRetargeter::Impl {
 
   // One Gauss-Newton step toward the frame's targets; returns max |dq| (or -1 if rejected).
   double step(const IkTargets& tg, int t, bool velocity_box, double dt, int ncontacts);
+  // Height of the unilateral ground task's plane (0; the stance foot's height during the
+  // stance rounds of retarget()).
+  double ground_level = 0;
   void build_tasks(const IkTargets& tg, int t, int ncontacts);
 };
 
@@ -425,8 +429,8 @@ void IkRetargeter::Impl::init_skeleton() {
   const Character& S = *source->character;
   const Character& T = *target->character;
   BodyFrames sr, tr;
-  S.forward_kinematics(S.rest_pose(), sr);
-  T.forward_kinematics(T.rest_pose(), tr);
+  S.forward_kinematics(ik_reference_pose(*source), sr);
+  T.forward_kinematics(ik_reference_pose(*target), tr);
   const Eigen::Quaterniond qs = (sr.rotation[0] * S.root_reference()).normalized();
   const Eigen::Quaterniond qt = (tr.rotation[0] * T.root_reference()).normalized();
   skel_source_body.assign(T.num_bodies(), -1);
@@ -505,12 +509,13 @@ void IkRetargeter::Impl::build_tasks(const IkTargets& tg, int t, int ncontacts) 
   // Ground: a foot whose lowest point is below z = 0 is pushed up (z row at that point).
   if (cfg.options.ground && cfg.options.ground_weight > 0) {
     for (int b : foot_mjbody) {
-      const double z = mjcf_lowest_z(mc->model(), *data, b);
+      const double zb = mjcf_lowest_z(mc->model(), *data, b);
+      const double z = zb - ground_level;
       if (!(z < 0)) continue;
       const std::vector<int>& cols = body_chain[b];
       const int n = static_cast<int>(cols.size());
       zero_cols(cols.data(), n, 3);
-      const double p[3] = {d->xpos[3 * b], d->xpos[3 * b + 1], z};
+      const double p[3] = {d->xpos[3 * b], d->xpos[3 * b + 1], zb};
       add_point_jacobian(m, d, cols, p, 1.0, J.data(), nullptr);
       e[0] = e[1] = 0, e[2] = -z;
       w[0] = w[1] = 0, w[2] = cfg.options.ground_weight;
@@ -672,14 +677,27 @@ IkResult IkRetargeter::Impl::retarget(const Motion& motion) {
       double deepest = penetrating(nc);
       if (deepest < 0) ++rep.frames_with_penetration_before;
       if (o.self_collision) {
+        // A round is kept only if it does not deepen the deepest penetration (linearised
+        // normals of mesh contacts can push one pair into another); else q is restored.
         for (int round = 0; round < o.collision_rounds && deepest < 0; ++round) {
+          std::copy(q, q + nq, q_first.begin());
           if (step(tg, t, !first, dt, nc) < 0) {
             ++rep.nonfinite_steps;
+            std::copy(q_first.begin(), q_first.end(), q);
+            mjcf_frames(model, *data);
+            nc = mjcf_self_contacts(model, *data, contacts);
             break;
           }
           mjcf_frames(model, *data);
           nc = mjcf_self_contacts(model, *data, contacts);
-          deepest = penetrating(nc);
+          const double after = penetrating(nc);
+          if (after < deepest) {
+            std::copy(q_first.begin(), q_first.end(), q);
+            mjcf_frames(model, *data);
+            nc = mjcf_self_contacts(model, *data, contacts);
+            break;
+          }
+          deepest = after;
         }
       }
       if (deepest < 0) {
@@ -687,12 +705,32 @@ IkResult IkRetargeter::Impl::retarget(const Motion& motion) {
         rep.max_penetration = std::max(rep.max_penetration, -deepest);
       }
       // Ground rule: a stance foot touches z = 0 and nothing is below it.
+      auto lowest_stance = [&] {
+        double z = kInf;
+        for (int i = 0; i < P; ++i)
+          if (stance_mjbody[i] >= 0 && tg.stance[static_cast<size_t>(t) * P + i])
+            z = std::min(z, mjcf_lowest_z(model, *data, stance_mjbody[i]));
+        return z;
+      };
       double z_all = mjcf_lowest_z(model, *data, root_mjbody);
-      double z_stance = kInf;
-      for (int i = 0; i < P; ++i)
-        if (stance_mjbody[i] >= 0 && tg.stance[static_cast<size_t>(t) * P + i])
-          z_stance = std::min(z_stance, mjcf_lowest_z(model, *data, stance_mjbody[i]));
+      double z_stance = lowest_stance();
       const bool stance = std::isfinite(z_stance);
+      // Stance rounds: a foot below the stance foot would make the final shift leave the stance
+      // foot floating, so feet are pushed up to the stance foot's height first (a few steps).
+      if (o.ground && stance) {
+        for (int round = 0; round < o.collision_rounds && z_all < z_stance - 0.25 * kStanceTolerance; ++round) {
+          ground_level = z_stance;
+          const double amax = step(tg, t, !first, dt, 0);
+          ground_level = 0;
+          if (amax < 0) {
+            ++rep.nonfinite_steps;
+            break;
+          }
+          mjcf_frames(model, *data);
+          z_all = mjcf_lowest_z(model, *data, root_mjbody);
+          z_stance = lowest_stance();
+        }
+      }
       if (o.ground && root_qpos >= 0 && std::isfinite(z_all)) {
         double shift;
         if (stance) {

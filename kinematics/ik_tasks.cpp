@@ -37,9 +37,10 @@ double lowest_foot_height(const Character& c, const BodyFrames& f) {
   return std::isfinite(lo) ? lo : 0.0;
 }
 
-RestFrames source_rest(const Character& c) {
+RestFrames source_rest(const LoadedCharacter& lc) {
   RestFrames r;
-  const Pose rest = c.rest_pose();
+  const Character& c = *lc.character;
+  const Pose rest = ik_reference_pose(lc);
   c.forward_kinematics(rest, r.frames);
   r.reference = (r.frames.rotation[0] * c.root_reference()).normalized();
   r.ground = lowest_foot_height(c, r.frames);
@@ -75,7 +76,7 @@ RestFrames target_rest(const LoadedCharacter& target, const std::string& keyfram
     mc->forward_kinematics_qpos(rest_qpos.data(), r.frames);
     r.ground = 0;
   } else {
-    c.forward_kinematics(c.rest_pose(), r.frames);
+    c.forward_kinematics(ik_reference_pose(target), r.frames);
     r.ground = lowest_foot_height(c, r.frames);
   }
   r.reference = (r.frames.rotation[0] * c.root_reference()).normalized();
@@ -223,7 +224,7 @@ IkConfig make_ik_config(const LoadedCharacter& source, const LoadedCharacter& ta
   if (!cfg.rest_keyframe.empty() && !dynamic_cast<const MjcfCharacter*>(&T))
     r.fail("ik.rest_keyframe", "only MJCF characters have keyframes");
 
-  const RestFrames srest = source_rest(S);
+  const RestFrames srest = source_rest(source);
   const RestFrames trest = target_rest(target, cfg.rest_keyframe, cfg.rest_qpos);
   cfg.source_rest_ground = srest.ground;
   const double src_yaw = heading_yaw(srest.reference), tgt_yaw = heading_yaw(trest.reference);

@@ -51,6 +51,26 @@ FeatureLayout make_feature_layout(const Character& c) {
   return L;
 }
 
+std::string feature_layout_summary(const Character& c, const FeatureLayout& L) {
+  const auto& bodies = c.body_names();
+  std::string s = "D = " + std::to_string(L.dim) + ".\n\n- p (x y z each):";
+  for (int b = 1; b < L.num_bodies; ++b)
+    s += std::string(b > 1 ? ", " : " ") + std::to_string(L.position_index(b, 0)) + " " + bodies[b];
+  s += "\n- r: " + std::to_string(L.root_tilt_offset) + " root_tilt(6)";
+  for (size_t j = 0; j < c.joints().size(); ++j)
+    s += ", " + std::to_string(L.joint_offset[j]) + " " + c.joints()[j].name + (L.joint_width[j] == 6 ? "(6)" : "");
+  const int v = L.root_velocity_offset;
+  s += "\n- v: " + std::to_string(v) + " vx, " + std::to_string(v + 1) + " vy, " + std::to_string(v + 2) + " vz, " +
+       std::to_string(L.yaw_rate_offset) + " yaw_rate, " + std::to_string(L.root_height_offset) + " root_height\n";
+  if (L.contact_count > 0) {
+    s += "- c:";
+    for (int i = 0; i < L.contact_count; ++i)
+      s += std::string(i ? ", " : " ") + std::to_string(L.contact_offset + i) + " " + bodies[c.foot_bodies()[i]];
+    s += "\n";
+  }
+  return s;
+}
+
 namespace {
 
 void check_motion(const Character& c, const Motion& m, const char* fn) {

@@ -52,6 +52,15 @@ struct FeatureLayout {
 
 FeatureLayout make_feature_layout(const Character& character);
 
+// The layout as the Markdown lines of docs/kinematics.md ("moreflow inspect" prints them):
+//   D = 195.
+//   - p (x y z each): 0 Spine, 3 Chest, ...
+//   - r: 60 root_tilt(6), 66 Spine(6), ... (hinges and slides: offset and name)
+//   - v: 186 vx, 187 vy, 188 vz, 189 yaw_rate, 190 root_height
+//   - c: 191 Foot_L, ...
+// Each line ends with '\n'; a blank line separates "D = ..." from the list.
+std::string feature_layout_summary(const Character& character, const FeatureLayout& layout);
+
 // Motion -> features [T, D], double and float. Throws std::invalid_argument for an empty motion
 // or poses with the wrong number of joint values.
 TensorD encode_motion_double(const Character& character, const Motion& motion, const ContactThresholds& contact);

@@ -157,7 +157,7 @@ std::optional<double> metres_per_unit_from_name(const std::string& u) {
   if (u == "cm" || u == "centimetre" || u == "centimeter" || u == "centimetres" || u == "centimeters") return 0.01;
   if (u == "mm" || u == "millimetre" || u == "millimeter") return 0.001;
   if (u == "inch" || u == "in" || u == "inches") return 0.0254;
-  if (u == "cmu") return 0.0254 / 0.45;  // CMU ASF length unit: 1/0.45 inch
+  if (u == "cmu") return kCmuMetresPerUnit;  // CMU ASF length unit: 1/0.45 inch
   return std::nullopt;
 }
 

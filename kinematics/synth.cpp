@@ -187,7 +187,7 @@ void validate_synth_params(const SynthParams& p) {
     throw SynthError(std::string("synth (") + synth_kind_name(p.kind) + "): parameter '" + field + "' must be " + range +
                      ", got " + buf);
   };
-  check(static_cast<int>(p.kind) >= 0 && static_cast<int>(p.kind) < kNumSynthKinds, "kind", "a SynthKind",
+  check(static_cast<int>(p.kind) < kNumSynthKinds, "kind", "a SynthKind",  // unsigned underlying type: never < 0
         static_cast<int>(p.kind));
   check(p.seconds >= 2 && p.seconds <= 600, "seconds", "in [2, 600]", p.seconds);
   check(p.fps >= 10 && p.fps <= 240, "fps", "in [10, 240]", p.fps);

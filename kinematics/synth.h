@@ -1,6 +1,6 @@
 // Procedural human motion on the built-in human skeleton (assets/skeletons/human.bvh): the
-// default data a fresh user trains on when there is no motion capture. docs/synth.md has the
-// model, the parameters and measured quality numbers.
+// default data a fresh user trains on when there is no motion capture. docs/datasets.md ("Procedural human
+// motion") has the model and measured quality numbers.
 //
 // A clip is planned first and posed per frame:
 // - locomotion (walk, run, turn, side-step, backward, crouch-walk): a root path (speed,
@@ -148,7 +148,7 @@ void write_synth_clips(const SkeletonCharacter& human, const std::vector<SynthCl
                        const std::filesystem::path& dir);
 std::string synth_clips_csv(const std::vector<SynthClip>& clips);
 
-// --- quality measures (used by the tests, `moreflow synth` and docs/synth.md) ---
+// --- quality measures (used by the tests, `moreflow synth` and docs/datasets.md) ---
 
 // Measured from world joint positions (forward kinematics) of a motion whose ground is z = 0.
 struct MotionQuality {

@@ -248,7 +248,8 @@ void punch(const HumanGeometry& g, const SynthParams& p, Rng& rng, double T, Tra
 void lift_box(const HumanGeometry& g, const SynthParams& p, Rng& rng, double T, Tracks& k) {
   const double half = uni(rng, 0.14, 0.22);
   const double grip_in = 0.03;
-  auto grip = [&](int side, const Vec3& center, double top) {
+  // Returns a Vec3, not an Eigen expression (which would refer to the temporary Vec3).
+  auto grip = [&](int side, const Vec3& center, double top) -> Vec3 {
     return center + Vec3(0, side_sign(side) * (half + grip_in), top - center.z() + 0.02);
   };
   const Vec3 hand_down(0.15, 0, -1), carry_center(0.33, 0, 1.0);

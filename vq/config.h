@@ -1,5 +1,5 @@
 // Tokenizer configs: the VQ-VAE architecture and its training settings, read from JSON files
-// (assets/configs/vq-paper.json, vq-cpu.json; docs/tokenizer.md lists every field).
+// (assets/configs/vq-paper.json, vq-cpu.json; docs/vq.md lists every field).
 //
 //   {"name": "cpu", "arch": {...}, "overrides": [{"characters": ["spot"], "arch": {...}}], "train": {...}}
 //

@@ -20,6 +20,7 @@
 // through), commitment mean((x - sg[e_idx])^2) (the caller scales it by beta). Its state (the
 // codebook, code_sum, code_count, initialised flag) are module buffers, so checkpoints carry it;
 // its noise stream is the module random stream "rng".
+// Batch-1 inference without the autograd ops: vq/fast_infer.h (FastTokenizer).
 #pragma once
 #include <cstdint>
 #include <memory>

@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "core/autograd.h"
+#include "core/error.h"
 #include "core/ops/elementwise.h"
 #include "core/ops/loss.h"
 #include "core/ops/nn.h"
@@ -79,13 +80,35 @@ VqLoss vq_loss(const VqForward& fwd, const Tensor& target, const VqTrainOptions&
   return l;
 }
 
+PositionErrorSum position_error_sum(const Tensor& y_in, const Tensor& x_in, const VqTrainData& layout) {
+  if (y_in.ndim() != 3 || y_in.shape() != x_in.shape())
+    throw_shape_error("position_error_sum", "y and x [N, D, W] of one shape " + x_in.shape().str(), y_in.shape());
+  const Tensor y = y_in.contiguous(), x = x_in.contiguous();
+  const int64_t N = x.size(0), D = x.size(1), W = x.size(2), off = layout.position_offset;
+  const int64_t bodies = layout.position_count / 3;
+  PositionErrorSum e;
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t t = 0; t < W; ++t)
+      for (int64_t b = 0; b < bodies; ++b) {
+        double sq = 0;
+        for (int64_t a = 0; a < 3; ++a) {
+          const int64_t c = off + 3 * b + a;
+          const double d = (double(y.data()[(n * D + c) * W + t]) - double(x.data()[(n * D + c) * W + t])) *
+                           layout.position_std[3 * b + a];
+          sq += d * d;
+        }
+        e.sum_m += std::sqrt(sq);
+        ++e.terms;
+      }
+  return e;
+}
+
 VqEvalResult evaluate_vq(VqVae& model, const Tensor& windows, const VqTrainData& layout, int64_t batch) {
   VqEvalResult r;
   const bool was_training = model.is_training();
   model.eval();
   NoGradGuard ng;
-  const int64_t M = windows.size(0), D = windows.size(1), W = windows.size(2), K = model.arch.nb_code;
-  const int64_t P = layout.position_count, off = layout.position_offset;
+  const int64_t M = windows.size(0), K = model.arch.nb_code;
   std::vector<double> hist(K, 0.0);
   double err_sum = 0, loss_sum = 0;
   int64_t err_terms = 0;
@@ -96,19 +119,9 @@ VqEvalResult evaluate_vq(VqVae& model, const Tensor& windows, const VqTrainData&
     Tensor y = model.decode(codes);
     for (int64_t i = 0; i < codes.numel(); ++i) hist[codes.data()[i]] += 1;
     loss_sum += smooth_l1_loss(y, x, 1.0f).item() * static_cast<double>(B);
-    for (int64_t n = 0; n < B; ++n)
-      for (int64_t t = 0; t < W; ++t)
-        for (int64_t b = 0; b < P / 3; ++b) {
-          double sq = 0;
-          for (int64_t a = 0; a < 3; ++a) {
-            const int64_t c = off + 3 * b + a;
-            const double d = (double(y.data()[(n * D + c) * W + t]) - double(x.data()[(n * D + c) * W + t])) *
-                             layout.position_std[3 * b + a];
-            sq += d * d;
-          }
-          err_sum += std::sqrt(sq);
-          ++err_terms;
-        }
+    const PositionErrorSum e = position_error_sum(y, x, layout);
+    err_sum += e.sum_m;
+    err_terms += e.terms;
   }
   r.windows = M;
   r.mpjpe_mm = err_terms ? 1000.0 * err_sum / err_terms : 0.0;

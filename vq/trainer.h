@@ -42,6 +42,15 @@ struct VqLoss {
 VqLoss vq_loss(const VqForward& fwd, const Tensor& target, const VqTrainOptions& o, int64_t position_offset,
                int64_t position_count);
 
+// MPJPE terms of reconstructions y against targets x, both [N, D, W] normalised: over windows,
+// frames and the bodies of the position channels, |(y - x)_b * std_b| (metres, the channels
+// de-normalised by their std; the mean cancels). Throws ShapeError when the shapes differ.
+struct PositionErrorSum {
+  double sum_m = 0;   // sum of per-body distances in metres
+  int64_t terms = 0;  // N * W * bodies
+};
+PositionErrorSum position_error_sum(const Tensor& y, const Tensor& x, const VqTrainData& layout);
+
 struct VqEvalResult {
   int64_t windows = 0;
   double mpjpe_mm = 0;       // mean over windows, frames and non-root bodies of |p_rec - p| in mm

@@ -41,9 +41,9 @@ inline bool is_pointwise(const Conv1dGeometry& g) {
 template <class T>
 void gather_channel_major(T* dst, const T* src, int64_t C, int64_t To, int64_t n0, int64_t nb) {
   const int64_t cols = nb * To;
-#pragma omp parallel for schedule(static) if (worth_parallel(C * cols))
-  for (int64_t c = 0; c < C; ++c)
+  parallel_for(C, worth_parallel(C * cols), [&](int64_t c) {
     for (int64_t n = 0; n < nb; ++n) std::memcpy(dst + c * cols + n * To, src + ((n0 + n) * C + c) * To, sizeof(T) * To);
+  });
 }
 
 }  // namespace
@@ -61,8 +61,7 @@ template <class T>
 void conv1d_im2col(T* col, const T* x, const Conv1dGeometry& g, int64_t n0, int64_t nb) {
   const int64_t To = g.out_length(), K = g.kernel_size, Ci = g.in_channels, Tin = g.in_length;
   const int64_t rows = Ci * K, cols = nb * To, s = g.stride;
-#pragma omp parallel for schedule(static) if (worth_parallel(rows * cols))
-  for (int64_t r = 0; r < rows; ++r) {
+  parallel_for(rows, worth_parallel(rows * cols), [&](int64_t r) {
     const int64_t ci = r / K, k = r % K;
     const int64_t off = k * g.dilation - g.padding;
     const TapRange tr = tap_range(off, g, To);
@@ -77,7 +76,7 @@ void conv1d_im2col(T* col, const T* x, const Conv1dGeometry& g, int64_t n0, int6
       }
       std::fill(dst + tr.end, dst + To, T(0));
     }
-  }
+  });
 }
 
 template <class T>
@@ -86,8 +85,7 @@ void conv1d_col2im(T* dx, const T* col, const Conv1dGeometry& g, int64_t n0, int
   const int64_t cols = nb * To, s = g.stride;
   // One (sample, input channel) row of dx per iteration: threads never share an output row; the
   // taps are added in k order, the same for any thread count.
-#pragma omp parallel for schedule(static) if (worth_parallel(Ci * K * cols))
-  for (int64_t row = 0; row < nb * Ci; ++row) {
+  parallel_for(nb * Ci, worth_parallel(Ci * K * cols), [&](int64_t row) {
     const int64_t n = row / Ci, ci = row % Ci;
     T* dst = dx + ((n0 + n) * Ci + ci) * Tin;  // [T]
     for (int64_t k = 0; k < K; ++k) {
@@ -96,7 +94,7 @@ void conv1d_col2im(T* dx, const T* col, const Conv1dGeometry& g, int64_t n0, int
       const T* src = col + (ci * K + k) * cols + n * To;  // [To]
       for (int64_t t = tr.begin; t < tr.end; ++t) dst[t * s + off] += src[t];
     }
-  }
+  });
 }
 
 template <class T>
@@ -114,8 +112,7 @@ void conv1d_forward(T* y, const T* x, const T* w, const T* bias, const Conv1dGeo
     T* Y = nb == 1 ? y + n0 * Co * To : ybuf;
     gemm(false, false, Co, cols, CK, T(1), w, CK, B, cols, T(0), Y, cols);
     // y[n0 + n, co, :] = ybuf[co, n*To : (n+1)*To] + bias[co]
-#pragma omp parallel for schedule(static) if (worth_parallel(Co * cols))
-    for (int64_t co = 0; co < Co; ++co) {
+    parallel_for(Co, worth_parallel(Co * cols), [&](int64_t co) {
       const T b = bias ? bias[co] : T(0);
       for (int64_t n = 0; n < nb; ++n) {
         T* dst = y + ((n0 + n) * Co + co) * To;
@@ -124,7 +121,7 @@ void conv1d_forward(T* y, const T* x, const T* w, const T* bias, const Conv1dGeo
         if (bias)
           for (int64_t t = 0; t < To; ++t) dst[t] += b;
       }
-    }
+    });
   }
 }
 
@@ -156,15 +153,14 @@ void conv1d_backward_weight(T* dw, T* dbias, const T* dy, const T* x, const Conv
   const int64_t To = g.out_length(), CK = g.in_channels * g.kernel_size, Co = g.out_channels;
   if (dbias) {
     // dbias[co] += sum over (n, t) in that order, one channel per iteration.
-#pragma omp parallel for schedule(static) if (worth_parallel(Co * g.batch * To))
-    for (int64_t co = 0; co < Co; ++co) {
+    parallel_for(Co, worth_parallel(Co * g.batch * To), [&](int64_t co) {
       T acc = 0;
       for (int64_t n = 0; n < g.batch; ++n) {
         const T* row = dy + (n * Co + co) * To;
         for (int64_t t = 0; t < To; ++t) acc += row[t];
       }
       dbias[co] += acc;
-    }
+    });
   }
   if (!dw) return;
   const int64_t nb_max = g.chunk_samples();
@@ -185,22 +181,20 @@ void conv1d_backward_weight(T* dw, T* dbias, const T* dy, const T* x, const Conv
 
 template <class T>
 void upsample_nearest_x2_forward(T* y, const T* x, int64_t rows, int64_t length) {
-#pragma omp parallel for schedule(static) if (worth_parallel(rows * length))
-  for (int64_t r = 0; r < rows; ++r) {
+  parallel_for(rows, worth_parallel(rows * length), [&](int64_t r) {
     const T* src = x + r * length;
     T* dst = y + r * 2 * length;
     for (int64_t t = 0; t < length; ++t) dst[2 * t] = dst[2 * t + 1] = src[t];
-  }
+  });
 }
 
 template <class T>
 void upsample_nearest_x2_backward(T* dx, const T* dy, int64_t rows, int64_t length) {
-#pragma omp parallel for schedule(static) if (worth_parallel(rows * length))
-  for (int64_t r = 0; r < rows; ++r) {
+  parallel_for(rows, worth_parallel(rows * length), [&](int64_t r) {
     const T* src = dy + r * 2 * length;
     T* dst = dx + r * length;
     for (int64_t t = 0; t < length; ++t) dst[t] += src[2 * t] + src[2 * t + 1];
-  }
+  });
 }
 
 #define MF_CONV1D_INSTANTIATE(T)                                                                         \

@@ -32,8 +32,7 @@ const ElementwiseIsaKernels& isa_kernels() {
 template <class F>
 void for_each_item(int64_t items, int64_t work, const F& body) {
   if (items > 1 && worth_parallel(work)) {
-#pragma omp parallel for schedule(static)
-    for (int64_t it = 0; it < items; ++it) body(it);
+    parallel_for(items, true, [&](int64_t it) { body(it); });
   } else {
     for (int64_t it = 0; it < items; ++it) body(it);
   }

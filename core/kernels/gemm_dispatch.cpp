@@ -3,16 +3,19 @@
 // the per-ISA kernel tables of core/kernels/isa_gemm.cpp.
 //
 // Loop nest of the packed path (floats; mr x nr register tile, mc / kc / nc cache blocks):
-//   for jc in N step nc:                      B block kc x nc, packed once, shared by the team
+//   for jc in N step nc:                      B block kc x nc
 //     for pc in K step kc:                    kc: K split into equal blocks <= KC (fixed per ISA)
-//       pack op(B)[pc:+kc, jc:+nc]            threads pack disjoint nr-column panels, then meet
+//       pack op(B)[pc:+kc, jc:+nc]            the panels this thread uses, into its own buffer
 //       for ic in this thread's rows step mc: A block mc x kc, packed per thread (L2)
 //         pack op(A)[ic:+mc, pc:+kc]
 //         macro_kernel over this thread's columns of the block
 // Threads own disjoint rows of C (or, for short wide products, disjoint column panels), so no C
 // element is written by two threads, and the K order of every element (pc ascending, k ascending
 // inside a block) does not depend on the thread count: results are bit-identical for any count.
-// The B block is double-buffered, so one barrier per K block separates packing from use.
+// Each thread packs the B panels it multiplies into its own buffer (with a row split both pack
+// the whole block: a vector copy, cheap next to the flops), so the team never synchronises
+// inside a product: on a loaded machine a descheduled thread does not stall the other at a
+// barrier once per K block.
 //
 // Buffers are thread_local, 64-byte aligned and only grow, so steady-state calls do not allocate.
 // The double gemm is a plain row-parallel loop (gradient checks only).
@@ -34,10 +37,11 @@ namespace mf {
 namespace {
 
 // Products with at most this many multiply-adds (M*N*K) run the direct kernel: no packing, one
-// thread. Measured on AMD EPYC (Zen 5): packing stops paying below about 40^3 (docs/bench-gemm.md).
+// thread. Measured on AMD EPYC (Zen 5) when the kernels were first written: packing stops paying
+// below about 40^3 (not re-measured with the current blocking, docs/bench-gemm.md).
 constexpr int64_t kDirectMaxWork = int64_t{48} * 48 * 48;
-// Products with fewer multiply-adds stay on one thread (the team start and barriers cost more
-// than the second core gains). Measured, see docs/bench-gemm.md.
+// Products with fewer multiply-adds stay on one thread (starting the team costs more than the
+// second core gains). Measured with the first implementation, as above.
 constexpr int64_t kParallelMinWork = int64_t{96} * 96 * 96;
 
 int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
@@ -72,7 +76,7 @@ struct ScratchBuffer {
   ~ScratchBuffer() { std::free(data); }
 };
 thread_local ScratchBuffer t_packed_a;  // [mc/mr][kc][mr], this thread's A block
-thread_local ScratchBuffer t_packed_b;  // 2 x [nc/nr][kc][nr], the team's B blocks (caller's)
+thread_local ScratchBuffer t_packed_b;  // [nc/nr][kc][nr], this thread's B block
 thread_local ScratchBuffer t_direct_b;  // [K][N], op(B) made row-major for the direct kernel
 
 [[noreturn]] void throw_arg(const char* fn, const std::string& what) {
@@ -139,14 +143,14 @@ void sgemm_packed(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int6
   const int64_t kc_max = ceil_div(K, k_blocks);
   const int64_t nc_max = std::min(round_up(N, NR), round_up(kern.nc, NR));
   const int64_t b_block_floats = kc_max * nc_max;
-  float* packed_b = t_packed_b.reserve(static_cast<size_t>(2 * b_block_floats));
   // Rows to threads when there are enough row panels to balance, else column panels.
   const int64_t m_panels = ceil_div(M, MR);
   const bool split_rows = nt == 1 || m_panels >= 4 * nt || m_panels >= ceil_div(std::min(N, nc_max), NR);
 
-#pragma omp parallel num_threads(nt) if (nt > 1)
-  {
-    const int64_t t = omp_get_thread_num(), nth = omp_get_num_threads();
+  // The team's work, thread t of nth. No barriers: threads share nothing but A, B and their
+  // disjoint parts of C. nt == 1 runs on the caller without entering an OpenMP region
+  // (core/parallel.h: libgomp allocates a team for every one-thread region).
+  auto run = [&](const int64_t t, const int64_t nth) {
     // This thread's rows [m0, m1).
     int64_t m0 = 0, m1 = M;
     if (split_rows) {
@@ -156,7 +160,7 @@ void sgemm_packed(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int6
     const int64_t m_blocks = std::max<int64_t>(1, ceil_div(m1 - m0, kern.mc));
     const int64_t mc_max = round_up(std::max<int64_t>(1, ceil_div(m1 - m0, m_blocks)), MR);
     float* packed_a = t_packed_a.reserve(static_cast<size_t>(mc_max * kc_max));
-    int64_t block_index = 0;  // counts B blocks, selects the buffer half
+    float* pb = t_packed_b.reserve(static_cast<size_t>(b_block_floats));
     for (int64_t jc = 0; jc < N; jc += nc_max) {
       const int64_t nc = std::min(nc_max, N - jc);
       const int64_t n_panels = ceil_div(nc, NR);
@@ -166,19 +170,16 @@ void sgemm_packed(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int6
         q0 = n_panels * t / nth;
         q1 = n_panels * (t + 1) / nth;
       }
-      for (int64_t kb = 0; kb < k_blocks; ++kb, ++block_index) {
+      for (int64_t kb = 0; kb < k_blocks; ++kb) {
         const int64_t pc = kb * kc_max;
         const int64_t kc = std::min(kc_max, K - pc);
-        float* pb = packed_b + (block_index & 1) * b_block_floats;
-        // Pack this thread's share of the B block's panels.
-        const int64_t p0 = n_panels * t / nth, p1 = n_panels * (t + 1) / nth;
-        if (p1 > p0) {
-          const int64_t j = jc + p0 * NR;
+        // Pack the B panels this thread multiplies: the whole block (row split) or its own
+        // panels (column split), into its own buffer.
+        if (q1 > q0) {
+          const int64_t j = jc + q0 * NR;
           const float* b_origin = tb ? B + j * ldb + pc : B + pc * ldb + j;
-          kern.pack_b(tb, b_origin, ldb, kc, std::min(nc, p1 * NR) - p0 * NR, pb + p0 * kc * NR);
+          kern.pack_b(tb, b_origin, ldb, kc, std::min(nc, q1 * NR) - q0 * NR, pb + q0 * kc * NR);
         }
-        // Every panel packed; and (double buffer) everyone is done with the block before last.
-#pragma omp barrier
         const float beta_k = kb == 0 ? beta : 1.0f;
         const bool last_k = kb + 1 == k_blocks;
         const int64_t col0 = q0 * NR, cols = std::min(nc, q1 * NR) - col0;
@@ -193,6 +194,12 @@ void sgemm_packed(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int6
         }
       }
     }
+  };
+  if (nt > 1) {
+#pragma omp parallel num_threads(nt)
+    run(omp_get_thread_num(), omp_get_num_threads());
+  } else {
+    run(0, 1);
   }
 }
 
@@ -220,12 +227,11 @@ template <class T>
 void gemm_simple(bool ta, bool tb, int64_t M, int64_t N, int64_t K, T alpha, const T* A, int64_t lda,
                  const T* B, int64_t ldb, T beta, T* C, int64_t ldc) {
   const bool skip_product = K == 0 || alpha == T(0);
-#pragma omp parallel for schedule(static) if (worth_parallel(M * N * K) && !omp_in_parallel())
-  for (int64_t i = 0; i < M; ++i) {
+  parallel_for(M, worth_parallel(M * N * K), [&](int64_t i) {
     T* c = C + i * ldc;
     if (beta == T(0)) std::fill_n(c, N, T(0));
     else if (beta != T(1)) for (int64_t j = 0; j < N; ++j) c[j] *= beta;
-    if (skip_product) continue;
+    if (skip_product) return;
     for (int64_t k = 0; k < K; ++k) {
       const T a = alpha * (ta ? A[k * lda + i] : A[i * lda + k]);
       if (!tb) {
@@ -235,7 +241,7 @@ void gemm_simple(bool ta, bool tb, int64_t M, int64_t N, int64_t K, T alpha, con
         for (int64_t j = 0; j < N; ++j) c[j] += a * B[j * ldb + k];
       }
     }
-  }
+  });
 }
 
 }  // namespace

@@ -9,8 +9,9 @@
 //
 // Not here: the blocking loops, threads and buffers (gemm_dispatch.cpp). Nothing here allocates
 // or knows about threads. Every element of C is a plain sequential sum over k in one tile's
-// accumulator, whatever tile it sits in (edge tiles run the same vector code on a padded copy),
-// so how rows or columns are split between threads never changes a bit.
+// accumulator, whatever tile it sits in (a short row panel runs the same code on fewer rows, a
+// narrow column edge on a padded copy), so how rows or columns are split between threads never
+// changes a bit.
 //
 // gemm.h is included for the table type only; its one template (gemm_reference) is not
 // instantiated here, so no ISA-specific copy of it can be emitted (the MultiIsa.cmake rule).
@@ -35,12 +36,14 @@ constexpr int W = kVecWidth;
 // Register tile MR x NR (NR = NV vectors). AVX-512: 14 x 32 uses 28 of the 32 zmm registers
 // for accumulators, 2 for the B row, broadcasts come from memory operands; per k it does 28 FMAs
 // for 2 loads + 14 broadcasts. AVX2: the classic 6 x 16 (12 of 16 ymm). Scalar: 4 x 4.
-// Cache blocks (floats): the B micro-panel kc x NR stays in L1 (KC 256 x 32 x 4 B = 32 KB of
-// 48 KB), the packed A block MC x KC in L2 (462 x 256 x 4 B = 462 KB of 1 MB), the packed B
-// block KC x NC in L3. Measured choices, see docs/bench-gemm.md.
+// Cache blocks (floats): the packed A block MC x KC in L2 (224 x 512 x 4 B = 448 KB of the
+// 1 MB), the packed B block KC x NC in L3. AVX-512's KC = 512 makes the B micro-panel
+// (512 x 32 x 4 B = 64 KB) larger than Zen 5's 48 KB L1, yet it measured 6-10 % faster than
+// KC 256 / MC 462 (one K block for K <= 512, half the C-tile passes): single-thread CPU-time
+// GFLOP/s on this EPYC, docs/bench-gemm.md. Measured choices, not derived ones.
 #if MF_ISA_LEVEL == 2
 constexpr int MR = 14, NV = 2;
-constexpr int64_t MC = 462, KC = 256, NC = 4096;
+constexpr int64_t MC = 224, KC = 512, NC = 4096;
 #elif MF_ISA_LEVEL == 1
 constexpr int MR = 6, NV = 2;
 constexpr int64_t MC = 144, KC = 256, NC = 4096;
@@ -63,20 +66,22 @@ inline vf epilogue_lane(vf acc, const float* c, const vf& valpha, float beta, co
   return r;
 }
 
-// C[0:MR, 0:NR] = epi(alpha * sum_k a[k, 0:MR]^T b[k, 0:NR] + beta*C)
-//   a: [kc][MR] packed A micro-panel, b: [kc][NR] packed B micro-panel, C row stride ldc,
-//   bias: [NR] or null.
-inline void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b,
-                         float* __restrict c, int64_t ldc, float alpha, float beta,
-                         const float* bias, bool relu) {
-  vf acc[MR][NV];
+// C[0:R, 0:NR] = epi(alpha * sum_k a[k, 0:R]^T b[k, 0:NR] + beta*C), R <= MR rows
+//   a: [kc][MR] packed A micro-panel (R rows used), b: [kc][NR] packed B micro-panel, C row
+//   stride ldc, bias: [NR] or null. R < MR serves the last row panel of a block directly
+//   (no padded copy, no FMAs on padding rows); each row gets the same arithmetic either way.
+template <int R>
+inline void micro_kernel_rows(int64_t kc, const float* __restrict a, const float* __restrict b,
+                              float* __restrict c, int64_t ldc, float alpha, float beta,
+                              const float* bias, bool relu) {
+  vf acc[R][NV];
 #pragma GCC unroll 16
-  for (int i = 0; i < MR; ++i)
+  for (int i = 0; i < R; ++i)
 #pragma GCC unroll 4
     for (int v = 0; v < NV; ++v) acc[i][v] = vzero();
   // The C tile (read or written after the k loop): first and last line of every row.
 #pragma GCC unroll 16
-  for (int i = 0; i < MR; ++i) {
+  for (int i = 0; i < R; ++i) {
     __builtin_prefetch(c + i * ldc, 1, 3);
     __builtin_prefetch(c + i * ldc + NR - 1, 1, 3);
   }
@@ -86,7 +91,7 @@ inline void micro_kernel(int64_t kc, const float* __restrict a, const float* __r
 #pragma GCC unroll 4
     for (int v = 0; v < NV; ++v) bv[v] = vload(b + v * W);
 #pragma GCC unroll 16
-    for (int i = 0; i < MR; ++i) {
+    for (int i = 0; i < R; ++i) {
       const vf ai = vset1(a[i]);
 #pragma GCC unroll 4
       for (int v = 0; v < NV; ++v) acc[i][v] = vfmadd(ai, bv[v], acc[i][v]);
@@ -96,7 +101,7 @@ inline void micro_kernel(int64_t kc, const float* __restrict a, const float* __r
   }
   const vf valpha = vset1(alpha), vbeta = vset1(beta);
 #pragma GCC unroll 16
-  for (int i = 0; i < MR; ++i)
+  for (int i = 0; i < R; ++i)
 #pragma GCC unroll 4
     for (int v = 0; v < NV; ++v) {
       float* cv = c + i * ldc + v * W;
@@ -104,7 +109,21 @@ inline void micro_kernel(int64_t kc, const float* __restrict a, const float* __r
     }
 }
 
-// Edge tile (mr < MR or nr < NR): the same micro-kernel on a zero-padded MR x NR copy, so the
+inline void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b,
+                         float* __restrict c, int64_t ldc, float alpha, float beta,
+                         const float* bias, bool relu) {
+  micro_kernel_rows<MR>(kc, a, b, c, ldc, alpha, beta, bias, relu);
+}
+
+// micro_kernel_rows<mr> for a run-time mr in [1, R].
+template <int R>
+void micro_kernel_first_rows(int mr, int64_t kc, const float* a, const float* b, float* c, int64_t ldc,
+                             float alpha, float beta, const float* bias, bool relu) {
+  if (mr == R) micro_kernel_rows<R>(kc, a, b, c, ldc, alpha, beta, bias, relu);
+  else if constexpr (R > 1) micro_kernel_first_rows<R - 1>(mr, kc, a, b, c, ldc, alpha, beta, bias, relu);
+}
+
+// Edge tile with nr < NR columns: the same micro-kernel on a zero-padded MR x NR copy, so the
 // valid elements get exactly the arithmetic they would get in a full tile.
 void edge_tile(int64_t kc, const float* a, const float* b, float* c, int64_t ldc, int64_t mr,
                int64_t nr, float alpha, float beta, const float* bias, bool relu) {
@@ -224,6 +243,7 @@ void macro_kernel(int64_t mc, int64_t nc, int64_t kc, const float* pa, const flo
       const float* a = pa + (ir / MR) * kc * MR;
       float* c = C + ir * ldc + jr;
       if (mr == MR && nr == NR) micro_kernel(kc, a, b, c, ldc, alpha, beta, bias_j, relu != 0);
+      else if (nr == NR) micro_kernel_first_rows<MR>(static_cast<int>(mr), kc, a, b, c, ldc, alpha, beta, bias_j, relu != 0);
       else edge_tile(kc, a, b, c, ldc, mr, nr, alpha, beta, bias_j, relu != 0);
     }
   }

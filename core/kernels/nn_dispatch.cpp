@@ -75,7 +75,7 @@ const NnIsaKernels& kernels() {
 template <class F>
 void for_row_blocks(int64_t rows, int64_t cost_per_row, F&& f) {
   if (rows <= 0) return;
-  if (rows < 2 || !worth_parallel(rows * std::max<int64_t>(cost_per_row, 1)) || omp_in_parallel()) {
+  if (rows < 2 || !worth_parallel(rows * std::max<int64_t>(cost_per_row, 1)) || !team_available()) {
     f(int64_t{0}, rows);
     return;
   }
@@ -285,12 +285,11 @@ void layer_norm_backward_params(float* dgamma, float* dbeta, const float* dy, co
   float* partial_dbeta = scratch.data + nblocks * D;
   std::memset(scratch.data, 0, sizeof(float) * 2 * nblocks * D);
   const bool parallel = worth_parallel(rows * D * 3) && !omp_in_parallel();
-#pragma omp parallel for schedule(static) if (parallel)
-  for (int64_t b = 0; b < nblocks; ++b) {
+  parallel_for(nblocks, parallel, [&](int64_t b) {
     const int64_t r0 = b * block, n = std::min(rows, r0 + block) - r0;
     k.layer_norm_backward_params_rows(dgamma ? partial_dgamma + b * D : nullptr, dbeta ? partial_dbeta + b * D : nullptr,
                                       dy + r0 * D, x + r0 * D, mean + r0, rstd + r0, n, D);
-  }
+  });
   // Sum the partials in block order (the same order for any thread count).
   for (int64_t b = 0; b < nblocks; ++b)
     for (int64_t j = 0; j < D; ++j) {
@@ -406,10 +405,8 @@ void gather_rows_backward_impl(T* dtable, const T* dout, const int32_t* ids, int
   // dtable receives its terms in the order i = 0..n-1, as in the serial loop.
   constexpr int64_t kMinColumns = 16;  // one cache line of floats per thread at least
   if (D <= 0 || n <= 0) return;
-  const bool parallel = D >= 2 * kMinColumns && worth_parallel(n * D) && !omp_in_parallel();
-#pragma omp parallel if (parallel)
-  {
-    const int64_t nth = omp_get_num_threads(), ith = omp_get_thread_num();
+  const bool parallel = D >= 2 * kMinColumns && worth_parallel(n * D);
+  parallel_region(parallel, [&](int64_t ith, int64_t nth) {
     const int64_t chunks = (D + kMinColumns - 1) / kMinColumns;
     const int64_t c0 = std::min(D, chunks * ith / nth * kMinColumns);
     const int64_t c1 = std::min(D, chunks * (ith + 1) / nth * kMinColumns);
@@ -418,7 +415,7 @@ void gather_rows_backward_impl(T* dtable, const T* dout, const int32_t* ids, int
       const T* src = dout + i * D;
       for (int64_t j = c0; j < c1; ++j) dst[j] += src[j];
     }
-  }
+  });
 }
 }  // namespace
 

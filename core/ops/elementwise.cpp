@@ -18,8 +18,7 @@ namespace {
 // f(i) for i < n, on the pool above worth_parallel (elements are independent).
 template <class F>
 void parallel_for(int64_t n, const F& f) {
-#pragma omp parallel for schedule(static) if (worth_parallel(n))
-  for (int64_t i = 0; i < n; ++i) f(i);
+  mf::parallel_for(n, worth_parallel(n), [&](int64_t i) { f(i); });
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -95,8 +95,7 @@ BasicTensor<T> as_gemm_operand(const BasicTensor<T>& t, MatrixView<T>* v) {
 template <class F>
 void for_each_batch(int64_t batch, int64_t macs_per_item, const F& f) {
   if (batch > 1 && macs_per_item < kSmallGemmMacs && worth_parallel(batch * macs_per_item)) {
-#pragma omp parallel for schedule(static)
-    for (int64_t i = 0; i < batch; ++i) f(i);
+    parallel_for(batch, true, [&](int64_t i) { f(i); });
   } else {
     for (int64_t i = 0; i < batch; ++i) f(i);
   }
@@ -121,8 +120,7 @@ template <class T>
 void add_column_sums(T* dbias, const T* g, int64_t rows, int64_t cols) {
   constexpr int64_t kBlock = 64;
   const int64_t nblocks = (cols + kBlock - 1) / kBlock;
-#pragma omp parallel for schedule(static) if (nblocks > 1 && worth_parallel(rows * cols))
-  for (int64_t blk = 0; blk < nblocks; ++blk) {
+  parallel_for(nblocks, nblocks > 1 && worth_parallel(rows * cols), [&](int64_t blk) {
     const int64_t j0 = blk * kBlock, j1 = std::min(cols, j0 + kBlock);
     T acc[kBlock] = {};
     for (int64_t r = 0; r < rows; ++r) {
@@ -130,7 +128,7 @@ void add_column_sums(T* dbias, const T* g, int64_t rows, int64_t cols) {
       for (int64_t j = j0; j < j1; ++j) acc[j - j0] += row[j];
     }
     for (int64_t j = j0; j < j1; ++j) dbias[j] += acc[j - j0];
-  }
+  });
 }
 
 template <class T>

@@ -22,38 +22,34 @@ void check_same_shape(const char* op, const Shape& pred, const Shape& target) {
 // loss[i] = (p[i] - t[i])^2
 template <class T>
 void mse_forward(T* loss, const T* p, const T* t, int64_t n) {
-#pragma omp parallel for schedule(static) if (worth_parallel(n))
-  for (int64_t i = 0; i < n; ++i) {
+  parallel_for(n, worth_parallel(n), [&](int64_t i) {
     const T d = p[i] - t[i];
     loss[i] = d * d;
-  }
+  });
 }
 // dp[i] += norm (p - t) g, dt[i] -= the same; norm = 2/n, g = d loss (PyTorch's order of products)
 template <class T>
 void mse_backward(T* dp, T* dt, const T* p, const T* t, T norm, T g, int64_t n) {
-#pragma omp parallel for schedule(static) if (worth_parallel(n))
-  for (int64_t i = 0; i < n; ++i) {
+  parallel_for(n, worth_parallel(n), [&](int64_t i) {
     const T v = norm * (p[i] - t[i]) * g;
     if (dp) dp[i] += v;
     if (dt) dt[i] -= v;
-  }
+  });
 }
 
 // loss[i] = z < beta ? 0.5 z^2 / beta : z - 0.5 beta, z = |p - t|
 template <class T>
 void smooth_l1_forward(T* loss, const T* p, const T* t, T beta, int64_t n) {
-#pragma omp parallel for schedule(static) if (worth_parallel(n))
-  for (int64_t i = 0; i < n; ++i) {
+  parallel_for(n, worth_parallel(n), [&](int64_t i) {
     const T z = std::fabs(p[i] - t[i]);
     loss[i] = z < beta ? T(0.5) * z * z / beta : z - T(0.5) * beta;
-  }
+  });
 }
 // v = norm g * (d <= -beta ? -1 : d >= beta ? 1 : d / beta), d = p - t, norm = 1/n (beta = 0: sign(d));
 // dp[i] += v, dt[i] -= v
 template <class T>
 void smooth_l1_backward(T* dp, T* dt, const T* p, const T* t, T beta, T norm, T g, int64_t n) {
-#pragma omp parallel for schedule(static) if (worth_parallel(n))
-  for (int64_t i = 0; i < n; ++i) {
+  parallel_for(n, worth_parallel(n), [&](int64_t i) {
     const T d = p[i] - t[i];
     T v;
     if (beta == T(0)) v = norm * (T(d > T(0)) - T(d < T(0))) * g;
@@ -62,7 +58,7 @@ void smooth_l1_backward(T* dp, T* dt, const T* p, const T* t, T beta, T norm, T 
     else v = norm * d * g / beta;
     if (dp) dp[i] += v;
     if (dt) dt[i] -= v;
-  }
+  });
 }
 
 // mean of the per-element terms, 0-dim

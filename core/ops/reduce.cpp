@@ -43,8 +43,7 @@ Shape reduced_shape(const Shape& s, int axis, bool keepdim) {
 template <class T>
 void sum_axis_backward(T* dx, const T* dy, T divisor, int64_t outer, int64_t len, int64_t inner) {
   const int64_t rows = outer * len;
-#pragma omp parallel for schedule(static) if (worth_parallel(rows * inner))
-  for (int64_t r = 0; r < rows; ++r) {
+  parallel_for(rows, worth_parallel(rows * inner), [&](int64_t r) {
     const T* g = dy + (r / len) * inner;
     T* d = dx + r * inner;
     if (divisor == T(1)) {
@@ -52,7 +51,7 @@ void sum_axis_backward(T* dx, const T* dy, T divisor, int64_t outer, int64_t len
     } else {
       for (int64_t i = 0; i < inner; ++i) d[i] += g[i] / divisor;
     }
-  }
+  });
 }
 
 // y[o, k, i] = sum_{j <= k} x[o, j, i], k ascending
@@ -60,8 +59,7 @@ template <class T>
 void cumsum_forward(T* y, const T* x, int64_t outer, int64_t len, int64_t inner) {
   if (outer * len * inner == 0) return;
   const int64_t chunks = (inner + kCumsumColumns - 1) / kCumsumColumns;
-#pragma omp parallel for schedule(static) if (worth_parallel(outer * len * inner))
-  for (int64_t it = 0; it < outer * chunks; ++it) {
+  parallel_for(outer * chunks, worth_parallel(outer * len * inner), [&](int64_t it) {
     const int64_t o = it / chunks, c0 = (it % chunks) * kCumsumColumns;
     const int64_t width = std::min(kCumsumColumns, inner - c0);
     const T* src = x + o * len * inner + c0;
@@ -69,7 +67,7 @@ void cumsum_forward(T* y, const T* x, int64_t outer, int64_t len, int64_t inner)
     for (int64_t i = 0; i < width; ++i) dst[i] = src[i];
     for (int64_t k = 1; k < len; ++k)
       for (int64_t i = 0; i < width; ++i) dst[k * inner + i] = dst[(k - 1) * inner + i] + src[k * inner + i];
-  }
+  });
 }
 
 // dx[o, k, i] += sum_{j >= k} dy[o, j, i], k descending (running sums in a stack buffer)
@@ -77,8 +75,7 @@ template <class T>
 void cumsum_backward(T* dx, const T* dy, int64_t outer, int64_t len, int64_t inner) {
   if (outer * len * inner == 0) return;
   const int64_t chunks = (inner + kCumsumColumns - 1) / kCumsumColumns;
-#pragma omp parallel for schedule(static) if (worth_parallel(outer * len * inner))
-  for (int64_t it = 0; it < outer * chunks; ++it) {
+  parallel_for(outer * chunks, worth_parallel(outer * len * inner), [&](int64_t it) {
     const int64_t o = it / chunks, c0 = (it % chunks) * kCumsumColumns;
     const int64_t width = std::min(kCumsumColumns, inner - c0);
     const T* g = dy + o * len * inner + c0;
@@ -90,7 +87,7 @@ void cumsum_backward(T* dx, const T* dy, int64_t outer, int64_t len, int64_t inn
         running[i] += g[k * inner + i];
         d[k * inner + i] += running[i];
       }
-  }
+  });
 }
 
 // sum or mean (sum / len) along one axis.
@@ -105,8 +102,7 @@ BasicTensor<T> reduce_axis(const char* op, const BasicTensor<T>& x_in, int axis_
   if (mean) {
     T* p = y.data();
     const int64_t m = y.numel();
-#pragma omp parallel for schedule(static) if (worth_parallel(m))
-    for (int64_t i = 0; i < m; ++i) p[i] /= divisor;
+    parallel_for(m, worth_parallel(m), [&](int64_t i) { p[i] /= divisor; });
   }
   if (needs_grad(x)) {
     attach_grad_fn(y, op, {x}, [x, v, divisor](const BasicTensor<T>& dy) {

@@ -39,8 +39,6 @@ std::vector<float> uniform_floats(int64_t n, uint64_t seed, float lo, float hi) 
   return v;
 }
 
-std::vector<double> to_double(const std::vector<float>& v) { return std::vector<double>(v.begin(), v.end()); }
-
 TensorD input_without_grad(const Shape& s, uint64_t seed, double lo = -1.0, double hi = 1.0) {
   TensorD t = test::random_input(s, seed, lo, hi);
   t.set_requires_grad(false);

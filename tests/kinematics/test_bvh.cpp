@@ -137,6 +137,41 @@ TEST_CASE("bvh: CRLF line ends, '.5', '+5' and exponents parse and metres inferr
   CHECK(infer_bvh_metres_per_unit(b) == 1.0);
 }
 
+TEST_CASE("bvh: units are inferred from the skeleton extent (metres, centimetres, CMU units, millimetres)") {
+  // One chain of bones along Y: its extent is the sum of the offsets (plus the End Site).
+  auto chain = [](double bone) {
+    std::string t = "HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n";
+    t += " JOINT B\n {\n  OFFSET 0 " + std::to_string(bone) + " 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n";
+    t += "  End Site\n  {\n   OFFSET 0 " + std::to_string(bone) + " 0\n  }\n }\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0 0 0 0\n";
+    return parse_bvh(t, "chain");
+  };
+  struct Case {
+    double bone, metres_per_unit;
+    const char* name;
+  };
+  for (const Case c : {Case{0.9, 1.0, "metres"}, Case{5.0, 0.01, "centimetres"}, Case{19.0, kCmuMetresPerUnit, "CMU units (0.05644 m)"},
+                       Case{60.0, 0.01, "centimetres"}, Case{900.0, 0.001, "millimetres"}}) {
+    INFO(c.bone);
+    const Bvh b = chain(c.bone);
+    CHECK(bvh_skeleton_extent(b) == doctest::Approx(2 * c.bone));
+    CHECK(infer_bvh_metres_per_unit(b) == c.metres_per_unit);
+    CHECK(bvh_units_name(infer_bvh_metres_per_unit(b)) == c.name);
+  }
+  CHECK(bvh_units_name(0.0254) == "0.0254 m per unit");
+  // Our own files: tiny.bvh is a small skeleton in centimetres (extent 111.5).
+  CHECK(infer_bvh_metres_per_unit(read_bvh(data_file("tiny.bvh"))) == 0.01);
+  CHECK(infer_bvh_metres_per_unit(read_bvh(std::string(MF_SOURCE_DIR) + "/assets/skeletons/human.bvh")) == 0.01);
+  // The real files: Bandai in centimetres, both CMU conversions in CMU units (a human is about 38 of them).
+  for (const char* rel : {kCmuWalk, "mocap/cmu_max/locomotion/131_01.bvh"}) {
+    if (!have_shared(rel)) continue;
+    INFO(std::string(rel));
+    const Bvh c = read_bvh(shared_file(rel));
+    CHECK(bvh_skeleton_extent(c) > 30.0);
+    CHECK(bvh_skeleton_extent(c) < 50.0);
+    CHECK(infer_bvh_metres_per_unit(c) == kCmuMetresPerUnit);
+  }
+}
+
 TEST_CASE("bvh: malformed and truncated files throw BvhError with the file and line") {
   struct Case {
     const char* file;

@@ -1,17 +1,22 @@
 // Condition features Phi: hand-computed cases (straight walk at 1.2 m/s, constant yaw rate, a
 // half-size arm), the differentiable form agreeing with the plain one (synthetic and real Bandai
-// windows), gradient checks of the differentiable form, and condition sets per character pair.
+// windows, MJCF robots), gradient checks of the differentiable form, condition sets per
+// character pair (the Spot boxing remap on the shipped quadruped specs), the features CSV.
 #include <doctest/doctest.h>
 
+#include <charconv>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include "core/autograd.h"
 #include "kinematics/bvh.h"
 #include "kinematics/conditions.h"
 #include "kinematics/rotation.h"
+#include "kinematics/resample.h"
 #include "kinematics/skeleton_character.h"
+#include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
 #include "tests/support/gradcheck.h"
 
@@ -299,4 +304,163 @@ TEST_CASE("conditions: condition sets per character pair, remaps and errors") {
   st.std.assign(3, 1.0);
   CHECK_THROWS_AS(condition_features(TensorD::zeros(Shape{1, 4, 3}), st, *tiny.character, term_of(tiny, "world-z"), 30.0),
                   ShapeError);
+}
+
+namespace {
+
+std::vector<std::string> split(const std::string& line, char sep) {
+  std::vector<std::string> out;
+  std::stringstream ss(line);
+  std::string field;
+  while (std::getline(ss, field, sep)) out.push_back(field);
+  return out;
+}
+
+std::vector<std::string> names_of(const LoadedCharacter& lc, const std::vector<int>& idx) {
+  std::vector<std::string> n;
+  for (int i : idx) n.push_back(lc.character->end_effectors()[i].name);
+  return n;
+}
+
+const PairCondition* find_pair(const std::vector<PairCondition>& set, const std::string& name) {
+  for (const auto& pc : set)
+    if (pc.name == name) return &pc;
+  return nullptr;
+}
+
+}  // namespace
+
+TEST_CASE("conditions: the features CSV has the header of the issue and the plain values") {
+  const LoadedCharacter h = load_character_by_name("human");
+  const Character& c = *h.character;
+  WalkOptions o;
+  o.yaw_rate = 0.5;
+  o.tilt = 0.1;
+  const Motion m = walk(c, 50, 30.0, o);
+  const std::string csv = condition_csv(c, m, term_of(h, "root-vel"), 32, 4);
+  std::vector<std::string> lines = split(csv, '\n');
+  REQUIRE(lines.size() == 1 + window_starts(50, 32, 4).size());
+  CHECK(lines[0] == "window,start_frame,vx,vy,vz,wx,wy,wz");
+  const TensorD phi = condition_windows(c, m, term_of(h, "root-vel"), 32, 4);
+  for (size_t w = 0; w + 1 < lines.size(); ++w) {
+    const auto f = split(lines[w + 1], ',');
+    REQUIRE(f.size() == 8);
+    CHECK(f[0] == std::to_string(w));
+    CHECK(f[1] == std::to_string(4 * w));
+    for (int k = 0; k < 6; ++k) {
+      double v = 0;
+      const auto r = std::from_chars(f[2 + k].data(), f[2 + k].data() + f[2 + k].size(), v);
+      CHECK(r.ec == std::errc());
+      CHECK(v == phi.data()[w * 6 + k]);  // shortest round-trip form: exactly the plain value
+    }
+  }
+  CHECK(split(condition_csv(c, m, term_of(h, "local-ee:left-arm"), 32, 8), '\n')[0] ==
+        "window,start_frame,left-hand.x,left-hand.y,left-hand.z,left-elbow.x,left-elbow.y,left-elbow.z");
+  CHECK(split(condition_csv(c, m, term_of(h, "world-xy"), 32, 8), '\n')[0] == "window,start_frame,x,y");
+  CHECK(split(condition_csv(c, m, term_of(h, "world-z"), 32, 8), '\n')[0] == "window,start_frame,z");
+  CHECK(split(condition_csv(c, m, term_of(h, "root-vel-planar"), 32, 8), '\n')[0] == "window,start_frame,vx,vy,wz");
+  CHECK(condition_csv(c, m, term_of(h, "null"), 32, 16) == "window,start_frame\n0,0\n1,16\n");
+  CHECK_THROWS_WITH_AS(condition_csv(c, m, term_of(h, "root-vel"), 64, 1), doctest::Contains("fewer than one window"),
+                       std::invalid_argument);
+  CHECK_THROWS_AS(condition_csv(c, m, term_of(h, "root-vel"), 32, 0), std::invalid_argument);
+}
+
+TEST_CASE("conditions: the Spot boxing remap on the shipped quadruped specs (right arm -> gripper or front-right leg)") {
+  const LoadedCharacter h = load_character_by_name("human");
+  std::vector<std::string> specs = {"quadruped-arm"};
+  SpecSearchPaths roots;
+  roots.roots.push_back(std::string(MF_SHARED_DATA_DIR) + "/models");
+  if (fs::exists(std::string(MF_SHARED_DATA_DIR) + "/models/boston_dynamics_spot/spot_arm.xml"))
+    specs.push_back("spot");
+  else
+    MESSAGE("spot skipped: ../shared/data/models is absent");
+  for (const auto& name : specs) {
+    INFO(name);
+    const LoadedCharacter q = load_character_by_name(name, roots);
+    const auto set = build_condition_set(h, q);
+    CHECK(set[0].name == "null");
+    const PairCondition* gripper = find_pair(set, "local-ee:right-arm");
+    const PairCondition* leg = find_pair(set, "local-ee:right-arm>front-right-leg");
+    REQUIRE(gripper);
+    REQUIRE(leg);
+    const std::vector<std::string> arm = {"right-hand", "right-elbow"};
+    CHECK(names_of(h, gripper->source.end_effectors) == arm);
+    CHECK(names_of(h, leg->source.end_effectors) == arm);
+    CHECK(names_of(q, gripper->target.end_effectors) == std::vector<std::string>{"gripper", "arm-elbow"});
+    CHECK(names_of(q, leg->target.end_effectors) == std::vector<std::string>{"front-right-foot", "front-right-knee"});
+    // Human legs pair diagonally: left foot -> front-left + rear-right.
+    const PairCondition* left_leg = find_pair(set, "local-ee:left-leg");
+    REQUIRE(left_leg);
+    CHECK(names_of(h, left_leg->source.end_effectors) == std::vector<std::string>{"left-foot", "left-knee"});
+    CHECK(names_of(q, left_leg->target.end_effectors) == std::vector<std::string>{"front-left-foot", "rear-right-foot"});
+    // Every named condition has equal source and target sizes.
+    for (const auto& pc : set) CHECK_MESSAGE(pc.source.dim() == pc.target.dim(), pc.name);
+  }
+  // The front-feet variant maps the arms to the front legs and remaps the right arm to the gripper.
+  const LoadedCharacter ff = load_character_by_name("quadruped-arm-front-feet");
+  const auto set = build_condition_set(h, ff);
+  const PairCondition* right = find_pair(set, "local-ee:right-arm");
+  REQUIRE(right);
+  CHECK(names_of(ff, right->target.end_effectors) == std::vector<std::string>{"front-right-foot", "front-right-knee"});
+  const PairCondition* remap = find_pair(set, "local-ee:right-arm>arm");
+  REQUIRE(remap);
+  CHECK(names_of(ff, remap->target.end_effectors) == std::vector<std::string>{"gripper", "arm-elbow"});
+}
+
+TEST_CASE("conditions: on MJCF robots the two forms agree and the differentiable one passes gradcheck") {
+  const LoadedCharacter q = load_character_by_name("quadruped-arm");
+  const Character& c = *q.character;
+  const Motion m = test_motions::robot_walk(c, 70, 30.0);
+  FeatureStats st;
+  const TensorD win = normalized_windows(q, m, 32, 19, st);
+  REQUIRE(win.size(0) == 3);  // starts 0, 19, 38
+  for (const char* name : {"root-vel", "root-vel-planar", "local-ee:right-arm", "local-ee:right-arm>front-right-leg",
+                           "local-ee:legs", "world-ee:right-hand", "world-xy", "world-z"}) {
+    INFO(std::string(name));
+    const ConditionTerm t = term_of(q, name);
+    CHECK_ALLCLOSE(condition_features(win, st, c, t, m.fps), condition_windows(c, m, t, 32, 19), 1e-9, 0.0);
+  }
+  const LoadedCharacter sh = load_character_by_name("small-humanoid");
+  const Motion ms = test_motions::robot_walk(*sh.character, 40, 30.0);
+  FeatureStats ss;
+  const TensorD ws = normalized_windows(sh, ms, 32, 8, ss);
+  for (const char* name : {"root-vel", "local-ee:both-arms", "world-ee:hands", "world-xy"}) {
+    INFO(std::string(name));
+    const ConditionTerm t = term_of(sh, name);
+    CHECK_ALLCLOSE(condition_features(ws, ss, *sh.character, t, ms.fps), condition_windows(*sh.character, ms, t, 32, 8),
+                   1e-9, 0.0);
+  }
+  // Gradient check on a short window of the quadruped (hinge channels), inputs off the encoding.
+  const Motion shortm = test_motions::robot_walk(c, 4, 30.0);
+  TensorD small = normalized_windows(q, shortm, 3, 1, st).narrow0(0, 1).contiguous();  // [1, 3, D]
+  Rng rng(5);
+  for (int64_t i = 0; i < small.numel(); ++i) small.data()[i] += 0.05 * (2 * rng.uniform_double() - 1);
+  small.set_requires_grad(true);
+  for (const char* name : {"root-vel", "local-ee:right-arm>front-right-leg", "world-ee:right-hand", "world-xy"}) {
+    INFO(std::string(name));
+    const ConditionTerm t = term_of(q, name);
+    auto f = [&](const std::vector<TensorD>& in) { return condition_features(in[0], st, c, t, 30.0); };
+    CHECK_GRADCHECK(f, std::vector<TensorD>{small});  // eps 1e-6, atol 1e-5, rtol 1e-3
+  }
+}
+
+TEST_CASE("conditions: a real CMU walk (120 fps -> 30 fps, CMU units inferred) walks forward at a human pace") {
+  const std::string clip = shared_file("mocap/cmu_mb/locomotion/02_01.bvh");
+  if (!have_shared("mocap/cmu_mb/locomotion/02_01.bvh")) return;
+  SpecSearchPaths roots;
+  roots.roots.push_back(MF_SHARED_DATA_DIR);
+  const LoadedCharacter cmu = load_character_by_name("cmu-human", roots);
+  const auto& sc = dynamic_cast<const SkeletonCharacter&>(*cmu.character);
+  const Motion m = resample_motion(sc, sc.motion_from_bvh(read_bvh(clip)));
+  const TensorD phi = condition_windows(sc, m, term_of(cmu, "root-vel"), 32, 8);
+  REQUIRE(phi.size(0) > 0);
+  double vx = 0, vy = 0;
+  for (int64_t w = 0; w < phi.size(0); ++w) vx += phi.data()[w * 6], vy += phi.data()[w * 6 + 1];
+  vx /= phi.size(0), vy /= phi.size(0);
+  MESSAGE("CMU 02_01 walk: mean root-vel vx " << vx << " m/s, vy " << vy << " m/s");
+  // Forward (x) in the root-aligned frame at a walking pace: centimetre units would give a 5.6x
+  // slower walk, a wrong root_forward a sideways or backward one.
+  CHECK(vx > 0.7);
+  CHECK(vx < 2.0);
+  CHECK(std::fabs(vy) < 0.3 * vx);
 }

@@ -25,11 +25,14 @@
 #include "kinematics/binary_io.h"
 #include "kinematics/bvh.h"
 #include "kinematics/dataset.h"
+#include "kinematics/dataset_prepare.h"
+#include "kinematics/mjcf_character.h"
 #include "kinematics/npz.h"
 #include "kinematics/resample.h"
 #include "kinematics/rotation.h"
 #include "kinematics/skeleton_character.h"
 #include "kinematics/splits.h"
+#include "kinematics/synth.h"
 #include "tests/support/check.h"
 
 using namespace mf;
@@ -770,6 +773,158 @@ TEST_CASE("dataset: the summary names the character, the categories and the spli
   REQUIRE(g);
   CHECK_THROWS_AS(print_dataset_summary(dir.file("absent.mfds"), g), DatasetError);
   std::fclose(g);
+}
+
+TEST_CASE("dataset: describe_dataset_file gives the summary as text and fails like load") {
+  TempDir dir("describe");
+  const Dataset d = make_dataset(6);
+  d.save(dir.file("d.mfds"));
+  const std::string s = describe_dataset_file(dir.file("d.mfds"));
+  CHECK(contains(s, "character: human"));
+  CHECK(contains(s, "clips: 6"));
+  CHECK(contains(s, dir.file("d.mfds")));
+  CHECK_FALSE(contains(s, d.layout().names.back()));  // channel names only with `all`
+  CHECK(contains(describe_dataset_file(dir.file("d.mfds"), true), d.layout().names.back()));
+  std::string bytes = read_bytes(dir.file("d.mfds"));
+  write_bytes(dir.file("cut.mfds"), bytes.substr(0, bytes.size() / 2));
+  std::string msg;
+  CHECK(dataset_error_kind([&] { describe_dataset_file(dir.file("cut.mfds")); }, &msg) == DatasetError::Kind::Truncated);
+  CHECK(contains(msg, "cut.mfds"));
+}
+
+// --- prepare_dataset (moreflow prepare) ---
+
+namespace {
+
+// Synthesised human clips written as BVH files with their clips.csv; returns the files.
+std::vector<std::string> write_synth_folder(const TempDir& dir, int count, const char* kinds) {
+  const auto& hs = dynamic_cast<const SkeletonCharacter&>(*human().character);
+  const auto clips = synthesize_clips(hs, count, 5, parse_synth_kinds(kinds), 2.0);
+  write_synth_clips(hs, clips, dir.path);
+  return collect_motion_files(dir.path.string());
+}
+
+}  // namespace
+
+TEST_CASE("prepare: routes, kept split parts, categories and IK reports") {
+  TempDir dir("prepare");
+  const std::vector<std::string> files = write_synth_folder(dir, 8, "walk,wave-left,run,clap");
+  const CategoryTable tags = read_category_csv(dir.file("clips.csv"));
+  const LoadedCharacter half = load_character_by_name("half-human");
+  const LoadedCharacter robot = load_character_by_name("small-humanoid");
+  CHECK(choose_prepare_route(human(), human()) == PrepareRoute::Same);
+  CHECK(choose_prepare_route(human(), load_character_by_name("human")) == PrepareRoute::Same);
+  CHECK(choose_prepare_route(human(), half) == PrepareRoute::Skeleton);
+  CHECK(choose_prepare_route(human(), robot) == PrepareRoute::Ik);
+  CHECK_THROWS_WITH_AS(choose_prepare_route(robot, human()), doctest::Contains("not a BVH skeleton"), std::invalid_argument);
+
+  PrepareOptions opt;
+  opt.categories = tags;
+  opt.require_category = true;
+  opt.split = parse_split_option("ratio=0.25:0.5:0.25,seed=2");
+  // Human source domain: source + eval clips, encoded as read (same as build_skeleton_dataset).
+  opt.keep = parse_split_parts("source,eval");
+  PrepareReport hr;
+  const Dataset hd = prepare_dataset(human(), human(), files, opt, &hr);
+  CHECK(hr.route == PrepareRoute::Same);
+  CHECK(hd.clip_indices(SplitPart::Target).empty());
+  CHECK(hd.clips().size() == hd.split().source.size() + hd.split().eval.size());
+  CHECK(hr.skipped_clips == static_cast<int>(hd.split().target.size()));
+  SkeletonDatasetOptions so;
+  so.categories = tags;
+  const Dataset ref = build_skeleton_dataset(human(), files, so);
+  for (const DatasetClip& c : hd.clips()) {
+    const int k = ref.find_clip(c.name);
+    REQUIRE(k >= 0);
+    CHECK(c.category == ref.clips()[k].category);
+    CHECK(c.category == tags.at(c.name));
+    CHECK(std::memcmp(c.features.data(), ref.clips()[k].features.data(), c.features.numel() * sizeof(float)) == 0);
+  }
+  // Target domains: target clips only, the same split recorded whole.
+  opt.keep = parse_split_parts("target");
+  PrepareReport rr;
+  const Dataset rd = prepare_dataset(human(), robot, files, opt, &rr);
+  CHECK(rr.route == PrepareRoute::Ik);
+  CHECK(rd.character() == "small-humanoid");
+  CHECK(rd.split().source == hd.split().source);
+  CHECK(rd.split().eval == hd.split().eval);
+  CHECK(rd.clips().size() == hd.split().target.size());
+  for (const DatasetClip& c : rd.clips()) {
+    CHECK(rd.part_of(rd.find_clip(c.name)) == SplitPart::Target);
+    CHECK(hd.find_clip(c.name) < 0);  // disjoint from the human source domain
+  }
+  CHECK(rd.raw_layout().kind == RawTrackKind::Qpos);
+  CHECK(rr.ee_error_mean > 0);
+  CHECK(rr.ee_error_p95 >= rr.ee_error_mean);
+  CHECK(rr.ee_error_p95 < 0.1);
+  CHECK(rr.limit_violations == 0);
+  CHECK(rr.joint_frames > 0);
+  CHECK(rr.ik_frames_per_second() > 0);
+  REQUIRE(rr.clips.size() == rd.clips().size());
+  for (size_t i = 0; i < rr.clips.size(); ++i) {
+    CHECK(rr.clips[i].name == rd.clips()[i].name);
+    CHECK(rr.clips[i].ik.frames == rd.clips()[i].num_frames());
+  }
+  // The stored qpos track decodes to the motion whose features were stored.
+  const auto& mc = dynamic_cast<const MjcfCharacter&>(*robot.character);
+  const Motion back = motion_from_raw_track(mc, rd, 0);
+  const Tensor again = encode_motion(mc, back, robot.contact);
+  CHECK(std::memcmp(again.data(), rd.clips()[0].features.data(), again.numel() * sizeof(float)) == 0);
+  // Half-human by scaling: root height channel is half the human's for the same clip.
+  opt.keep = {};
+  const Dataset half_d = prepare_dataset(human(), half, files, opt);
+  const Dataset hum_all = prepare_dataset(human(), human(), files, opt);
+  const int z = half_d.layout().root_height_offset;
+  for (size_t i = 0; i < half_d.clips().size(); ++i) {
+    const Tensor& a = half_d.clips()[i].features;
+    const Tensor& b = hum_all.clips()[i].features;
+    double worst = 0;
+    for (int64_t t = 0; t < a.size(0); ++t)
+      worst = std::max(worst, std::fabs(a.data()[t * a.size(1) + z] - 0.5 * b.data()[t * b.size(1) + z]));
+    CHECK(worst < 1e-4);
+  }
+}
+
+TEST_CASE("prepare: the result is bit-identical with 1 and 2 threads") {
+  TempDir dir("prepare_threads");
+  const std::vector<std::string> files = write_synth_folder(dir, 5, "walk,punch");
+  const LoadedCharacter robot = load_character_by_name("quadruped-arm");
+  PrepareOptions opt;
+  opt.categories = read_category_csv(dir.file("clips.csv"));
+  opt.threads = 1;
+  const Dataset a = prepare_dataset(human(), robot, files, opt);
+  opt.threads = 2;
+  std::vector<std::string> order;
+  opt.progress = [&](int done, int total, const PrepareClipReport& c) {
+    CHECK(total == 5);
+    CHECK(done == static_cast<int>(order.size()) + 1);
+    order.push_back(c.name);
+  };
+  const Dataset b = prepare_dataset(human(), robot, files, opt);
+  check_same_dataset(a, b);
+  REQUIRE(order.size() == a.clips().size());
+  for (size_t i = 0; i < order.size(); ++i) CHECK(order[i] == a.clips()[i].name);
+}
+
+TEST_CASE("prepare: bad inputs are refused by name") {
+  TempDir dir("prepare_bad");
+  const std::vector<std::string> files = write_synth_folder(dir, 3, "walk");
+  PrepareOptions opt;
+  opt.require_category = true;
+  CHECK(contains(message_of([&] { prepare_dataset(human(), human(), files, opt); }), "has no category"));
+  opt.require_category = false;
+  opt.split = parse_split_option("ratio=1:0:0");
+  opt.keep = {SplitPart::Eval};
+  CHECK(contains(message_of([&] { prepare_dataset(human(), human(), files, opt); }), "no clip in the kept parts"));
+  opt = PrepareOptions{};
+  CHECK(contains(message_of([&] { prepare_dataset(human(), human(), {}, opt); }), "no BVH files"));
+  write_text(dir.file("broken.bvh"), "HIERARCHY\nROOT Hips\n{\n");
+  std::vector<std::string> with_bad = files;
+  with_bad.push_back(dir.file("broken.bvh"));
+  CHECK(contains(message_of([&] { prepare_dataset(human(), human(), with_bad, opt); }), "broken.bvh"));
+  CHECK_THROWS_AS(parse_split_parts("source,nope"), std::invalid_argument);
+  CHECK_THROWS_AS(parse_split_parts("source,"), std::invalid_argument);
+  CHECK(parse_split_parts("target,eval") == std::vector<SplitPart>{SplitPart::Target, SplitPart::Eval});
 }
 
 // --- .npz ---

@@ -1,6 +1,7 @@
 // Character specs (built-in human / half-human, errors naming file and field) and the motion
-// representation: layout, encode/decode (synthetic and a real Bandai clip within 1 mm in
-// float32), contacts, normalisation statistics, windows.
+// representation: layout (and its listing in docs/kinematics.md), encode/decode (synthetic,
+// real Bandai and CMU clips, and MJCF robots through qpos rows, within 1 mm in float32),
+// contacts, normalisation statistics, windows.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -8,10 +9,15 @@
 #include <fstream>
 #include <set>
 
+#include "kinematics/bvh.h"
+#include "kinematics/mjcf_character.h"
 #include "kinematics/motion_features.h"
+#include "kinematics/qpos_csv.h"
+#include "kinematics/resample.h"
 #include "kinematics/rotation.h"
 #include "kinematics/skeleton_character.h"
 #include "kinematics/spec.h"
+#include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
 
 using namespace mf;
@@ -334,4 +340,116 @@ TEST_CASE("features: 32-frame windows with a configurable stride") {
     for (int t = 0; t < 32; ++t)
       for (int d = 0; d < 3; ++d) CHECK(w.data()[(k * 32 + t) * 3 + d] == f.data()[(9 * k + t) * 3 + d]);
   CHECK(extract_windows(f.narrow0(0, 20), 32, 1).size(0) == 0);
+}
+
+namespace {
+
+std::string read_text_file(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
+}
+
+std::string trim(const std::string& s) {
+  const size_t a = s.find_first_not_of(" \n");
+  const size_t b = s.find_last_not_of(" \n");
+  return a == std::string::npos ? "" : s.substr(a, b - a + 1);
+}
+
+// Both roots of the shared data: the mocap specs name mocap/..., the robot specs booster_t1/...
+SpecSearchPaths shared_roots() {
+  SpecSearchPaths roots;
+  roots.roots.push_back(MF_SHARED_DATA_DIR);
+  roots.roots.push_back(std::string(MF_SHARED_DATA_DIR) + "/models");
+  return roots;
+}
+
+const char* kCmuWalk = "mocap/cmu_mb/locomotion/02_01.bvh";
+
+}  // namespace
+
+TEST_CASE("features: the layouts listed in docs/kinematics.md are those of the shipped characters") {
+  const std::string doc = read_text_file(fs::path(MF_SOURCE_DIR) / "docs" / "kinematics.md");
+  REQUIRE(!doc.empty());
+  const bool shared = fs::exists(std::string(MF_SHARED_DATA_DIR) + "/models") && fs::exists(shared_file(kBandaiWalk));
+  if (!shared) MESSAGE("skipped the real-data characters: ../shared/data is absent");
+  struct Entry {
+    const char* name;
+    bool needs_shared;
+  };
+  for (const Entry e : {Entry{"human", false}, Entry{"half-human", false}, Entry{"small-humanoid", false},
+                        Entry{"quadruped-arm", false}, Entry{"bandai-human", true}, Entry{"cmu-human", true},
+                        Entry{"cmu-max-human", true}, Entry{"t1", true}, Entry{"spot", true}}) {
+    INFO(std::string(e.name));
+    const std::string head = std::string("### `") + e.name + "`\n";
+    const size_t at = doc.find(head);
+    REQUIRE(at != std::string::npos);  // every shipped character has its section
+    if (e.needs_shared && !shared) continue;
+    const size_t begin = at + head.size();
+    const size_t end = doc.find("\n#", begin);
+    const std::string section = trim(doc.substr(begin, end == std::string::npos ? std::string::npos : end - begin));
+    const LoadedCharacter lc = load_character_by_name(e.name, shared_roots());
+    const std::string want = trim(feature_layout_summary(*lc.character, make_feature_layout(*lc.character)));
+    CHECK(section == want);
+  }
+}
+
+TEST_CASE("features: MJCF robots encode and decode (float32) to qpos rows whose FK is within 1 mm") {
+  const bool shared = fs::exists(std::string(MF_SHARED_DATA_DIR) + "/models/booster_t1/t1.xml");
+  if (!shared) MESSAGE("t1 and spot skipped: ../shared/data/models is absent");
+  const fs::path csv = fs::temp_directory_path() / "mf_test_decoded_qpos.csv";
+  for (const char* name : {"small-humanoid", "quadruped-arm", "t1", "spot"}) {
+    INFO(std::string(name));
+    if (!shared && (std::string(name) == "t1" || std::string(name) == "spot")) continue;
+    const LoadedCharacter lc = load_character_by_name(name, shared_roots());
+    const auto& mc = dynamic_cast<const MjcfCharacter&>(*lc.character);
+    const Motion m = test_motions::robot_walk(mc, 60, 30.0);
+    const Tensor f = encode_motion(mc, m, lc.contact);
+    CHECK(f.size(1) == make_feature_layout(mc).dim);
+    const Motion back = decode_motion(mc, f, m.fps, trajectory_start(mc, m));
+    // A decoded frame becomes a qpos row; write the rows as CSV, read them back, run FK on them.
+    write_motion_qpos_csv(csv.string(), mc, back);
+    const QposTrack track = read_qpos_csv(csv.string(), mc.model());
+    REQUIRE(track.frames() == static_cast<int>(m.frames.size()));
+    CHECK(track.fps == doctest::Approx(30.0).epsilon(1e-9));
+    BodyFrames want, got;
+    double worst = 0;
+    for (int t = 0; t < track.frames(); ++t) {
+      mc.forward_kinematics(m.frames[t], want);
+      mc.forward_kinematics_qpos(track.row(t), got);
+      for (int b = 0; b < mc.num_bodies(); ++b) worst = std::max(worst, (want.position[b] - got.position[b]).norm());
+    }
+    MESSAGE(std::string(name) << ": max world body error after float32 encode/decode -> qpos CSV -> FK " << worst * 1e3 << " mm");
+    CHECK(worst < 1e-3);
+    CHECK(worst > 0.0);  // float32 rounding is there: the check compares two different computations
+  }
+  fs::remove(csv);
+}
+
+TEST_CASE("features: a CMU clip (120 fps, CMU units inferred) resamples to 30 fps and encodes and decodes within 1 mm") {
+  if (!have_shared(kCmuWalk)) return;
+  const LoadedCharacter h = load_character_by_name("cmu-human", shared_roots());
+  const auto& sc = dynamic_cast<const SkeletonCharacter&>(*h.character);
+  CHECK(sc.metres_per_unit() == kCmuMetresPerUnit);
+  const Bvh clip = read_bvh(shared_file(kCmuWalk));
+  CHECK(infer_bvh_metres_per_unit(clip) == kCmuMetresPerUnit);  // the same without the spec's "units"
+  const Motion m120 = sc.motion_from_bvh(clip);
+  CHECK(m120.fps == doctest::Approx(120.0).epsilon(1e-4));
+  const Motion m = resample_motion(sc, m120);
+  CHECK(m.fps == 30.0);
+  CHECK(std::fabs(m.duration() - m120.duration()) < 1.0 / 30.0);
+  // A human in metres: pelvis about a metre above the feet, legs 0.8-1 m.
+  CHECK(sc.standing_root_height() > 0.8);
+  CHECK(sc.standing_root_height() < 1.1);
+  CHECK(sc.leg_length() > 0.75);
+  CHECK(sc.leg_length() < 1.05);
+  const Tensor f = encode_motion(sc, m, h.contact);
+  const Motion back = decode_motion(sc, f, m.fps, trajectory_start(sc, m));
+  const double err = max_world_error(sc, m, back);
+  MESSAGE("CMU walk at 30 fps, " << m.frames.size() << " frames: max world joint error " << err * 1e3 << " mm");
+  CHECK(err < 1e-3);
+  // Subject 01 of the same conversion names its finger joints differently: refused, naming the joint.
+  const char* other = "mocap/cmu_mb/locomotion/01_01.bvh";
+  if (fs::exists(shared_file(other)))
+    CHECK_THROWS_WITH_AS(sc.motion_from_bvh(read_bvh(shared_file(other))), doctest::Contains("'LFingers'"),
+                         std::invalid_argument);
 }

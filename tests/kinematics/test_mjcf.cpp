@@ -807,6 +807,24 @@ TEST_CASE("mjcf: a spec that contradicts its model names the file and field") {
   const std::string e = fails(bad_site);
   CHECK(e.find("source.mjcf") != std::string::npos);
   CHECK(e.find("nowhere") != std::string::npos);
+  // A model MuJoCo rejects: its text and the original line, under the spec's source field.
+  nlohmann::json rejected = doc;
+  rejected["source"]["mjcf"] = kData + "rejected_joint_type.xml";
+  const std::string er = fails(rejected);
+  CHECK(er.find("edited.json: field 'source.mjcf'") != std::string::npos);
+  CHECK(er.find("hinj") != std::string::npos);
+  CHECK(er.find("line 5 of rejected_joint_type.xml") != std::string::npos);
+  // A foot or anchor the model does not have, and a missing model file.
+  nlohmann::json bad_foot = doc;
+  bad_foot["feet"][0] = "left_paw";
+  CHECK(fails(bad_foot).find("field 'feet[0]'") != std::string::npos);
+  nlohmann::json bad_anchor = doc;
+  bad_anchor["end_effectors"][1]["anchor"] = "left_wing";
+  CHECK(fails(bad_anchor).find("end_effectors[1].anchor") != std::string::npos);
+  nlohmann::json missing = doc;
+  missing["source"]["mjcf"] = "no_such_robot.xml";
+  CHECK(error_of([&] { parse_character_spec(missing, chars, {}, chars + "edited.json"); }).find("field 'source.mjcf'") !=
+        std::string::npos);
   nlohmann::json rest = doc;
   rest["rest_keyframe"] = "home";
   const LoadedCharacter lc = load_character(parse_character_spec(rest, chars, {}, chars + "edited.json"));

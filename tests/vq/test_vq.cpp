@@ -94,8 +94,9 @@ TEST_CASE("vq model matches the PyTorch T2M-GPT layout: forward, EMA update, gra
   }
   CHECK_CLOSE_T(fwd.reconstruction, fx["recon"].as_float(), 1e-5, 1e-4);
   VqLoss loss = vq_loss(fwd, x, o, pos_off, pos_cnt);
-  CHECK(loss.commit == doctest::Approx(fx["commit"].data[0]).epsilon(1e-4));
-  CHECK(loss.total.item() == doctest::Approx(fx["loss"].data[0]).epsilon(1e-4));
+  // relative 1e-4 (doctest's Approx adds 1 to its scale, too loose for values far below 1)
+  CHECK(std::fabs(loss.commit / fx["commit"].data[0] - 1.0) < 1e-4);
+  CHECK(std::fabs(loss.total.item() / fx["loss"].data[0] - 1.0) < 1e-4);
   // the quantizer's EMA-reset update (code 3 starts at count 0.5: reset unless it gets rows)
   CHECK_CLOSE_T(model.quantizer->code_count, fx["code_count1"].as_float(), 1e-6, 1e-5);
   CHECK_CLOSE_T(model.quantizer->code_sum, fx["code_sum1"].as_float(), 1e-6, 1e-4);
@@ -286,14 +287,34 @@ TEST_CASE("vq configs: built-in paper and cpu, Spot override, bad fields throw")
   CHECK(paper.train.lr == doctest::Approx(2e-4));
   CHECK(paper.train.warmup == 1000);
   CHECK(paper.train.milestones == std::vector<int64_t>{50000, 100000});
+  CHECK(paper.train.beta1 == doctest::Approx(0.9));
   CHECK(paper.train.beta2 == doctest::Approx(0.99));
   CHECK(paper.train.seed == 123);
+  CHECK(paper.train.window == 32);
+  CHECK(paper.arch.dilation_growth == 3);
+  CHECK(paper.arch.downsample_factor() == 4);  // 32 frames -> 8 tokens
+  // T2M-GPT's defaults the paper keeps: commitment 0.02, EMA 0.99, loss_vel 0.5, gamma 0.05
+  CHECK(paper.train.commit_beta == doctest::Approx(0.02));
+  CHECK(paper.train.ema_mu == doctest::Approx(0.99));
+  CHECK(paper.train.position_loss_weight == doctest::Approx(0.5));
+  CHECK(paper.train.gamma == doctest::Approx(0.05));
+  CHECK(paper.train.weight_decay == 0.0);
   VqConfig spot = load_vq_config("paper", "spot");
   CHECK(spot.arch.nb_code == 256);
   CHECK(spot.arch.width == 256);
   CHECK(spot.arch.code_dim == 256);
+  CHECK(spot.arch.depth == 3);
+  CHECK(spot.arch.down_t == 2);
+  CHECK(spot.train.batch == 128);
   VqConfig cpu = load_vq_config("cpu", "human");
   CHECK(cpu.arch.width < paper.arch.width);
+  // the cpu config keeps the layout and the quantizer/loss settings, only sizes and lengths shrink
+  CHECK(cpu.arch.depth == paper.arch.depth);
+  CHECK(cpu.arch.down_t == paper.arch.down_t);
+  CHECK(cpu.arch.dilation_growth == paper.arch.dilation_growth);
+  CHECK(cpu.train.window == paper.train.window);
+  CHECK(cpu.train.commit_beta == paper.train.commit_beta);
+  CHECK(cpu.train.ema_mu == paper.train.ema_mu);
   CHECK_THROWS_WITH_AS(load_vq_config("nope", "human"), doctest::Contains("no built-in config"), std::invalid_argument);
   nlohmann::json j = paper.document;
   j["train"]["batchh"] = 3;

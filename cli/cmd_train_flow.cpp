@@ -1,0 +1,89 @@
+// `moreflow train-flow --source-tokenizer RUN --target-tokenizer RUN --source-data D
+//  --target-data D --config CONFIG --out RUN [--resume] [--threads N]`: trains the codebook flow
+// between two characters (flow/trainer.h) on unpaired windows of the two datasets, printing the
+// progress line (L_FM, L_feat, coupling cost, it/s, ETA) and writing RUN/log.csv and atomic
+// checkpoints; --resume continues bit-identically.
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+#include <string>
+
+#include "cli/command_registry.h"
+#include "core/parallel.h"
+#include "flow/config.h"
+#include "flow/data.h"
+#include "flow/trainer.h"
+#include "kinematics/dataset.h"
+
+namespace {
+
+using namespace mf;
+using namespace mf::flow;
+
+std::vector<std::string> split_commas(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+void add_train_flow(CLI::App& app) {
+  auto* cmd = app.add_subcommand("train-flow", "Train the codebook flow between two characters' tokenizers");
+  static std::string src_tok, tgt_tok, src_data, tgt_data, config = "cpu", out, conditions;
+  static bool resume = false;
+  static int threads = 0;
+  static int64_t iterations = 0;
+  cmd->add_option("--source-tokenizer", src_tok, "source character's train-vq run directory")->required();
+  cmd->add_option("--target-tokenizer", tgt_tok, "target character's train-vq run directory")->required();
+  cmd->add_option("--source-data", src_data, "source character's dataset file")->required();
+  cmd->add_option("--target-data", tgt_data, "target character's dataset file")->required();
+  cmd->add_option("--config", config, "flow config: paper, cpu or a .json file")->default_val("cpu");
+  cmd->add_option("--out", out, "run directory (config.json, log.csv, checkpoints/)")->required();
+  cmd->add_flag("--resume", resume, "continue from the run's latest checkpoint (bit-identical to an uninterrupted run)");
+  cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
+  cmd->add_option("--iterations", iterations, "override the config's iteration count (0: keep)")->default_val(0);
+  cmd->add_option("--conditions", conditions, "comma-separated condition names (default: the config's, else the target spec's)");
+  cmd->callback([] {
+    namespace fs = std::filesystem;
+    if (threads > 0) set_num_threads(threads);
+    FlowConfig cfg = load_flow_config(config);
+    if (iterations > 0) {
+      cfg.train.iterations = iterations;
+      if (cfg.train.warmup >= iterations) cfg.train.warmup = iterations / 10;
+    }
+    if (!conditions.empty()) cfg.train.conditions = split_commas(conditions);
+    const std::string src_abs = fs::absolute(src_tok).lexically_normal().string();
+    const std::string tgt_abs = fs::absolute(tgt_tok).lexically_normal().string();
+    FlowPair pair = load_flow_pair(src_abs, tgt_abs, cfg.train.conditions);
+    const kin::Dataset sds = kin::Dataset::load(src_data);
+    const kin::Dataset tds = kin::Dataset::load(tgt_data);
+    FlowTrainData data = build_flow_train_data(pair, sds, tds, cfg.train.window_stride);
+    std::vector<std::string> names;
+    for (const auto& c : pair.conditions) names.push_back(c.name);
+    FlowRunOptions o;
+    o.run_dir = out;
+    o.resume = resume;
+    o.identity = {{"source_tokenizer", src_abs}, {"target_tokenizer", tgt_abs},
+                  {"source_character", pair.source_lc.character->name()},
+                  {"target_character", pair.target_lc.character->name()}, {"conditions", names}};
+    std::string list;
+    for (const auto& n : names) list += (list.empty() ? "" : " ") + n;
+    std::fprintf(stderr,
+                 "train-flow: %s -> %s, config %s (d_model %lld, %lld layers), %lld + %lld windows, coupling %s k=%lld, "
+                 "%d threads\n  conditions: %s\n",
+                 o.identity["source_character"].get<std::string>().c_str(),
+                 o.identity["target_character"].get<std::string>().c_str(), cfg.name.c_str(),
+                 (long long)cfg.arch.d_model, (long long)cfg.arch.layers, (long long)data.source.tokens.size(0),
+                 (long long)data.target.tokens.size(0), cfg.train.coupling.c_str(), (long long)cfg.train.coupling_k,
+                 num_threads(), list.c_str());
+    FlowTrainResult r = train_flow(cfg, data, o);
+    std::printf("steps %lld in %.1f s: L_FM %.4f, L_feat %.4f, coupling cost %.4f\n", (long long)r.steps, r.seconds,
+                r.last.fm, r.last.feat, r.last.coupling_cost);
+  });
+}
+
+}  // namespace
+
+MF_REGISTER_COMMAND(add_train_flow);

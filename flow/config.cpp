@@ -1,0 +1,176 @@
+// Flow config parsing (see config.h).
+#include "flow/config.h"
+
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <string_view>
+
+#include "kinematics/embedded_assets.h"
+
+namespace mf::flow {
+
+namespace {
+
+void check_keys(const nlohmann::json& j, const std::set<std::string>& allowed, const std::string& where) {
+  if (!j.is_object()) throw std::invalid_argument(where + ": expected a JSON object");
+  for (auto it = j.begin(); it != j.end(); ++it)
+    if (!allowed.count(it.key())) throw std::invalid_argument(where + ": unknown field '" + it.key() + "'");
+}
+
+template <class V>
+void read(const nlohmann::json& j, const char* key, V& out, const std::string& where) {
+  if (!j.contains(key)) return;
+  try {
+    out = j.at(key).get<V>();
+  } catch (const nlohmann::json::exception&) {
+    throw std::invalid_argument(where + ": field '" + key + "' has the wrong type (" + j.at(key).dump() + ")");
+  }
+}
+
+}  // namespace
+
+nlohmann::json FlowArch::to_json() const {
+  return {{"d_model", d_model},           {"layers", layers},
+          {"heads", heads},               {"d_ff", d_ff},
+          {"dropout", dropout},           {"seq_len", seq_len},
+          {"source_vocab", source_vocab}, {"target_vocab", target_vocab},
+          {"num_conditions", num_conditions}, {"cond_max_dim", cond_max_dim}};
+}
+
+void FlowArch::validate(const std::string& origin) const {
+  auto bad = [&](const std::string& f, const std::string& why) {
+    throw std::invalid_argument(origin + ": arch field '" + f + "' " + why);
+  };
+  if (d_model < 1) bad("d_model", "must be >= 1");
+  if (heads < 1 || d_model % heads != 0) bad("heads", "must divide d_model (" + std::to_string(d_model) + ")");
+  if (layers < 1) bad("layers", "must be >= 1");
+  if (d_ff < 1) bad("d_ff", "must be >= 1");
+  if (!(dropout >= 0 && dropout < 1)) bad("dropout", "must be in [0, 1)");
+  if (seq_len < 1) bad("seq_len", "must be >= 1");
+  if (source_vocab < 1 || target_vocab < 1) bad("source_vocab/target_vocab", "must be >= 1");
+  if (num_conditions < 1) bad("num_conditions", "must be >= 1 (null)");
+  if (cond_max_dim < 0) bad("cond_max_dim", "must be >= 0");
+}
+
+FlowArch flow_arch_from_json(const nlohmann::json& j, const std::string& origin) {
+  const std::string where = origin + ": arch";
+  check_keys(j, {"d_model", "layers", "heads", "d_ff", "dropout", "seq_len", "source_vocab", "target_vocab",
+                 "num_conditions", "cond_max_dim"}, where);
+  FlowArch a;
+  read(j, "d_model", a.d_model, where);
+  read(j, "layers", a.layers, where);
+  read(j, "heads", a.heads, where);
+  read(j, "d_ff", a.d_ff, where);
+  read(j, "dropout", a.dropout, where);
+  read(j, "seq_len", a.seq_len, where);
+  read(j, "source_vocab", a.source_vocab, where);
+  read(j, "target_vocab", a.target_vocab, where);
+  read(j, "num_conditions", a.num_conditions, where);
+  read(j, "cond_max_dim", a.cond_max_dim, where);
+  a.validate(origin);
+  return a;
+}
+
+nlohmann::json FlowTrainOptions::to_json() const {
+  return {{"iterations", iterations}, {"batch", batch}, {"coupling", coupling}, {"coupling_k", coupling_k},
+          {"lr", lr}, {"min_lr", min_lr}, {"warmup", warmup}, {"beta1", beta1}, {"beta2", beta2},
+          {"weight_decay", weight_decay}, {"grad_clip", grad_clip}, {"alpha", alpha}, {"p_mask", p_mask},
+          {"kappa_exponent", kappa_exponent}, {"reverse", reverse}, {"window_stride", window_stride},
+          {"conditions", conditions}, {"seed", seed}, {"log_every", log_every},
+          {"checkpoint_every", checkpoint_every}};
+}
+
+void FlowTrainOptions::validate(const std::string& origin) const {
+  auto bad = [&](const std::string& f, const std::string& why) {
+    throw std::invalid_argument(origin + ": train field '" + f + "' " + why);
+  };
+  if (iterations < 1) bad("iterations", "must be >= 1");
+  if (coupling_k < 1) bad("coupling_k", "must be >= 1");
+  if (batch < 1 || batch > coupling_k) bad("batch", "must be in [1, coupling_k = " + std::to_string(coupling_k) + "]");
+  if (coupling != "nn" && coupling != "ot") bad("coupling", "must be \"nn\" or \"ot\" (got \"" + coupling + "\")");
+  if (!(lr > 0)) bad("lr", "must be > 0");
+  if (warmup < 0 || warmup >= iterations) bad("warmup", "must be in [0, iterations)");
+  if (!(alpha >= 0)) bad("alpha", "must be >= 0");
+  if (!(p_mask >= 0 && p_mask <= 1)) bad("p_mask", "must be in [0, 1]");
+  if (!(kappa_exponent > 0)) bad("kappa_exponent", "must be > 0");
+  if (window_stride < 1) bad("window_stride", "must be >= 1");
+  if (log_every < 1) bad("log_every", "must be >= 1");
+  if (checkpoint_every < 1) bad("checkpoint_every", "must be >= 1");
+}
+
+FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin) {
+  check_keys(j, {"name", "comment", "arch", "train"}, origin);
+  FlowConfig c;
+  c.document = j;
+  c.name = j.value("name", origin);
+  if (j.contains("arch")) c.arch = flow_arch_from_json(j.at("arch"), origin);
+  if (j.contains("train")) {
+    const nlohmann::json& t = j.at("train");
+    const std::string where = origin + ": train";
+    check_keys(t, {"iterations", "batch", "coupling", "coupling_k", "lr", "min_lr", "warmup", "beta1", "beta2",
+                   "weight_decay", "grad_clip", "alpha", "p_mask", "kappa_exponent", "reverse", "window_stride",
+                   "conditions", "seed", "log_every", "checkpoint_every"}, where);
+    FlowTrainOptions& o = c.train;
+    read(t, "iterations", o.iterations, where);
+    read(t, "batch", o.batch, where);
+    read(t, "coupling", o.coupling, where);
+    read(t, "coupling_k", o.coupling_k, where);
+    read(t, "lr", o.lr, where);
+    read(t, "min_lr", o.min_lr, where);
+    read(t, "warmup", o.warmup, where);
+    read(t, "beta1", o.beta1, where);
+    read(t, "beta2", o.beta2, where);
+    read(t, "weight_decay", o.weight_decay, where);
+    read(t, "grad_clip", o.grad_clip, where);
+    read(t, "alpha", o.alpha, where);
+    read(t, "p_mask", o.p_mask, where);
+    read(t, "kappa_exponent", o.kappa_exponent, where);
+    read(t, "reverse", o.reverse, where);
+    read(t, "window_stride", o.window_stride, where);
+    read(t, "conditions", o.conditions, where);
+    read(t, "seed", o.seed, where);
+    read(t, "log_every", o.log_every, where);
+    read(t, "checkpoint_every", o.checkpoint_every, where);
+  }
+  c.train.validate(origin);
+  return c;
+}
+
+std::string builtin_flow_config_text(const std::string& name) {
+  std::string_view text = mf::kin::embedded_asset("configs/flow-" + name + ".json");
+  if (!text.empty()) return std::string(text);
+  std::ifstream in(std::string(MF_FLOW_CONFIG_DIR) + "/flow-" + name + ".json");
+  if (!in) return {};
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+FlowConfig load_flow_config(const std::string& name_or_path) {
+  const bool is_path = name_or_path.size() > 5 && name_or_path.substr(name_or_path.size() - 5) == ".json";
+  std::string text, origin;
+  if (is_path) {
+    std::ifstream in(name_or_path);
+    if (!in) throw std::runtime_error(name_or_path + ": cannot open the flow config");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    text = ss.str();
+    origin = name_or_path;
+  } else {
+    text = builtin_flow_config_text(name_or_path);
+    origin = "flow config '" + name_or_path + "'";
+    if (text.empty())
+      throw std::invalid_argument(origin + ": no built-in config of that name (expected paper, cpu or a .json path)");
+  }
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(origin + ": not valid JSON: " + e.what());
+  }
+  return parse_flow_config(j, origin);
+}
+
+}  // namespace mf::flow

@@ -1,0 +1,72 @@
+// Flow configs: the transformer's architecture and the training recipe, read from JSON files
+// (assets/configs/flow-paper.json, flow-cpu.json; docs/flow.md lists every field).
+//
+//   {"name": "cpu", "arch": {"d_model", "layers", "heads", "d_ff", "dropout"},
+//    "train": {"iterations", "batch", "coupling", "coupling_k", "lr", ...}}
+//
+// Vocabulary sizes, sequence length and the condition set come from the tokenizers and the
+// character pair at training time, not from the file. Unknown fields throw (a typo is not
+// silently ignored). Not here: the model (flow/model.h) or the loop (flow/trainer.h).
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace mf::flow {
+
+struct FlowArch {
+  int64_t d_model = 512;
+  int64_t layers = 6;
+  int64_t heads = 8;
+  int64_t d_ff = 2048;
+  double dropout = 0.1;
+  // Set from the tokenizers / condition set (saved in checkpoints, not read from config files):
+  int64_t seq_len = 8;          // tokens per window
+  int64_t source_vocab = 512;   // source tokenizer's nb_code
+  int64_t target_vocab = 512;   // target tokenizer's nb_code
+  int64_t num_conditions = 1;   // the condition set, null included (index 0)
+  int64_t cond_max_dim = 0;     // widest condition feature vector
+  nlohmann::json to_json() const;
+  void validate(const std::string& origin) const;  // throws std::invalid_argument naming origin and field
+};
+
+struct FlowTrainOptions {
+  int64_t iterations = 200000;
+  int64_t batch = 512;            // coupled pairs trained on per step (<= coupling_k)
+  std::string coupling = "nn";    // "nn" | "ot"
+  int64_t coupling_k = 512;       // independently drawn windows per side per step
+  double lr = 1e-4, min_lr = 0.0;
+  int64_t warmup = 1000;          // linear warm-up, then cosine to min_lr at `iterations`
+  double beta1 = 0.9, beta2 = 0.999;
+  double weight_decay = 1e-2;
+  double grad_clip = 1.0;         // <= 0: none
+  double alpha = 0.2;             // L_total = L_FM + alpha L_feat
+  double p_mask = 0.1;            // classifier-free guidance: condition dropped to null
+  double kappa_exponent = 1.0;    // kappa(q) = q^exponent
+  bool reverse = true;            // also train the target -> source head
+  int64_t window_stride = 4;      // frames between training window starts
+  std::vector<std::string> conditions;  // empty: the target spec's list
+  uint64_t seed = 1234;
+  int64_t log_every = 100;
+  int64_t checkpoint_every = 5000;
+  nlohmann::json to_json() const;
+  void validate(const std::string& origin) const;
+};
+
+struct FlowConfig {
+  std::string name;
+  FlowArch arch;
+  FlowTrainOptions train;
+  nlohmann::json document;
+};
+
+FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin);
+// "paper" / "cpu" (assets/configs/flow-<name>.json: embedded when the kinematics library embeds
+// assets/configs, else read from the source tree) or a path to a .json file. Throws naming it.
+FlowConfig load_flow_config(const std::string& name_or_path);
+std::string builtin_flow_config_text(const std::string& name);  // empty when there is none
+FlowArch flow_arch_from_json(const nlohmann::json& j, const std::string& origin);
+
+}  // namespace mf::flow

@@ -1,0 +1,143 @@
+// Flow training data from tokenizers and datasets (see data.h).
+#include "flow/data.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include "core/autograd.h"
+#include "vq/motion_io.h"
+
+namespace mf::flow {
+
+FlowPair load_flow_pair(const std::string& src_path, const std::string& tgt_path, const std::vector<std::string>& names) {
+  FlowPair p;
+  p.source_tok = vq::load_tokenizer(src_path);
+  p.target_tok = vq::load_tokenizer(tgt_path);
+  p.source_tok.model->freeze();
+  p.target_tok.model->freeze();
+  p.source_lc = vq::load_tokenizer_character(p.source_tok);
+  p.target_lc = vq::load_tokenizer_character(p.target_tok);
+  p.source_stats = vq::tokenizer_stats(p.source_tok);
+  p.target_stats = vq::tokenizer_stats(p.target_tok);
+  const double fs = vq::tokenizer_fps(p.source_tok), ft = vq::tokenizer_fps(p.target_tok);
+  if (std::fabs(fs - ft) > 1e-6 * fs)
+    throw std::runtime_error(tgt_path + ": tokenizer trained at " + std::to_string(ft) + " fps, the source tokenizer (" +
+                             src_path + ") at " + std::to_string(fs));
+  p.fps = fs;
+  const int64_t ws = p.source_tok.config.at("train").value("window", int64_t{32});
+  const int64_t wt = p.target_tok.config.at("train").value("window", int64_t{32});
+  if (ws != wt) throw std::runtime_error(tgt_path + ": window " + std::to_string(wt) + " frames, the source tokenizer's is " +
+                                         std::to_string(ws));
+  if (ws % p.source_tok.model->arch.downsample_factor() || ws % p.target_tok.model->arch.downsample_factor() ||
+      ws / p.source_tok.model->arch.downsample_factor() != ws / p.target_tok.model->arch.downsample_factor())
+    throw std::runtime_error(tgt_path + ": the two tokenizers give different token counts per window");
+  p.window = ws;
+  p.conditions = kin::build_condition_set(p.source_lc, p.target_lc, names);
+  return p;
+}
+
+Tensor dataset_windows(const kin::Dataset& ds, const kin::FeatureStats& stats, kin::SplitPart part, int64_t window,
+                       int64_t stride) {
+  std::vector<int> clips = ds.clip_indices(part);
+  if (clips.empty()) clips = ds.clip_indices(kin::SplitPart::Train);
+  const int64_t D = ds.layout().dim;
+  int64_t n = 0;
+  for (int ci : clips) n += static_cast<int64_t>(kin::window_starts(ds.clips()[ci].num_frames(), int(window), int(stride)).size());
+  Tensor out = Tensor::empty({n, D, window});
+  int64_t row = 0;
+  for (int ci : clips) {
+    const kin::DatasetClip& clip = ds.clips()[ci];
+    Tensor f = kin::normalize_features(clip.features, stats);  // [T, D]
+    for (int s : kin::window_starts(clip.num_frames(), int(window), int(stride))) {
+      float* dst = out.data() + row * D * window;
+      for (int64_t t = 0; t < window; ++t)
+        for (int64_t d = 0; d < D; ++d) dst[d * window + t] = f.data()[(s + t) * D + d];
+      ++row;
+    }
+  }
+  return out;
+}
+
+FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& windows) {
+  const vq::LoadedTokenizer& tok = target_side ? pair.target_tok : pair.source_tok;
+  const kin::LoadedCharacter& lc = target_side ? pair.target_lc : pair.source_lc;
+  const kin::FeatureStats& stats = target_side ? pair.target_stats : pair.source_stats;
+  NoGradGuard ng;
+  const int64_t N = windows.size(0), D = windows.size(1), W = windows.size(2);
+  if (D != tok.model->arch.input_dim)
+    throw std::invalid_argument(tok.path + ": windows have " + std::to_string(D) + " features, the tokenizer expects " +
+                                std::to_string(tok.model->arch.input_dim));
+  FlowSide side;
+  side.vocab = tok.model->arch.nb_code;
+  const int64_t L = W / tok.model->arch.downsample_factor();
+  side.tokens = IndexTensor::empty({N, L});
+  side.features.resize(pair.conditions.size());
+  for (size_t c = 1; c < pair.conditions.size(); ++c) {
+    const kin::ConditionTerm& term = target_side ? pair.conditions[c].target : pair.conditions[c].source;
+    side.features[c] = Tensor::empty({N, term.dim()});
+  }
+  const int64_t chunk = 256;
+  for (int64_t s = 0; s < N; s += chunk) {
+    const int64_t n = std::min(chunk, N - s);
+    Tensor x = windows.narrow0(s, n).contiguous();
+    IndexTensor codes = tok.model->encode(x);
+    std::copy(codes.data(), codes.data() + n * L, side.tokens.data() + s * L);
+    Tensor xw = x.transpose_last2().contiguous();  // [n, W, D]
+    for (size_t c = 1; c < pair.conditions.size(); ++c) {
+      const kin::ConditionTerm& term = target_side ? pair.conditions[c].target : pair.conditions[c].source;
+      Tensor phi = kin::condition_features(xw, stats, *lc.character, term, pair.fps).contiguous();
+      std::copy(phi.data(), phi.data() + phi.numel(), side.features[c].data() + s * term.dim());
+    }
+  }
+  return side;
+}
+
+FeatureDecoder make_feature_decoder(const FlowPair& pair, bool target_side) {
+  const vq::LoadedTokenizer* tok = target_side ? &pair.target_tok : &pair.source_tok;
+  const kin::LoadedCharacter* lc = target_side ? &pair.target_lc : &pair.source_lc;
+  const kin::FeatureStats* stats = target_side ? &pair.target_stats : &pair.source_stats;
+  const std::vector<kin::PairCondition>* conds = &pair.conditions;
+  const double fps = pair.fps;
+  return [tok, lc, stats, conds, fps, target_side](const Tensor& z, int64_t c) {
+    Tensor x = tok->model->decoder->forward(z);         // [B, D, W], frozen weights, grad to z
+    Tensor xw = x.transpose_last2().contiguous();       // [B, W, D]
+    const kin::ConditionTerm& term = target_side ? (*conds)[c].target : (*conds)[c].source;
+    return kin::condition_features(xw, *stats, *lc->character, term, fps);
+  };
+}
+
+FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& src_ds, const kin::Dataset& tgt_ds,
+                                    int64_t stride, std::FILE* log) {
+  auto check_ds = [](const kin::Dataset& ds, const vq::LoadedTokenizer& tok) {
+    const std::string ch = tok.config.at("identity").value("character", "");
+    if (ds.character() != ch)
+      throw std::runtime_error(ds.source_path() + ": dataset of character '" + ds.character() + "', the tokenizer " +
+                               tok.path + " is for '" + ch + "'");
+  };
+  check_ds(src_ds, pair.source_tok);
+  check_ds(tgt_ds, pair.target_tok);
+  FlowTrainData d;
+  Tensor ws = dataset_windows(src_ds, pair.source_stats, kin::SplitPart::Source, pair.window, stride);
+  Tensor wt = dataset_windows(tgt_ds, pair.target_stats, kin::SplitPart::Target, pair.window, stride);
+  if (ws.size(0) == 0 || wt.size(0) == 0)
+    throw std::runtime_error((ws.size(0) == 0 ? src_ds.source_path() : tgt_ds.source_path()) + ": no windows of " +
+                             std::to_string(pair.window) + " frames");
+  if (log) std::fprintf(log, "train-flow: tokenizing %lld source and %lld target windows\n", (long long)ws.size(0),
+                        (long long)wt.size(0));
+  d.source = make_flow_side(pair, false, ws);
+  d.target = make_flow_side(pair, true, wt);
+  for (const kin::PairCondition& pc : pair.conditions) {
+    d.condition_names.push_back(pc.name);
+    d.condition_dims.push_back(pc.source.dim());
+    if (pc.source.dim() != pc.target.dim())
+      throw std::runtime_error("condition '" + pc.name + "': " + std::to_string(pc.source.dim()) + " source features but " +
+                               std::to_string(pc.target.dim()) + " target features");
+  }
+  d.source_codebook = pair.source_tok.model->quantizer->codebook;
+  d.target_codebook = pair.target_tok.model->quantizer->codebook;
+  d.decode_target = make_feature_decoder(pair, true);
+  d.decode_source = make_feature_decoder(pair, false);
+  return d;
+}
+
+}  // namespace mf::flow

@@ -1,0 +1,52 @@
+// From tokenizer runs and dataset files to what the flow trainer eats (FlowTrainData), and the
+// character pair both training and retargeting need (FlowPair): the two tokenizers (frozen),
+// their characters and normalisation statistics, and the named condition set.
+//
+// Training windows: every `window`-frame window (stride from the config) of the source
+// dataset's source-split clips and of the target dataset's target-split clips (all training
+// clips when the split has none), normalised with the tokenizer's statistics; tokens from
+// each tokenizer (8 per window at the paper's downsampling), condition features Phi from the
+// differentiable form on the same normalised windows (kinematics/conditions.h), computed once.
+#pragma once
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "flow/trainer.h"
+#include "kinematics/conditions.h"
+#include "kinematics/dataset.h"
+#include "vq/trainer.h"
+
+namespace mf::flow {
+
+struct FlowPair {
+  vq::LoadedTokenizer source_tok, target_tok;
+  kin::LoadedCharacter source_lc, target_lc;
+  kin::FeatureStats source_stats, target_stats;
+  double fps = 30.0;
+  int64_t window = 32;                          // frames per window (the tokenizers')
+  std::vector<kin::PairCondition> conditions;   // "null" first
+};
+
+// Loads both tokenizers (frozen, eval mode) and their characters, and builds the condition set
+// (names empty: the target spec's list). Throws naming the tokenizer path when the two
+// tokenizers disagree on fps or window length.
+FlowPair load_flow_pair(const std::string& source_tokenizer, const std::string& target_tokenizer,
+                        const std::vector<std::string>& condition_names);
+
+// Tokens and condition features of windows [N, D, W] (normalised, channel-first) of one side.
+FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& windows);
+
+// Normalised windows [N, D, W] of a dataset's clips in `part` (Train when that part is empty).
+Tensor dataset_windows(const kin::Dataset& ds, const kin::FeatureStats& stats, kin::SplitPart part, int64_t window,
+                       int64_t stride);
+
+// The decoder closure of one side for the feature loss: z [B, C, L] -> Phi_c [B, dim_c].
+FeatureDecoder make_feature_decoder(const FlowPair& pair, bool target_side);
+
+// Everything train_flow needs. The pair must outlive the result (the decoders refer to it).
+FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& source_ds, const kin::Dataset& target_ds,
+                                    int64_t window_stride, std::FILE* log = stderr);
+
+}  // namespace mf::flow

@@ -1,0 +1,63 @@
+// Inverted dropout with 8 masks per Philox block (see dropout8.h).
+#include "flow/dropout8.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "core/autograd.h"
+
+namespace mf::flow {
+
+namespace {
+// splitmix64's finaliser (Steele et al. 2014): a bijective 64-bit mix.
+inline uint64_t mix64(uint64_t z) {
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+}  // namespace
+
+template <class T>
+void dropout8_kernel(T* y, const T* x, int64_t n, double p, const Rng& rng, uint64_t block, bool accumulate) {
+  const uint32_t threshold = static_cast<uint32_t>(std::lround(p * 65536.0));
+  const T scale = static_cast<T>(1.0 / (1.0 - p));
+  const uint64_t seed = mix64(rng.key() ^ mix64(rng.stream() + 0x632BE59BD9B4E019ull));
+  for (int64_t i0 = 0; i0 < n; i0 += 8) {
+    // two 64-bit words per block of 8: word j = mix64(seed + (2 block + j) * golden)
+    const uint64_t b2 = 2 * (block + static_cast<uint64_t>(i0 / 8));
+    const uint64_t w[2] = {mix64(seed + b2 * 0x9E3779B97F4A7C15ull), mix64(seed + (b2 + 1) * 0x9E3779B97F4A7C15ull)};
+    const int64_t m = std::min<int64_t>(8, n - i0);
+    for (int64_t k = 0; k < m; ++k) {
+      const uint32_t u16 = static_cast<uint32_t>(w[k >> 2] >> (16 * (k & 3))) & 0xFFFFu;
+      const T v = u16 >= threshold ? x[i0 + k] * scale : T(0);
+      if (accumulate) y[i0 + k] += v;
+      else y[i0 + k] = v;
+    }
+  }
+}
+
+template <class T>
+BasicTensor<T> dropout8(const BasicTensor<T>& x_in, double p, const Rng& rng, uint64_t block, bool training) {
+  if (!(p >= 0 && p < 1)) throw std::invalid_argument("dropout8: p must be in [0, 1) (got " + std::to_string(p) + ")");
+  if (!training || p == 0) return x_in;
+  BasicTensor<T> x = x_in.contiguous();
+  BasicTensor<T> y = BasicTensor<T>::empty(x.shape());
+  const int64_t n = x.numel();
+  dropout8_kernel(y.data(), x.data(), n, p, rng, block, false);
+  if (needs_grad(x)) {
+    attach_grad_fn(y, "dropout8", {x}, [x, n, p, rng, block](const BasicTensor<T>& dy) {
+      // forward: y = mask * x / (1 - p)  =>  dx += mask * dy / (1 - p) (the same mask, drawn again)
+      if (T* dx = grad_buffer(x)) dropout8_kernel(dx, dy.data(), n, p, rng, block, true);
+    });
+  }
+  return y;
+}
+
+template void dropout8_kernel<float>(float*, const float*, int64_t, double, const Rng&, uint64_t, bool);
+template void dropout8_kernel<double>(double*, const double*, int64_t, double, const Rng&, uint64_t, bool);
+template BasicTensor<float> dropout8<float>(const BasicTensor<float>&, double, const Rng&, uint64_t, bool);
+template BasicTensor<double> dropout8<double>(const BasicTensor<double>&, double, const Rng&, uint64_t, bool);
+
+}  // namespace mf::flow

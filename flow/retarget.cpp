@@ -1,0 +1,169 @@
+// Retargeting with a trained codebook flow (see retarget.h).
+#include "flow/retarget.h"
+
+#include <algorithm>
+#include <filesystem>
+#include <stdexcept>
+
+#include "core/autograd.h"
+#include "core/ops/nn.h"
+#include "kinematics/motion_features.h"
+#include "nn/checkpoint.h"
+#include "nn/training_utils.h"
+
+namespace mf::flow {
+
+FlowRun load_flow_run(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::string file = path;
+  if (fs::is_directory(path)) {
+    RunDir run(path, false);
+    auto p = run.find_resume_checkpoint();
+    if (!p) throw std::runtime_error(path + ": no checkpoint in " + run.checkpoint_dir() + " (is it a train-flow run directory?)");
+    file = *p;
+  }
+  Checkpoint ck = load_checkpoint(file);
+  if (!ck.config.is_object() || ck.config.value("kind", "") != "flow")
+    throw std::runtime_error(file + ": not a flow checkpoint (config kind '" +
+                             (ck.config.is_object() ? ck.config.value("kind", "") : std::string()) + "', expected 'flow')");
+  FlowRun r;
+  r.path = file;
+  r.config = ck.config;
+  const nlohmann::json& id = ck.config.at("identity");
+  r.pair = load_flow_pair(id.at("source_tokenizer").get<std::string>(), id.at("target_tokenizer").get<std::string>(),
+                          id.at("conditions").get<std::vector<std::string>>());
+  const FlowArch arch = flow_arch_from_json(ck.config.at("arch"), file);
+  r.model = std::make_shared<FlowModel>(arch, 0);
+  load_module_state(ck, *r.model);
+  r.model->eval();
+  r.model->prepare_inference();
+  r.kappa.exponent = ck.config.at("train").value("kappa_exponent", 1.0);
+  if (int64_t(r.pair.conditions.size()) != arch.num_conditions)
+    throw std::runtime_error(file + ": the model has " + std::to_string(arch.num_conditions) + " conditions, the pair " +
+                             std::to_string(r.pair.conditions.size()));
+  return r;
+}
+
+int64_t condition_index(const FlowRun& run, const std::string& name) {
+  std::string all;
+  for (size_t c = 0; c < run.pair.conditions.size(); ++c) {
+    if (run.pair.conditions[c].name == name) return static_cast<int64_t>(c);
+    all += (c ? ", " : "") + run.pair.conditions[c].name;
+  }
+  throw std::invalid_argument("condition '" + name + "' is not in the model's set (" + all + ")");
+}
+
+const kin::LoadedCharacter& input_character(const FlowRun& run, bool reverse) {
+  return reverse ? run.pair.target_lc : run.pair.source_lc;
+}
+const kin::LoadedCharacter& output_character(const FlowRun& run, bool reverse) {
+  return reverse ? run.pair.source_lc : run.pair.target_lc;
+}
+
+PosteriorFn model_posterior(FlowModel& model, bool reverse, int64_t c, const Tensor& phi_in, double guidance) {
+  FlowModel* m = &model;
+  const bool need_null = c == 0 || guidance != 1.0, need_cond = c != 0 && guidance != 0.0;
+  Tensor phi = phi_in.defined() ? phi_in.contiguous() : Tensor();
+  const int64_t dim = phi.defined() ? phi.size(1) : 0;
+  return [m, reverse, c, phi, dim, guidance, need_null, need_cond](const IndexTensor& x, double q) {
+    NoGradGuard ng;
+    const int64_t N = x.size(0), L = x.size(1);
+    const int64_t copies = (need_null ? 1 : 0) + (need_cond ? 1 : 0), R = copies * N;
+    FlowInput in;
+    in.tokens = IndexTensor::empty({R, L});
+    in.q.assign(static_cast<size_t>(R), static_cast<float>(q));
+    in.cond = Tensor::empty({R, m->cond_input_dim()});
+    in.null_mask = Tensor::empty({R, 1});
+    in.direction = IndexTensor::full({R}, reverse ? 1 : 0);
+    for (int64_t k = 0; k < copies; ++k) {
+      const bool is_null = need_null && k == 0;
+      std::copy(x.data(), x.data() + N * L, in.tokens.data() + k * N * L);
+      m->condition_input(in.cond.data(), k * N, N, is_null ? 0 : c, is_null ? nullptr : phi.data(), is_null ? 0 : dim);
+      std::fill(in.null_mask.data() + k * N, in.null_mask.data() + (k + 1) * N, is_null ? 1.0f : 0.0f);
+    }
+    Tensor h = m->encode(in);
+    Tensor p = softmax(reverse ? m->logits_source(h) : m->logits_target(h));  // [R, L, V]
+    if (copies == 1) return p;
+    return guided_posterior(p.narrow0(0, N), p.narrow0(N, N), guidance);
+  };
+}
+
+IndexTensor sample_codes(FlowModel& model, const IndexTensor& codes, int64_t c, const Tensor& phi, bool reverse,
+                         double guidance, const SamplerOptions& so) {
+  const int64_t Vs = model.arch.source_vocab, Vt = model.arch.target_vocab;
+  IndexTensor x0 = codes.clone();
+  if (reverse)  // source codes are unified ids already; target codes are offset by Vs
+    for (int64_t i = 0; i < x0.numel(); ++i) x0.data()[i] += static_cast<int32_t>(Vs);
+  const int64_t out_offset = reverse ? 0 : Vs, V = reverse ? Vs : Vt;
+  return euler_sample(model_posterior(model, reverse, c, c == 0 ? Tensor() : phi, guidance), x0, out_offset, V, so);
+}
+
+IndexTensor retarget_tokens(FlowRun& run, const IndexTensor& codes, const Tensor& phi, const RetargetOptions& o) {
+  SamplerOptions so;
+  so.steps = o.steps;
+  so.sample = o.sample;
+  so.seed = o.seed;
+  so.kappa = run.kappa;
+  return sample_codes(*run.model, codes, condition_index(run, o.condition), phi, o.reverse, o.guidance, so);
+}
+
+WindowResult retarget_windows(FlowRun& run, const Tensor& windows, const RetargetOptions& o) {
+  NoGradGuard ng;
+  const vq::LoadedTokenizer& in_tok = o.reverse ? run.pair.target_tok : run.pair.source_tok;
+  const vq::LoadedTokenizer& out_tok = o.reverse ? run.pair.source_tok : run.pair.target_tok;
+  const kin::LoadedCharacter& in_lc = input_character(run, o.reverse);
+  const kin::FeatureStats& in_stats = o.reverse ? run.pair.target_stats : run.pair.source_stats;
+  WindowResult r;
+  r.input_codes = in_tok.model->encode(windows);
+  const int64_t c = condition_index(run, o.condition);
+  Tensor phi;
+  if (c != 0) {
+    const kin::ConditionTerm& term = o.reverse ? run.pair.conditions[c].target : run.pair.conditions[c].source;
+    phi = kin::condition_features(windows.transpose_last2().contiguous(), in_stats, *in_lc.character, term, run.pair.fps);
+  }
+  r.output_codes = retarget_tokens(run, r.input_codes, phi, o);
+  r.output = out_tok.model->decode(r.output_codes);
+  return r;
+}
+
+kin::Motion retarget_motion(FlowRun& run, const kin::Motion& input, const RetargetOptions& o) {
+  const kin::LoadedCharacter& in_lc = input_character(run, o.reverse);
+  const kin::LoadedCharacter& out_lc = output_character(run, o.reverse);
+  const kin::FeatureStats& in_stats = o.reverse ? run.pair.target_stats : run.pair.source_stats;
+  const kin::FeatureStats& out_stats = o.reverse ? run.pair.source_stats : run.pair.target_stats;
+  if (input.frames.empty()) throw std::invalid_argument("retarget: the input motion has no frames");
+  const int64_t W = run.pair.window, T = static_cast<int64_t>(input.frames.size());
+  const int64_t stride = o.stride > 0 ? o.stride : std::max<int64_t>(1, W / 2);
+  Tensor f = kin::normalize_features(kin::encode_motion(*in_lc.character, input, in_lc.contact), in_stats);  // [T, D]
+  const int64_t D = f.size(1), Tp = std::max(T, W);
+  // window starts: 0, stride, ..., and one ending at the last frame
+  std::vector<int64_t> starts;
+  for (int64_t s = 0; s + W <= Tp; s += stride) starts.push_back(s);
+  if (starts.back() + W < Tp) starts.push_back(Tp - W);
+  const int64_t N = static_cast<int64_t>(starts.size());
+  Tensor windows = Tensor::empty({N, D, W});
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t t = 0; t < W; ++t) {
+      const int64_t src = std::min(starts[n] + t, T - 1);  // pads a short clip with its last frame
+      for (int64_t d = 0; d < D; ++d) windows.data()[(n * D + d) * W + t] = f.data()[src * D + d];
+    }
+  WindowResult wr = retarget_windows(run, windows, o);
+  const int64_t Do = wr.output.size(1);
+  // triangular cross-fade of overlapping windows
+  std::vector<double> acc(static_cast<size_t>(Tp * Do), 0.0), wsum(static_cast<size_t>(Tp), 0.0);
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t t = 0; t < W; ++t) {
+      const double w = double(std::min(t + 1, W - t));
+      const int64_t frame = starts[n] + t;
+      wsum[frame] += w;
+      for (int64_t d = 0; d < Do; ++d) acc[frame * Do + d] += w * wr.output.data()[(n * Do + d) * W + t];
+    }
+  Tensor blended = Tensor::empty({T, Do});
+  for (int64_t t = 0; t < T; ++t)
+    for (int64_t d = 0; d < Do; ++d) blended.data()[t * Do + d] = static_cast<float>(acc[t * Do + d] / wsum[t]);
+  Tensor feats = kin::denormalize_features(blended, out_stats);
+  const kin::TrajectoryStart start = kin::trajectory_start(*in_lc.character, input);
+  return kin::decode_motion(*out_lc.character, feats, input.fps, start);
+}
+
+}  // namespace mf::flow

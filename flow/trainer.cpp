@@ -1,0 +1,327 @@
+// The codebook-flow trainer (see trainer.h).
+#include "flow/trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <stdexcept>
+
+#include "core/autograd.h"
+#include "core/ops/elementwise.h"
+#include "core/ops/linalg.h"
+#include "core/ops/nn.h"
+#include "core/ops/reduce.h"
+#include "nn/checkpoint.h"
+#include "nn/training_utils.h"
+
+namespace mf::flow {
+
+namespace {
+
+// Mean and std (population) of each feature column over the rows of both sides.
+void condition_stats(const FlowTrainData& d, std::vector<std::vector<double>>& mean,
+                     std::vector<std::vector<double>>& stdv) {
+  const size_t C = d.condition_names.size();
+  mean.assign(C, {});
+  stdv.assign(C, {});
+  for (size_t c = 1; c < C; ++c) {
+    const int64_t dim = d.condition_dims[c];
+    std::vector<double> s(dim, 0.0), s2(dim, 0.0);
+    int64_t n = 0;
+    for (const FlowSide* side : {&d.source, &d.target}) {
+      const Tensor& f = side->features[c];
+      for (int64_t r = 0; r < f.size(0); ++r, ++n)
+        for (int64_t j = 0; j < dim; ++j) {
+          const double v = f.data()[r * dim + j];
+          s[j] += v;
+          s2[j] += v * v;
+        }
+    }
+    mean[c].resize(dim);
+    stdv[c].resize(dim);
+    for (int64_t j = 0; j < dim; ++j) {
+      mean[c][j] = n ? s[j] / n : 0.0;
+      stdv[c][j] = n ? std::sqrt(std::max(0.0, s2[j] / n - mean[c][j] * mean[c][j])) : 1.0;
+    }
+  }
+}
+
+void check_data(const FlowTrainData& d) {
+  const size_t C = d.condition_names.size();
+  if (C == 0 || d.condition_names[0] != "null") throw std::invalid_argument("FlowTrainData: the condition set must start with null");
+  if (d.condition_dims.size() != C) throw std::invalid_argument("FlowTrainData: condition_dims and condition_names differ in size");
+  for (const FlowSide* side : {&d.source, &d.target}) {
+    const char* who = side == &d.source ? "source" : "target";
+    if (side->tokens.ndim() != 2 || side->tokens.size(0) < 1)
+      throw std::invalid_argument(std::string("FlowTrainData: ") + who + " tokens must be [N >= 1, L]");
+    if (side->features.size() != C)
+      throw std::invalid_argument(std::string("FlowTrainData: ") + who + " has features for " +
+                                  std::to_string(side->features.size()) + " conditions, expected " + std::to_string(C));
+    for (size_t c = 1; c < C; ++c)
+      if (side->features[c].shape() != Shape{side->tokens.size(0), d.condition_dims[c]})
+        throw std::invalid_argument(std::string("FlowTrainData: ") + who + " features of '" + d.condition_names[c] +
+                                    "' are " + side->features[c].shape().str() + ", expected [" +
+                                    std::to_string(side->tokens.size(0)) + ", " + std::to_string(d.condition_dims[c]) + "]");
+    for (int64_t i = 0; i < side->tokens.numel(); ++i)
+      if (side->tokens.data()[i] < 0 || side->tokens.data()[i] >= side->vocab)
+        throw std::invalid_argument(std::string("FlowTrainData: ") + who + " token " + std::to_string(side->tokens.data()[i]) +
+                                    " outside the vocabulary [0, " + std::to_string(side->vocab) + ")");
+  }
+  if (d.source.tokens.size(1) != d.target.tokens.size(1))
+    throw std::invalid_argument("FlowTrainData: source and target windows have different token counts");
+}
+
+// Feature loss of one direction: mean over kept rows of |(phi_hat - phi) / std|^2 / dim.
+Tensor feature_loss(const Tensor& logits, const Tensor& codebook, const FeatureDecoder& decode, int64_t c,
+                    const Tensor& phi_in, const Tensor& inv_std, const Tensor& keep, double kept) {
+  Tensor post = softmax(logits);                                    // [B, L, V]
+  Tensor emb = matmul(post, codebook);                              // [B, L, C_code]: E[e] under the posterior
+  Tensor z = emb.transpose_last2().contiguous();                    // [B, C_code, L]
+  Tensor phi_hat = decode(z, c);                                    // [B, dim]
+  Tensor diff = mul(sub(phi_hat, phi_in), inv_std);                 // [B, dim]
+  Tensor per_row = sum(square(diff), 1);                            // [B]
+  return div_scalar(sum_all(mul(per_row, keep)), static_cast<float>(std::max(1.0, kept) * double(phi_in.size(1))));
+}
+
+}  // namespace
+
+FlowTrainer::FlowTrainer(const FlowConfig& c, const FlowTrainData& d)
+    : cfg(c), data(d), data_rng(c.train.seed, 2), coupling(parse_coupling_method(c.train.coupling)) {
+  check_data(d);
+  cfg.arch.seq_len = d.source.tokens.size(1);
+  cfg.arch.source_vocab = d.source.vocab;
+  cfg.arch.target_vocab = d.target.vocab;
+  cfg.arch.num_conditions = static_cast<int64_t>(d.condition_names.size());
+  cfg.arch.cond_max_dim = *std::max_element(d.condition_dims.begin(), d.condition_dims.end());
+  cfg.arch.validate(cfg.name);
+  kappa.exponent = cfg.train.kappa_exponent;
+  model = std::make_shared<FlowModel>(cfg.arch, cfg.train.seed);
+  model->train();
+  std::vector<std::vector<double>> mean, stdv;
+  condition_stats(d, mean, stdv);
+  model->set_condition_stats(mean, stdv);
+  // No weight decay on biases, norms and embeddings' null/positions (as is usual for transformers).
+  ParamGroup decay, no_decay;
+  no_decay.weight_decay = 0.0;
+  for (const NamedTensor& p : model->named_parameters()) {
+    const bool is_matrix = p.tensor.ndim() >= 2 && p.name.find("norm") == std::string::npos;
+    (is_matrix ? decay : no_decay).params.push_back(p);
+  }
+  AdamWOptions ao;
+  ao.lr = cfg.train.lr;
+  ao.beta1 = cfg.train.beta1;
+  ao.beta2 = cfg.train.beta2;
+  ao.weight_decay = cfg.train.weight_decay;
+  optimizer = std::make_unique<AdamW>(std::vector<ParamGroup>{decay, no_decay}, ao);
+  params_ = model->named_parameters();
+  schedule.base_lr = cfg.train.lr;
+  schedule.min_lr = cfg.train.min_lr;
+  schedule.warmup_steps = cfg.train.warmup;
+  schedule.total_steps = cfg.train.iterations;
+  schedule.validate();
+  const int64_t k = cfg.train.coupling_k;
+  rows_s_.resize(k);
+  rows_t_.resize(k);
+  pi_.resize(k);
+  fs_.resize(static_cast<size_t>(k * std::max<int64_t>(1, cfg.arch.cond_max_dim)));
+  ft_.resize(fs_.size());
+}
+
+FlowStepStats FlowTrainer::step(int64_t step) {
+  const FlowTrainOptions& o = cfg.train;
+  const int64_t k = o.coupling_k, B = o.batch, L = cfg.arch.seq_len;
+  const int64_t Vs = cfg.arch.source_vocab;
+  const int64_t dirs = o.reverse ? 2 : 1, R = dirs * B;
+  FlowStepStats st;
+  st.lr = schedule.lr(step);
+  optimizer->set_lr(st.lr);
+
+  // 1. condition and independent batches
+  const int64_t C = cfg.arch.num_conditions;
+  const int64_t c = static_cast<int64_t>(data_rng.below(static_cast<uint64_t>(C)));
+  st.condition = c;
+  const int64_t Ns = data.source.tokens.size(0), Nt = data.target.tokens.size(0);
+  for (int64_t i = 0; i < k; ++i) rows_s_[i] = static_cast<int32_t>(data_rng.below(static_cast<uint64_t>(Ns)));
+  for (int64_t i = 0; i < k; ++i) rows_t_[i] = static_cast<int32_t>(data_rng.below(static_cast<uint64_t>(Nt)));
+
+  // 2. coupling on normalised condition features
+  const int64_t dim = data.condition_dims[c];
+  if (c == 0) {
+    for (int64_t i = 0; i < k; ++i) pi_[i] = static_cast<int32_t>(i);
+  } else {
+    const float* Fs = data.source.features[c].data();
+    const float* Ft = data.target.features[c].data();
+    for (int64_t i = 0; i < k; ++i) {
+      model->normalize_condition(fs_.data() + i * dim, Fs + int64_t(rows_s_[i]) * dim, c, dim);
+      model->normalize_condition(ft_.data() + i * dim, Ft + int64_t(rows_t_[i]) * dim, c, dim);
+    }
+    pi_ = couple(fs_.data(), k, ft_.data(), k, dim, coupling);
+    double cost = 0;
+    for (int64_t i = 0; i < B; ++i)
+      for (int64_t j = 0; j < dim; ++j) {
+        const double dd = fs_[i * dim + j] - ft_[int64_t(pi_[i]) * dim + j];
+        cost += dd * dd;
+      }
+    st.coupling_cost = cost / double(B);
+  }
+
+  // 3. the mixture-path batch: rows [0, B) forward, [B, 2B) reverse
+  FlowInput in;
+  in.tokens = IndexTensor::empty({R, L});
+  in.q.resize(static_cast<size_t>(R));
+  in.cond = Tensor::empty({R, model->cond_input_dim()});
+  in.null_mask = Tensor::empty({R, 1});
+  in.direction = IndexTensor::empty({R});
+  IndexTensor target_fwd = IndexTensor::empty({B * L}), target_rev = IndexTensor::empty({B * L});
+  Tensor keep = Tensor::empty({R});
+  Tensor phi_fwd = Tensor::empty({B, std::max<int64_t>(dim, 1)}), phi_rev = Tensor::empty({B, std::max<int64_t>(dim, 1)});
+  double kept_fwd = 0, kept_rev = 0;
+  for (int64_t dir = 0; dir < dirs; ++dir)
+    for (int64_t i = 0; i < B; ++i) {
+      const int64_t r = dir * B + i;
+      const int32_t* src = data.source.tokens.data() + int64_t(rows_s_[i]) * L;
+      const int32_t* tgt = data.target.tokens.data() + int64_t(rows_t_[pi_[i]]) * L;
+      const double q = data_rng.uniform_double();
+      const bool dropped = c == 0 || data_rng.uniform_double() < o.p_mask;
+      const double kq = kappa.kappa(q);
+      for (int64_t l = 0; l < L; ++l) {
+        const bool take_x1 = data_rng.uniform_double() < kq;
+        const int32_t s_id = src[l], t_id = static_cast<int32_t>(Vs + tgt[l]);
+        // forward: x0 = source, x1 = target; reverse: x0 = target, x1 = source
+        in.tokens.data()[r * L + l] = dir == 0 ? (take_x1 ? t_id : s_id) : (take_x1 ? s_id : t_id);
+        (dir == 0 ? target_fwd : target_rev).data()[i * L + l] = dir == 0 ? tgt[l] : src[l];
+      }
+      in.q[r] = static_cast<float>(q);
+      in.null_mask.data()[r] = dropped ? 1.0f : 0.0f;
+      keep.data()[r] = dropped ? 0.0f : 1.0f;
+      in.direction.data()[r] = static_cast<int32_t>(dir);
+      // the condition is measured on the input side: source features forward, target reverse
+      const Tensor& F = dir == 0 ? data.source.features[c] : data.target.features[c];
+      const int64_t fr = dir == 0 ? rows_s_[i] : rows_t_[pi_[i]];
+      const float* phi = c == 0 ? nullptr : F.data() + fr * dim;
+      model->condition_input(in.cond.data(), r, 1, c, phi, dim);
+      if (c != 0) {
+        std::copy(phi, phi + dim, (dir == 0 ? phi_fwd : phi_rev).data() + i * dim);
+        (dir == 0 ? kept_fwd : kept_rev) += dropped ? 0.0 : 1.0;
+      }
+    }
+
+  // 4. losses
+  Tensor hidden = model->encode(in);  // [R, L, d]
+  Tensor logits_f = model->logits_target(hidden.narrow0(0, B));                  // [B, L, Vt]
+  Tensor loss = cross_entropy(logits_f.reshape({B * L, cfg.arch.target_vocab}), target_fwd);
+  Tensor logits_r;
+  if (o.reverse) {
+    logits_r = model->logits_source(hidden.narrow0(B, B));                       // [B, L, Vs]
+    loss = add(loss, cross_entropy(logits_r.reshape({B * L, Vs}), target_rev));
+  }
+  st.fm = loss.item();
+  if (c != 0 && o.alpha > 0 && (data.decode_target || data.decode_source)) {
+    const std::vector<float> sd = model->condition_std(c, dim);
+    Tensor inv_std = Tensor::empty({1, dim});
+    for (int64_t j = 0; j < dim; ++j) inv_std.data()[j] = 1.0f / sd[j];
+    Tensor feat;
+    if (data.decode_target && kept_fwd > 0)
+      feat = feature_loss(logits_f, data.target_codebook, data.decode_target, c, phi_fwd, inv_std, keep.narrow0(0, B),
+                          kept_fwd);
+    if (o.reverse && data.decode_source && kept_rev > 0) {
+      Tensor fr = feature_loss(logits_r, data.source_codebook, data.decode_source, c, phi_rev, inv_std,
+                               keep.narrow0(B, B), kept_rev);
+      feat = feat.defined() ? add(feat, fr) : fr;
+    }
+    if (feat.defined()) {
+      st.feat = feat.item();
+      loss = add(loss, mul_scalar(feat, static_cast<float>(o.alpha)));
+    }
+  }
+  st.loss = loss.item();
+  check_finite(st.loss, "loss", step + 1);
+
+  // 5. update
+  optimizer->zero_grad();
+  backward(loss);
+  check_finite_gradients(params_, step + 1);
+  st.grad_norm = o.grad_clip > 0 ? clip_grad_norm(params_, o.grad_clip) : grad_norm(model->parameters());
+  optimizer->step();
+  return st;
+}
+
+nlohmann::json flow_checkpoint_config(const FlowConfig& cfg, const FlowArch& arch, const nlohmann::json& identity) {
+  return {{"kind", "flow"}, {"config_name", cfg.name}, {"arch", arch.to_json()}, {"train", cfg.train.to_json()},
+          {"identity", identity}};
+}
+
+FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& opt) {
+  RunDir run(opt.run_dir);
+  FlowTrainer tr(cfg, data);
+  const nlohmann::json ckpt_config = flow_checkpoint_config(cfg, tr.arch(), opt.identity);
+  int64_t step = 0;
+  if (opt.resume) {
+    if (auto path = run.find_resume_checkpoint()) {
+      Checkpoint ck = load_checkpoint(*path);
+      check_config(ck.config, ckpt_config, *path);
+      load_module_state(ck, *tr.model);
+      load_optimizer_state(ck, *tr.optimizer);
+      tr.optimizer->set_num_steps(ck.optimizer_steps);
+      tr.data_rng = ck.rng("data");
+      step = ck.step;
+      if (opt.progress_out)
+        std::fprintf(opt.progress_out, "train-flow: resuming from %s at step %lld\n", path->c_str(), (long long)step);
+    } else if (opt.progress_out) {
+      std::fprintf(opt.progress_out, "train-flow: --resume: no checkpoint in %s, starting fresh\n", run.path().c_str());
+    }
+  }
+  {
+    std::ofstream cj(run.config_json());
+    cj << ckpt_config.dump(2) << "\n";
+  }
+  const int64_t total = cfg.train.iterations;
+  const int64_t end = opt.stop_after >= 0 ? std::min(total, opt.stop_after) : total;
+  CsvLog log(run.log_csv(), {"step", "lr", "loss", "l_fm", "l_feat", "coupling_cost", "condition", "grad_norm"},
+             opt.resume ? step : -1);
+  ProgressOptions po;
+  po.print_every = cfg.train.log_every;
+  std::unique_ptr<ProgressPrinter> progress;
+  if (opt.progress_out) progress = std::make_unique<ProgressPrinter>(total, opt.progress_out, po);
+  if (progress) progress->start(step);
+  auto save = [&](int64_t s) {
+    Checkpoint ck = make_checkpoint(*tr.model, tr.optimizer.get(), ckpt_config, s);
+    ck.add_rng("data", tr.data_rng);
+    save_checkpoint(run.checkpoint(s), ck);
+    save_checkpoint(run.latest_checkpoint(), ck);
+  };
+  FlowTrainResult res;
+  // running means of the logged values between log rows
+  double acc_fm = 0, acc_feat = 0, acc_cost = 0;
+  int64_t acc_n = 0, acc_feat_n = 0, acc_cost_n = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (; step < end; ++step) {
+    const int64_t s1 = step + 1;
+    res.last = tr.step(step);
+    acc_fm += res.last.fm;
+    ++acc_n;
+    if (res.last.condition != 0) {
+      acc_feat += res.last.feat, ++acc_feat_n;
+      acc_cost += res.last.coupling_cost, ++acc_cost_n;
+    }
+    const double m_fm = acc_fm / acc_n, m_feat = acc_feat_n ? acc_feat / acc_feat_n : 0.0,
+                 m_cost = acc_cost_n ? acc_cost / acc_cost_n : 0.0;
+    if (s1 % cfg.train.log_every == 0 || s1 == end) {
+      log.write_row({double(s1), res.last.lr, res.last.loss, m_fm, m_feat, m_cost, double(res.last.condition),
+                     res.last.grad_norm});
+      acc_fm = acc_feat = acc_cost = 0;
+      acc_n = acc_feat_n = acc_cost_n = 0;
+    }
+    if (progress) progress->update(s1, {{"L_FM", m_fm}, {"L_feat", m_feat}, {"cost", m_cost}});
+    if (s1 % cfg.train.checkpoint_every == 0 && s1 != end) save(s1);
+  }
+  if (progress) progress->finish();
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  res.steps = step;
+  save(step);
+  res.model = tr.model;
+  return res;
+}
+
+}  // namespace mf::flow

@@ -1,0 +1,110 @@
+// The codebook-flow trainer (MoReFlow §3.3, Algorithm 1). Each step:
+//   1. draws a condition c from the set (null included) and k = coupling_k source and k target
+//      windows independently (their tokens and condition features are precomputed);
+//   2. couples them on the normalised features of c: nn (argmin) or ot (exact assignment),
+//      coupling/couple.h; c = null couples at random (the independent coupling);
+//   3. takes the first `batch` pairs (x0 = source tokens, x1 = coupled target tokens), draws
+//      q ~ U[0, 1) per pair and x_q from the mixture path (flow/path.h), drops the condition to
+//      null with probability p_mask (classifier-free guidance), and builds the reverse rows the
+//      same way with the roles swapped (x0 = target, x1 = source) when `reverse` is on;
+//   4. L_FM = CE(logits_target, x1) + CE(logits_source, x0) (mean over positions each);
+//      L_feat (Eq. 12) = mean over rows whose condition was not dropped of
+//      |(Phi(x_in, c) - Phi(D(softmax(logits) E), c)) / std_c|^2 / dim_c, D the frozen decoder
+//      of the output character and E its codebook; both directions. L = L_FM + alpha L_feat.
+//   5. AdamW with the cosine schedule (1k warm-up in the paper config), gradient clipping.
+// Determinism: every draw comes from the random stream "data" (saved in checkpoints) in a fixed
+// order; dropout masks from the model's streams; ops are bit-identical for any thread count.
+// So a run stopped at step k and resumed ends bit-identical to an uninterrupted run.
+// Not here: reading datasets and tokenizers (flow/data.h builds FlowTrainData).
+#pragma once
+#include <cstdint>
+#include <cstdio>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "core/tensor.h"
+#include "coupling/couple.h"
+#include "flow/config.h"
+#include "flow/model.h"
+#include "flow/path.h"
+#include "nn/optim.h"
+#include "nn/schedule.h"
+
+namespace mf::flow {
+
+struct FlowSide {
+  IndexTensor tokens;            // [N, L] codes in [0, vocab)
+  std::vector<Tensor> features;  // per condition c: [N, dim_c] raw Phi (undefined for c = 0, null)
+  int64_t vocab = 0;
+};
+
+// Decodes an expected code embedding z [B, C_code, L] with a frozen decoder and returns
+// Phi_c [B, dim_c] of the decoded motion, differentiable in z.
+using FeatureDecoder = std::function<Tensor(const Tensor& z, int64_t condition)>;
+
+struct FlowTrainData {
+  FlowSide source, target;
+  std::vector<std::string> condition_names;  // [C], "null" first
+  std::vector<int64_t> condition_dims;       // [C], 0 for null
+  Tensor source_codebook, target_codebook;   // [V, C_code] (feature loss only)
+  FeatureDecoder decode_target;              // forward rows' feature loss; empty: none
+  FeatureDecoder decode_source;              // reverse rows' feature loss; empty: none
+};
+
+struct FlowStepStats {
+  double loss = 0, fm = 0, feat = 0, coupling_cost = 0, grad_norm = 0, lr = 0;
+  int64_t condition = 0;
+};
+
+// The training state: model, optimizer, schedule and the data stream; step() runs one update.
+class FlowTrainer {
+ public:
+  // Completes cfg.arch from the data (vocabularies, sequence length, condition set) and sets
+  // the model's condition statistics from the training features. Throws std::invalid_argument
+  // naming the field when the data is inconsistent.
+  FlowTrainer(const FlowConfig& cfg, const FlowTrainData& data);
+  // One update at 0-based `step` (sets the learning rate from the schedule).
+  FlowStepStats step(int64_t step);
+  FlowArch arch() const { return model->arch; }
+
+  FlowConfig cfg;
+  const FlowTrainData& data;
+  std::shared_ptr<FlowModel> model;
+  std::unique_ptr<AdamW> optimizer;
+  CosineWithWarmup schedule;
+  Rng data_rng;
+  CouplingMethod coupling;
+  KappaScheduler kappa;
+
+ private:
+  std::vector<NamedTensor> params_;
+  // scratch reused every step (sized once)
+  std::vector<int32_t> rows_s_, rows_t_, pi_;
+  std::vector<float> fs_, ft_;
+};
+
+struct FlowRunOptions {
+  std::string run_dir;
+  bool resume = false;
+  int64_t stop_after = -1;           // >= 0: stop (checkpointed) after this many total steps
+  std::FILE* progress_out = stderr;  // nullptr: silent
+  nlohmann::json identity = nlohmann::json::object();  // must match on resume
+};
+
+struct FlowTrainResult {
+  int64_t steps = 0;
+  FlowStepStats last;
+  double seconds = 0;
+  std::shared_ptr<FlowModel> model;
+};
+
+// {"kind": "flow", "config_name", "arch", "train", "identity"}
+nlohmann::json flow_checkpoint_config(const FlowConfig& cfg, const FlowArch& arch, const nlohmann::json& identity);
+
+FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& options);
+
+}  // namespace mf::flow

@@ -1,0 +1,164 @@
+// Sampler tests: driven by a fixed dummy posterior, the Euler sampler leaves a fraction of about
+// 1 - kappa(q) of positions on input tokens at time q (sampled and most-likely modes, linear and
+// quadratic kappa); guided posteriors (Eq. 10) mix, clip and renormalise as documented; gamma = 0
+// equals the unconditional model; the sampler is deterministic for a seed.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "core/autograd.h"
+#include "flow/model.h"
+#include "flow/retarget.h"
+#include "flow/sampler.h"
+#include "tests/support/check.h"
+
+using namespace mf;
+using namespace mf::flow;
+
+namespace {
+
+// Uniform posterior over V output tokens for every position.
+PosteriorFn uniform_posterior(int64_t V) {
+  return [V](const IndexTensor& x, double) { return Tensor::full({x.size(0), x.size(1), V}, 1.0f / float(V)); };
+}
+
+IndexTensor input_tokens(int64_t B, int64_t L, int64_t Vin) {
+  IndexTensor x = IndexTensor::empty({B, L});
+  for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = static_cast<int32_t>(i % Vin);
+  return x;
+}
+
+}  // namespace
+
+TEST_CASE("dummy posterior with kappa = q leaves about 1 - q of positions on source tokens") {
+  const int64_t B = 64, L = 64, Vin = 5, V = 7;  // output ids [Vin, Vin + V)
+  for (bool sample : {true, false}) {
+    INFO("sample " << sample);
+    SamplerOptions o;
+    o.steps = 16;
+    o.sample = sample;
+    o.seed = 3;
+    std::vector<double> frac;
+    IndexTensor out = euler_sample(uniform_posterior(V), input_tokens(B, L, Vin), Vin, V, o, &frac);
+    REQUIRE(frac.size() == 16);
+    for (int s = 0; s < 16; ++s) {
+      const double q = (s + 1) / 16.0;
+      // sampled: binomial over 4096 positions, sd <= 0.008; most likely: exact round(lambda m)
+      CHECK(std::fabs(frac[s] - (1.0 - q)) <= (sample ? 0.03 : 1e-12));
+    }
+    CHECK(frac.back() == 0.0);
+    for (int64_t i = 0; i < out.numel(); ++i) CHECK((out.data()[i] >= 0 && out.data()[i] < V));
+  }
+}
+
+TEST_CASE("dummy posterior with kappa = q^2 follows 1 - q^2") {
+  SamplerOptions o;
+  o.steps = 8;
+  o.sample = true;
+  o.kappa.exponent = 2.0;
+  std::vector<double> frac;
+  euler_sample(uniform_posterior(3), input_tokens(64, 64, 4), 4, 3, o, &frac);
+  for (int s = 0; s < 8; ++s) {
+    const double q = (s + 1) / 8.0;
+    CHECK(std::fabs(frac[s] - (1.0 - q * q)) <= 0.03);
+  }
+}
+
+TEST_CASE("sampler is deterministic for a seed and draws tokens in proportion to the posterior") {
+  // posterior: token 0 with 0.75, token 1 with 0.25 everywhere
+  PosteriorFn p = [](const IndexTensor& x, double) {
+    Tensor t = Tensor::empty({x.size(0), x.size(1), 2});
+    for (int64_t i = 0; i < x.numel(); ++i) t.data()[2 * i] = 0.75f, t.data()[2 * i + 1] = 0.25f;
+    return t;
+  };
+  SamplerOptions o;
+  o.sample = true;
+  o.seed = 11;
+  IndexTensor a = euler_sample(p, input_tokens(32, 32, 3), 3, 2, o);
+  IndexTensor b = euler_sample(p, input_tokens(32, 32, 3), 3, 2, o);
+  int64_t ones = 0;
+  for (int64_t i = 0; i < a.numel(); ++i) {
+    CHECK(a.data()[i] == b.data()[i]);
+    ones += a.data()[i];
+  }
+  CHECK(std::fabs(double(ones) / a.numel() - 0.25) < 0.04);
+  o.sample = false;
+  IndexTensor m = euler_sample(p, input_tokens(4, 8, 3), 3, 2, o);
+  for (int64_t i = 0; i < m.numel(); ++i) CHECK(m.data()[i] == 0);  // the most likely token
+  o.steps = 0;
+  CHECK_THROWS_AS(euler_sample(p, input_tokens(1, 2, 3), 3, 2, o), std::invalid_argument);
+}
+
+TEST_CASE("guided posterior mixes, clips negative mass and renormalises") {
+  const float n[] = {0.5f, 0.5f, 0.2f, 0.8f}, c[] = {0.9f, 0.1f, 0.6f, 0.4f};
+  Tensor pn = Tensor::from({2, 2}, n), pc = Tensor::from({2, 2}, c);
+  CHECK_ALLCLOSE(guided_posterior(pn, pc, 0.0), pn, 0.0, 0.0);
+  CHECK_ALLCLOSE(guided_posterior(pn, pc, 1.0), pc, 0.0, 0.0);
+  const float half[] = {0.7f, 0.3f, 0.4f, 0.6f};
+  CHECK_ALLCLOSE(guided_posterior(pn, pc, 0.5), Tensor::from({2, 2}, half), 1e-7, 0.0);
+  // gamma 2: row 0 -> (1.3, -0.3) -> clip (1.3, 0) -> (1, 0); row 1 -> (1.0, 0.0) unchanged
+  const float two[] = {1.0f, 0.0f, 1.0f, 0.0f};
+  CHECK_ALLCLOSE(guided_posterior(pn, pc, 2.0), Tensor::from({2, 2}, two), 1e-6, 0.0);
+}
+
+TEST_CASE("guidance 0 equals the unconditional model and guidance 1 differs from it") {
+  FlowArch a;
+  a.d_model = 32;
+  a.layers = 2;
+  a.heads = 4;
+  a.d_ff = 64;
+  a.dropout = 0.0;
+  a.seq_len = 8;
+  a.source_vocab = 10;
+  a.target_vocab = 12;
+  a.num_conditions = 2;
+  a.cond_max_dim = 3;
+  FlowModel m(a, 5);
+  m.eval();
+  IndexTensor codes = input_tokens(6, 8, 10);
+  Tensor phi = Tensor::empty({6, 3});
+  for (int64_t i = 0; i < phi.numel(); ++i) phi.data()[i] = 0.3f * float(i % 7) - 1.0f;
+  for (bool sample : {false, true}) {
+    SamplerOptions so;
+    so.sample = sample;
+    so.seed = 2;
+    IndexTensor g0 = sample_codes(m, codes, 1, phi, false, 0.0, so);
+    IndexTensor un = sample_codes(m, codes, 0, Tensor(), false, 1.0, so);
+    for (int64_t i = 0; i < g0.numel(); ++i) CHECK(g0.data()[i] == un.data()[i]);
+  }
+  // the conditional posterior is not the unconditional one (the condition reaches the model)
+  Tensor p1 = model_posterior(m, false, 1, phi, 1.0)(codes, 0.5);
+  Tensor p0 = model_posterior(m, false, 0, Tensor(), 1.0)(codes, 0.5);
+  CHECK_FALSE(test::allclose(p1, p0, 1e-6, 0.0).ok);
+  // and guidance 0.5 is their average
+  Tensor ph = model_posterior(m, false, 1, phi, 0.5)(codes, 0.5);
+  Tensor avg = Tensor::empty(p0.shape());
+  for (int64_t i = 0; i < avg.numel(); ++i) avg.data()[i] = 0.5f * p0.data()[i] + 0.5f * p1.data()[i];
+  CHECK_ALLCLOSE(ph, avg, 1e-6, 1e-5);
+}
+
+TEST_CASE("the inference path (W^T copies) gives the training path's posteriors and is dropped in training") {
+  FlowArch a;
+  a.d_model = 32;
+  a.layers = 2;
+  a.heads = 4;
+  a.d_ff = 64;
+  a.dropout = 0.1;
+  a.seq_len = 8;
+  a.source_vocab = 10;
+  a.target_vocab = 12;
+  a.num_conditions = 2;
+  a.cond_max_dim = 3;
+  FlowModel m(a, 6);
+  m.eval();
+  IndexTensor codes = input_tokens(5, 8, 22);
+  Tensor phi = Tensor::full({5, 3}, 0.25f);
+  Tensor plain = model_posterior(m, true, 1, phi, 1.5)(codes, 0.25);
+  m.prepare_inference();
+  CHECK(m.layers[0]->has_inference_cache());
+  Tensor fast = model_posterior(m, true, 1, phi, 1.5)(codes, 0.25);
+  CHECK_ALLCLOSE(fast, plain, 1e-6, 1e-4);  // another GEMM path: last bits only
+  m.train();
+  CHECK_FALSE(m.layers[0]->has_inference_cache());
+}

@@ -1,0 +1,261 @@
+// End-to-end flow training on a toy pair whose correct mapping is known: the "target character"
+// is a relabelled copy of the source (every code c becomes perm[c], position by position, as a
+// mirrored or scaled copy of a character maps its tokens). The two pools are unpaired (the
+// target pool is the mapped source pool shuffled); a per-position condition feature g(code)
+// lets the coupling find partners. The trained model must recover the mapping on new random
+// sequences (token accuracy >= 90 %), and reverse of forward must return the input. Also:
+// exact resume, the feature-loss path, and bad data errors.
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <unistd.h>
+#include <vector>
+
+#include "core/autograd.h"
+#include "core/ops/elementwise.h"
+#include "core/ops/reduce.h"
+#include "core/parallel.h"
+#include "flow/retarget.h"
+#include "flow/trainer.h"
+#include "nn/checkpoint.h"
+#include "tests/support/check.h"
+
+using namespace mf;
+using namespace mf::flow;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int64_t kVocab = 16, kLen = 8, kPool = 256;
+
+struct Toy {
+  std::vector<int32_t> perm;   // source code -> target code
+  std::vector<float> g;        // per source code feature value
+  FlowTrainData data;
+};
+
+// Features of a source sequence: g(x[l]) per position; of a target sequence: g(perm^-1(y[l])).
+void features_of(const Toy& toy, const int32_t* x, bool target, float* out) {
+  for (int64_t l = 0; l < kLen; ++l) {
+    int32_t c = x[l];
+    if (target) c = static_cast<int32_t>(std::find(toy.perm.begin(), toy.perm.end(), c) - toy.perm.begin());
+    out[l] = toy.g[c];
+  }
+}
+
+Toy make_toy(uint64_t seed) {
+  Toy t;
+  Rng rng(seed);
+  t.perm.resize(kVocab);
+  for (int64_t i = 0; i < kVocab; ++i) t.perm[i] = static_cast<int32_t>(i);
+  for (int64_t i = kVocab - 1; i > 0; --i) std::swap(t.perm[i], t.perm[rng.below(uint64_t(i + 1))]);
+  for (int64_t i = 0; i < kVocab; ++i) t.g.push_back(static_cast<float>(rng.uniform(-2, 2)));
+  IndexTensor src = IndexTensor::empty({kPool, kLen}), tgt = IndexTensor::empty({kPool, kLen});
+  for (int64_t i = 0; i < src.numel(); ++i) src.data()[i] = static_cast<int32_t>(rng.below(kVocab));
+  std::vector<int64_t> order(kPool);
+  for (int64_t i = 0; i < kPool; ++i) order[i] = i;
+  for (int64_t i = kPool - 1; i > 0; --i) std::swap(order[i], order[rng.below(uint64_t(i + 1))]);
+  for (int64_t i = 0; i < kPool; ++i)
+    for (int64_t l = 0; l < kLen; ++l) tgt.data()[i * kLen + l] = t.perm[src.data()[order[i] * kLen + l]];
+  t.data.condition_names = {"null", "per-position"};
+  t.data.condition_dims = {0, kLen};
+  for (FlowSide* side : {&t.data.source, &t.data.target}) {
+    const bool is_t = side == &t.data.target;
+    side->tokens = is_t ? tgt : src;
+    side->vocab = kVocab;
+    side->features.resize(2);
+    side->features[1] = Tensor::empty({kPool, kLen});
+    for (int64_t i = 0; i < kPool; ++i)
+      features_of(t, side->tokens.data() + i * kLen, is_t, side->features[1].data() + i * kLen);
+  }
+  return t;
+}
+
+FlowConfig toy_config(int64_t iterations) {
+  FlowConfig c;
+  c.name = "toy";
+  c.arch.d_model = 32;
+  c.arch.layers = 2;
+  c.arch.heads = 2;
+  c.arch.d_ff = 64;
+  c.arch.dropout = 0.0;
+  c.train.iterations = iterations;
+  c.train.batch = 64;
+  c.train.coupling = "nn";
+  c.train.coupling_k = 64;
+  c.train.lr = 3e-3;
+  c.train.warmup = 20;
+  c.train.min_lr = 2e-4;
+  c.train.p_mask = 0.1;
+  c.train.seed = 7;
+  c.train.log_every = 50;
+  c.train.checkpoint_every = 1000;
+  return c;
+}
+
+std::string temp_dir(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("mf_flow_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p.string();
+}
+
+double accuracy(const IndexTensor& got, const IndexTensor& want) {
+  int64_t ok = 0;
+  for (int64_t i = 0; i < got.numel(); ++i) ok += got.data()[i] == want.data()[i];
+  return double(ok) / double(got.numel());
+}
+
+}  // namespace
+
+TEST_CASE("toy pair: the trained flow recovers a known token mapping and reverse returns the input") {
+  Toy toy = make_toy(21);
+  FlowConfig cfg = toy_config(400);
+  FlowTrainer tr(cfg, toy.data);
+  for (int64_t s = 0; s < cfg.train.iterations; ++s) tr.step(s);
+  FlowModel& m = *tr.model;
+  m.eval();
+  // new random sequences (not in the pool)
+  const int64_t N = 64;
+  Rng rng(99);
+  IndexTensor x = IndexTensor::empty({N, kLen}), want = IndexTensor::empty({N, kLen});
+  Tensor phi = Tensor::empty({N, kLen});
+  for (int64_t i = 0; i < x.numel(); ++i) {
+    x.data()[i] = static_cast<int32_t>(rng.below(kVocab));
+    want.data()[i] = toy.perm[x.data()[i]];
+  }
+  for (int64_t i = 0; i < N; ++i) features_of(toy, x.data() + i * kLen, false, phi.data() + i * kLen);
+  SamplerOptions so;
+  IndexTensor y = sample_codes(m, x, 1, phi, false, 1.0, so);
+  const double acc = accuracy(y, want);
+  MESSAGE("toy forward token accuracy " << acc);
+  CHECK(acc >= 0.9);
+  // reverse of forward, conditioned on the features measured on the forward output
+  Tensor phi_y = Tensor::empty({N, kLen});
+  for (int64_t i = 0; i < N; ++i) features_of(toy, y.data() + i * kLen, true, phi_y.data() + i * kLen);
+  IndexTensor back = sample_codes(m, y, 1, phi_y, true, 1.0, so);
+  const double acc_back = accuracy(back, x);
+  MESSAGE("toy reverse-of-forward token accuracy " << acc_back);
+  CHECK(acc_back >= 0.9);
+  // sampled variations follow the mapping far above chance (1/16) and differ between seeds
+  so.sample = true;
+  so.seed = 4;
+  IndexTensor v = sample_codes(m, x, 1, phi, false, 1.0, so);
+  so.seed = 5;
+  IndexTensor v2 = sample_codes(m, x, 1, phi, false, 1.0, so);
+  MESSAGE("toy sampled token accuracy " << accuracy(v, want));
+  CHECK(accuracy(v, want) >= 0.2);
+  CHECK(accuracy(v, v2) < 1.0);
+}
+
+TEST_CASE("train_flow resumed at step k ends bit-identical to an uninterrupted run (1 and 2 threads)") {
+  Toy toy = make_toy(5);
+  FlowConfig cfg = toy_config(8);
+  cfg.arch.dropout = 0.1;  // dropout streams are part of the state
+  cfg.train.batch = 32;
+  cfg.train.coupling_k = 48;
+  cfg.train.coupling = "ot";
+  cfg.train.checkpoint_every = 3;
+  cfg.train.warmup = 2;
+  auto params_of = [](const FlowModel& m) {
+    std::vector<float> v;
+    for (const Tensor& p : m.parameters()) v.insert(v.end(), p.data(), p.data() + p.numel());
+    return v;
+  };
+  std::vector<float> ref;
+  for (int threads : {1, 2}) {
+    set_num_threads(threads);
+    const std::string a = temp_dir("full"), b = temp_dir("resumed");
+    FlowRunOptions o;
+    o.progress_out = nullptr;
+    o.run_dir = a;
+    FlowTrainResult full = train_flow(cfg, toy.data, o);
+    o.run_dir = b;
+    o.stop_after = 4;
+    train_flow(cfg, toy.data, o);
+    o.stop_after = -1;
+    o.resume = true;
+    FlowTrainResult resumed = train_flow(cfg, toy.data, o);
+    CHECK(resumed.steps == 8);
+    const std::vector<float> pf = params_of(*full.model), pr = params_of(*resumed.model);
+    REQUIRE(pf.size() == pr.size());
+    CHECK(std::memcmp(pf.data(), pr.data(), pf.size() * sizeof(float)) == 0);
+    if (ref.empty()) ref = pf;
+    else CHECK(std::memcmp(ref.data(), pf.data(), pf.size() * sizeof(float)) == 0);
+    CHECK(fs::exists(fs::path(b) / "log.csv"));
+    fs::remove_all(a);
+    fs::remove_all(b);
+  }
+  set_num_threads(2);
+}
+
+TEST_CASE("feature loss flows through a frozen decoder into the transformer, not into the decoder") {
+  Toy toy = make_toy(8);
+  // "decoder": Phi = mean over the L positions of the first kLen code channels of z [B, C, L]
+  const int64_t C = kLen;
+  Tensor dec_w = Tensor::full({1, C, 1}, 0.5f);  // frozen weight: no grad
+  toy.data.target_codebook = Tensor::empty({kVocab, C});
+  toy.data.source_codebook = Tensor::empty({kVocab, C});
+  Rng r(3);
+  for (int64_t i = 0; i < kVocab * C; ++i) {
+    toy.data.target_codebook.data()[i] = r.uniform(-1, 1);
+    toy.data.source_codebook.data()[i] = r.uniform(-1, 1);
+  }
+  toy.data.decode_target = [dec_w](const Tensor& z, int64_t) { return mean(mul(z, dec_w), 2); };
+  toy.data.decode_source = toy.data.decode_target;
+  FlowConfig cfg = toy_config(4);
+  cfg.train.warmup = 1;
+  cfg.train.batch = 16;
+  cfg.train.coupling_k = 16;
+  cfg.train.alpha = 0.2;
+  cfg.train.p_mask = 0.0;
+  FlowTrainer tr(cfg, toy.data);
+  bool saw_feat = false;
+  for (int64_t s = 0; s < 12; ++s) {
+    FlowStepStats st = tr.step(s % 4);
+    if (st.condition == 1) {
+      saw_feat = true;
+      CHECK(st.feat > 0);
+      CHECK(st.loss == doctest::Approx(st.fm + 0.2 * st.feat).epsilon(1e-5));
+      CHECK(st.coupling_cost >= 0);
+    } else {
+      CHECK(st.feat == 0);
+    }
+  }
+  CHECK(saw_feat);
+  CHECK_FALSE(dec_w.grad().defined());
+}
+
+TEST_CASE("flow trainer rejects inconsistent data with a clear message") {
+  Toy toy = make_toy(1);
+  toy.data.target.tokens.data()[3] = 99;
+  CHECK_THROWS_WITH_AS(FlowTrainer(toy_config(2), toy.data), doctest::Contains("outside the vocabulary"),
+                       std::invalid_argument);
+  Toy toy2 = make_toy(1);
+  toy2.data.condition_names[0] = "root-vel";
+  CHECK_THROWS_WITH_AS(FlowTrainer(toy_config(2), toy2.data), doctest::Contains("must start with null"),
+                       std::invalid_argument);
+  FlowConfig bad = toy_config(2);
+  bad.train.batch = 1000;
+  CHECK_THROWS_WITH_AS(bad.train.validate("cfg"), doctest::Contains("batch"), std::invalid_argument);
+  CHECK_THROWS_WITH_AS(parse_flow_config(nlohmann::json{{"train", {{"lr_typo", 1}}}}, "x.json"),
+                       doctest::Contains("unknown field 'lr_typo'"), std::invalid_argument);
+}
+
+TEST_CASE("the built-in flow configs load: paper is Table 3, cpu is smaller") {
+  const FlowConfig paper = load_flow_config("paper"), cpu = load_flow_config("cpu");
+  CHECK(paper.arch.d_model == 512);
+  CHECK(paper.arch.layers == 6);
+  CHECK(paper.arch.heads == 8);
+  CHECK(paper.arch.d_ff == 2048);
+  CHECK(paper.arch.dropout == doctest::Approx(0.1));
+  CHECK(paper.train.iterations == 200000);
+  CHECK(paper.train.lr == doctest::Approx(1e-4));
+  CHECK(paper.train.weight_decay == doctest::Approx(1e-2));
+  CHECK(paper.train.warmup == 1000);
+  CHECK(paper.train.alpha == doctest::Approx(0.2));
+  CHECK(cpu.arch.d_model < paper.arch.d_model);
+  CHECK(cpu.train.iterations < paper.train.iterations);
+  CHECK_THROWS_WITH_AS(load_flow_config("tiny"), doctest::Contains("no built-in config"), std::invalid_argument);
+}
