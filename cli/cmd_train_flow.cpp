@@ -79,8 +79,11 @@ void add_train_flow(CLI::App& app) {
                  (long long)data.target.tokens.size(0), cfg.train.coupling.c_str(), (long long)cfg.train.coupling_k,
                  num_threads(), list.c_str());
     FlowTrainResult r = train_flow(cfg, data, o);
-    std::printf("steps %lld in %.1f s: L_FM %.4f, L_feat %.4f, coupling cost %.4f\n", (long long)r.steps, r.seconds,
-                r.last.fm, r.last.feat, r.last.coupling_cost);
+    // r.last is the final step alone; a step that drew the null condition has no feature loss
+    // and no coupling cost, so say which it was (log.csv has the running means).
+    std::printf("steps %lld in %.1f s; last step: L_FM %.4f, L_feat %.4f, coupling cost %.4f%s\n", (long long)r.steps,
+                r.seconds, r.last.fm, r.last.feat, r.last.coupling_cost,
+                r.last.condition == 0 ? " (null condition)" : "");
   });
 }
 
