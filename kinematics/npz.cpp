@@ -188,37 +188,29 @@ void NpzWriter::add_member(const std::string& name, const std::string& header, c
   entries_.push_back(std::move(e));
 }
 
-void NpzWriter::add(const std::string& name, const float* data, const std::vector<int64_t>& shape) {
-  int64_t n = 1;
+namespace {
+// Number of elements of an array of `shape`; a negative dim is refused naming the array.
+uint64_t npz_element_count(const std::string& name, const std::vector<int64_t>& shape) {
+  uint64_t n = 1;
   for (int64_t d : shape) {
     if (d < 0) throw std::invalid_argument("NpzWriter: array '" + name + "' has a negative dim");
-    n *= d;
+    n *= static_cast<uint64_t>(d);
   }
-  add_member(name, npy_header("<f4", shape), data, sizeof(float) * static_cast<uint64_t>(n));
+  return n;
+}
+}  // namespace
+
+void NpzWriter::add(const std::string& name, const float* data, const std::vector<int64_t>& shape) {
+  add_member(name, npy_header("<f4", shape), data, sizeof(float) * npz_element_count(name, shape));
 }
 void NpzWriter::add(const std::string& name, const double* data, const std::vector<int64_t>& shape) {
-  int64_t n = 1;
-  for (int64_t d : shape) {
-    if (d < 0) throw std::invalid_argument("NpzWriter: array '" + name + "' has a negative dim");
-    n *= d;
-  }
-  add_member(name, npy_header("<f8", shape), data, sizeof(double) * static_cast<uint64_t>(n));
+  add_member(name, npy_header("<f8", shape), data, sizeof(double) * npz_element_count(name, shape));
 }
 void NpzWriter::add(const std::string& name, const int32_t* data, const std::vector<int64_t>& shape) {
-  int64_t n = 1;
-  for (int64_t d : shape) {
-    if (d < 0) throw std::invalid_argument("NpzWriter: array '" + name + "' has a negative dim");
-    n *= d;
-  }
-  add_member(name, npy_header("<i4", shape), data, sizeof(int32_t) * static_cast<uint64_t>(n));
+  add_member(name, npy_header("<i4", shape), data, sizeof(int32_t) * npz_element_count(name, shape));
 }
 void NpzWriter::add(const std::string& name, const int64_t* data, const std::vector<int64_t>& shape) {
-  int64_t n = 1;
-  for (int64_t d : shape) {
-    if (d < 0) throw std::invalid_argument("NpzWriter: array '" + name + "' has a negative dim");
-    n *= d;
-  }
-  add_member(name, npy_header("<i8", shape), data, sizeof(int64_t) * static_cast<uint64_t>(n));
+  add_member(name, npy_header("<i8", shape), data, sizeof(int64_t) * npz_element_count(name, shape));
 }
 
 namespace {
