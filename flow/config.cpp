@@ -140,12 +140,7 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
 
 std::string builtin_flow_config_text(const std::string& name) {
   std::string_view text = mf::kin::embedded_asset("configs/flow-" + name + ".json");
-  if (!text.empty()) return std::string(text);
-  std::ifstream in(std::string(MF_FLOW_CONFIG_DIR) + "/flow-" + name + ".json");
-  if (!in) return {};
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
+  return std::string(text);  // empty when there is no such built-in config
 }
 
 FlowConfig load_flow_config(const std::string& name_or_path) {

@@ -3,7 +3,7 @@
 # row-major engine and MuJoCo).
 file(GLOB MF_KIN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 
-# Embedded assets: the repo's own models, character specs and skeletons are compiled into the
+# Embedded assets: the repo's own models, character specs, skeletons and vq/flow configs are compiled into the
 # library so an installed `moreflow` works without the source tree (kinematics/embedded_assets.h).
 # Generated at configure time: every file becomes one raw string literal keyed by its path below
 # assets/ ("models/small_humanoid.xml"). Editing or adding an asset re-runs the configure step
@@ -11,7 +11,8 @@ file(GLOB MF_KIN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 # content changes, so unrelated reconfigures rebuild nothing.
 set(MF_ASSETS_DIR ${PROJECT_SOURCE_DIR}/assets)
 file(GLOB MF_EMBEDDED_ASSET_FILES CONFIGURE_DEPENDS
-     ${MF_ASSETS_DIR}/models/*.xml ${MF_ASSETS_DIR}/characters/*.json ${MF_ASSETS_DIR}/skeletons/*.bvh)
+     ${MF_ASSETS_DIR}/models/*.xml ${MF_ASSETS_DIR}/characters/*.json ${MF_ASSETS_DIR}/skeletons/*.bvh
+     ${MF_ASSETS_DIR}/configs/*.json)
 list(SORT MF_EMBEDDED_ASSET_FILES)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${MF_EMBEDDED_ASSET_FILES})
 # Raw-string delimiter (at most 16 characters by the C++ standard); a file containing the closing

@@ -26,7 +26,7 @@ function(mf_add_test_suite module)
 endfunction()
 
 mf_add_test_suite(core mf_core)
-foreach(module nn vq flow coupling kinematics)
+foreach(module nn vq flow coupling kinematics eval viz infer dist)
   if(TARGET mf_${module})
     mf_add_test_suite(${module} mf_${module})
   endif()

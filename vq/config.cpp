@@ -145,12 +145,7 @@ VqConfig parse_vq_config(const nlohmann::json& j, const std::string& character, 
 std::string builtin_vq_config_text(const std::string& name) {
   const std::string asset = "configs/vq-" + name + ".json";
   std::string_view text = mf::kin::embedded_asset(asset);
-  if (!text.empty()) return std::string(text);
-  std::ifstream in(std::string(MF_VQ_CONFIG_DIR) + "/vq-" + name + ".json");
-  if (!in) return {};
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
+  return std::string(text);  // empty when there is no such built-in config
 }
 
 VqConfig load_vq_config(const std::string& name_or_path, const std::string& character) {
