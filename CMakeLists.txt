@@ -40,7 +40,9 @@ endif()
 include(cmake/MultiIsa.cmake)
 
 add_subdirectory(core)
-foreach(dir nn vq flow coupling kinematics eval viz infer dist)
+# Module folders after core (a folder without a CMakeLists.txt is skipped; -DMF_MODULES=... trims).
+set(MF_MODULES "nn;vq;flow;coupling;kinematics;eval;viz;infer;dist" CACHE STRING "module folders to build")
+foreach(dir ${MF_MODULES})
   if(EXISTS ${PROJECT_SOURCE_DIR}/${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()

@@ -1,8 +1,8 @@
 // `moreflow retarget --model RUN --input FILE --condition NAME --guidance G --out FILE
 //  [--reverse] [--via RUN] [--steps N] [--samples N --seed S] [--stream]`: retargets a clip with
 // a trained codebook flow (flow/retarget.h) and writes BVH (skeleton targets) or qpos CSV
-// (MJCF targets). --via RUN chains a second model (A -> B with --model, B -> C with --via; each
-// hop's direction follows the characters). --samples N writes N variations (sampled jumps and
+// (MJCF targets). --via RUN chains a second model (A -> B with --model, in the direction --reverse gives;
+// B -> C with --via, whose direction follows from B). --samples N writes N variations (sampled jumps and
 // tokens, seeds S, S+1, ...) to OUT_0.ext, OUT_1.ext, ... (OUT itself when N = 1).
 // --stream reads input frames on stdin (skeleton inputs: one BVH MOTION row per line in the
 // character's channel order; MJCF inputs: one qpos row per line, comma-separated, optionally

@@ -129,10 +129,15 @@ struct IkSpecReader {
       if (ee) *ee = e;
       return e->body;
     }
-    const int b = source.character->body_index(name);
+    int b = source.character->body_index(name);
+    // A source spec may name its own body for one of the human skeleton's ("body_aliases":
+    // {"Chest": "Spine1"}), so target specs written for the human also work from other skeletons.
+    const json& aliases = source.spec.document.contains("body_aliases") ? source.spec.document["body_aliases"] : json();
+    if (b < 0 && aliases.is_object() && aliases.contains(name) && aliases[name].is_string())
+      b = source.character->body_index(aliases[name].get<std::string>());
     if (b < 0)
       fail(field, "expected an end-effector or body of the source character '" + source.character->name() + "', found '" +
-                      name + "'");
+                      name + "' (a source spec can map it with \"body_aliases\")");
     return b;
   }
   double number(const std::string& field, const json& v, double lo = -std::numeric_limits<double>::infinity()) const {
