@@ -349,6 +349,30 @@ TEST_CASE("ik: spec weights are read and bad ik fields name the field") {
   CHECK(message({{"rest_keyframe", "nope"}}).find("ik.rest_keyframe") != std::string::npos);
 }
 
+TEST_CASE("ik: a source spec's body_aliases name its own body for a human body name") {
+  // The small humanoid's torso task reads the source body "Chest"; a source skeleton that calls
+  // it something else maps the name with "body_aliases" (the CMU specs: Chest -> Spine1).
+  const fs::path dir = fs::path(MF_SOURCE_DIR) / "assets" / "characters";
+  nlohmann::json robot_doc = nlohmann::json::parse(read_resolved_text(dir / "small-humanoid.json"));
+  robot_doc["ik"]["orientations"][0]["source"] = "UpperTorso";  // a name the human skeleton lacks
+  const LoadedCharacter robot = load_character(parse_character_spec(robot_doc, dir));
+  nlohmann::json human_doc = nlohmann::json::parse(read_resolved_text(dir / "human.json"));
+  std::string message = "no error";
+  try {
+    make_ik_config(load_character(parse_character_spec(human_doc, dir)), robot);
+  } catch (const SpecError& e) {
+    message = e.what();
+  }
+  CHECK(message.find("ik.orientations[0].source") != std::string::npos);
+  CHECK(message.find("body_aliases") != std::string::npos);
+  human_doc["body_aliases"] = {{"UpperTorso", "Chest"}};
+  const LoadedCharacter aliased = load_character(parse_character_spec(human_doc, dir));
+  const IkConfig cfg = make_ik_config(aliased, robot);
+  REQUIRE(cfg.orientations.size() == 2);
+  CHECK(cfg.orientations[0].source_body == aliased.character->body_index("Chest"));
+  CHECK(cfg.orientations[0].source_body >= 0);
+}
+
 // --- real data ---
 
 TEST_CASE("ik: the reference pose of the Bandai skeleton is a T-pose like the human's (shared data)") {
