@@ -21,7 +21,8 @@ bool ends_with(const std::string& s, const std::string& suffix) {
 kin::LoadedCharacter load_tokenizer_character(const LoadedTokenizer& tok, const kin::SpecSearchPaths& search) {
   const std::string name = tok.config.at("identity").value("character", "");
   if (name.empty()) throw std::runtime_error(tok.path + ": the tokenizer does not name its character");
-  return kin::load_character_by_name(name, search);
+  // $MOREFLOW_MODELS_ROOT is searched too (specs of real characters name files below it).
+  return kin::load_character_by_name(name, kin::search_paths_with_env(search.roots));
 }
 
 kin::FeatureStats tokenizer_stats(const LoadedTokenizer& tok) {

@@ -14,7 +14,8 @@
 
 namespace mf::vq {
 
-// The character a tokenizer was trained for (config identity.character), loaded by name.
+// The character a tokenizer was trained for (config identity.character), loaded by name; the
+// search roots are `search` then $MOREFLOW_MODELS_ROOT.
 kin::LoadedCharacter load_tokenizer_character(const LoadedTokenizer& tok, const kin::SpecSearchPaths& search = {});
 // The normalisation statistics the tokenizer was trained with.
 kin::FeatureStats tokenizer_stats(const LoadedTokenizer& tok);
