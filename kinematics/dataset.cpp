@@ -546,20 +546,7 @@ Dataset build_skeleton_dataset(const LoadedCharacter& lc, const std::vector<std:
     throw std::invalid_argument(fn + ": character '" + lc.character->name() +
                                 "' is not a BVH skeleton (MJCF characters need IK: moreflow prepare)");
   if (opt.fps < 0) throw std::invalid_argument(fn + ": fps must be positive, or 0 to keep each clip's own");
-  std::vector<ClipTag> tags;
-  std::map<std::string, size_t> first_file;
-  for (size_t i = 0; i < files.size(); ++i) {
-    const std::string name = clip_name_from_path(files[i]);
-    auto [it, inserted] = first_file.emplace(name, i);
-    if (!inserted)
-      throw std::invalid_argument(fn + ": clip name '" + name + "' comes from both '" + files[it->second] + "' and '" +
-                                  files[i] + "' (clip names are file stems and must be unique)");
-    std::string category = opt.default_category;
-    if (auto c = opt.categories.find(name); c != opt.categories.end()) category = c->second;
-    else if (opt.require_category)
-      throw std::invalid_argument(fn + ": clip '" + name + "' (" + files[i] + ") has no category in the category list");
-    tags.push_back({name, category});
-  }
+  const std::vector<ClipTag> tags = tag_clip_files(fn, files, opt.categories, opt.default_category, opt.require_category);
   if (files.empty()) throw std::invalid_argument(fn + ": no BVH files");
 
   DatasetBuilder builder(lc);

@@ -95,20 +95,7 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
   if (opt.threads < 1) throw std::invalid_argument(fn + ": threads must be at least 1");
 
   // Tags of every input clip, the split over all of them, then the kept ones.
-  std::vector<ClipTag> tags;
-  std::map<std::string, size_t> first_file;
-  for (size_t i = 0; i < files.size(); ++i) {
-    const std::string name = clip_name_from_path(files[i]);
-    auto [it, inserted] = first_file.emplace(name, i);
-    if (!inserted)
-      throw std::invalid_argument(fn + ": clip name '" + name + "' comes from both '" + files[it->second] + "' and '" +
-                                  files[i] + "' (clip names are file stems and must be unique)");
-    std::string category = opt.default_category;
-    if (auto c = opt.categories.find(name); c != opt.categories.end()) category = c->second;
-    else if (opt.require_category)
-      throw std::invalid_argument(fn + ": clip '" + name + "' (" + files[i] + ") has no category in the category list");
-    tags.push_back({name, category});
-  }
+  const std::vector<ClipTag> tags = tag_clip_files(fn, files, opt.categories, opt.default_category, opt.require_category);
   const DatasetSplit split = make_split(opt.split, tags);
   std::vector<size_t> kept;
   PrepareReport rep;

@@ -190,6 +190,26 @@ DatasetSplit split_by_lists(const std::vector<std::string>& clip_names, const Sp
 
 std::string clip_name_from_path(const std::string& path) { return std::filesystem::path(path).stem().string(); }
 
+std::vector<ClipTag> tag_clip_files(const std::string& context, const std::vector<std::string>& files,
+                                    const CategoryTable& categories, const std::string& default_category,
+                                    bool require_category) {
+  std::vector<ClipTag> tags;
+  std::map<std::string, size_t> first_file;
+  for (size_t i = 0; i < files.size(); ++i) {
+    const std::string name = clip_name_from_path(files[i]);
+    auto [it, inserted] = first_file.emplace(name, i);
+    if (!inserted)
+      throw std::invalid_argument(context + ": clip name '" + name + "' comes from both '" + files[it->second] +
+                                  "' and '" + files[i] + "' (clip names are file stems and must be unique)");
+    std::string category = default_category;
+    if (auto c = categories.find(name); c != categories.end()) category = c->second;
+    else if (require_category)
+      throw std::invalid_argument(context + ": clip '" + name + "' (" + files[i] + ") has no category in the category list");
+    tags.push_back({name, category});
+  }
+  return tags;
+}
+
 std::vector<std::string> read_name_list(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path + ": cannot open the clip name list");

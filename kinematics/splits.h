@@ -110,4 +110,11 @@ CategoryTable read_category_csv(const std::string& path, const std::map<std::str
 // The clip name of a file path: its stem ("a/b/walk_001.bvh" -> "walk_001").
 std::string clip_name_from_path(const std::string& path);
 
+// The tag of every file in order: its clip name and its category from `categories`, else
+// `default_category` (or, with `require_category`, an error). Throws std::invalid_argument
+// prefixed with `context` when two files give one clip name or a required category is missing.
+std::vector<ClipTag> tag_clip_files(const std::string& context, const std::vector<std::string>& files,
+                                    const CategoryTable& categories, const std::string& default_category,
+                                    bool require_category);
+
 }  // namespace mf::kin
