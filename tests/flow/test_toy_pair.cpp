@@ -3,12 +3,17 @@
 // mirrored or scaled copy of a character maps its tokens). The two pools are unpaired (the
 // target pool is the mapped source pool shuffled); a per-position condition feature g(code)
 // lets the coupling find partners. The trained model must recover the mapping on new random
-// sequences (token accuracy >= 90 %), and reverse of forward must return the input. Also:
-// exact resume, the feature-loss path, and bad data errors.
+// sequences (token accuracy >= 90 %), and reverse of forward must return the input. The mapping
+// test trains the CPU-SIZE model (issue #7): the architecture of the built-in cpu config
+// (assets/configs/flow-cpu.json: d_model 128, 3 layers, 4 heads, d_ff 512); under MF_SANITIZED=1
+// (the ASan/UBSan CI, where it would be too slow) it keeps the smaller d_model 32, 2-layer model. Also: exact
+// resume, the feature-loss path, and bad data errors (on the small model).
 #include <doctest/doctest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <unistd.h>
 #include <vector>
@@ -95,6 +100,22 @@ FlowConfig toy_config(int64_t iterations) {
   return c;
 }
 
+bool sanitized() {
+  const char* v = std::getenv("MF_SANITIZED");
+  return v != nullptr && std::strcmp(v, "") != 0 && std::strcmp(v, "0") != 0;
+}
+
+// The toy recipe on the cpu config's architecture (its dropout 0.1 included); the learning rate
+// lowered for the 4x wider model. 300 steps: measured 99.0 % forward and 98.2 % reverse-of-forward
+// accuracy (200 steps already gave 97.7 % / 95.9 %), about 19 s of CPU.
+FlowConfig toy_cpu_size_config(int64_t iterations) {
+  FlowConfig c = toy_config(iterations);
+  c.arch = load_flow_config("cpu").arch;
+  c.name = "toy-cpu-size";
+  c.train.lr = 1e-3;
+  return c;
+}
+
 std::string temp_dir(const std::string& name) {
   fs::path p = fs::temp_directory_path() / ("mf_flow_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
@@ -109,9 +130,19 @@ double accuracy(const IndexTensor& got, const IndexTensor& want) {
 
 }  // namespace
 
-TEST_CASE("toy pair: the trained flow recovers a known token mapping and reverse returns the input") {
+TEST_CASE("toy pair: the trained cpu-size flow recovers a known token mapping and reverse returns the input") {
   Toy toy = make_toy(21);
-  FlowConfig cfg = toy_config(400);
+  const bool small = sanitized();
+  FlowConfig cfg = small ? toy_config(400) : toy_cpu_size_config(300);
+  if (!small) {
+    // the architecture really is the cpu config's (flow-cpu.json)
+    CHECK(cfg.arch.d_model == 128);
+    CHECK(cfg.arch.layers == 3);
+    CHECK(cfg.arch.heads == 4);
+    CHECK(cfg.arch.d_ff == 512);
+  }
+  MESSAGE("toy model: d_model " << cfg.arch.d_model << ", " << cfg.arch.layers << " layers, " << cfg.arch.heads
+                                << " heads, d_ff " << cfg.arch.d_ff << ", " << cfg.train.iterations << " steps");
   FlowTrainer tr(cfg, toy.data);
   for (int64_t s = 0; s < cfg.train.iterations; ++s) tr.step(s);
   FlowModel& m = *tr.model;
@@ -147,6 +178,14 @@ TEST_CASE("toy pair: the trained flow recovers a known token mapping and reverse
   MESSAGE("toy sampled token accuracy " << accuracy(v, want));
   CHECK(accuracy(v, want) >= 0.2);
   CHECK(accuracy(v, v2) < 1.0);
+  // guidance 0 is the unconditional (null) model: the per-position features no longer matter
+  so.sample = false;
+  Tensor phi_other = Tensor::empty({N, kLen});
+  for (int64_t i = 0; i < phi_other.numel(); ++i) phi_other.data()[i] = static_cast<float>(rng.uniform(-2, 2));
+  IndexTensor u = sample_codes(m, x, 1, phi, false, 0.0, so);
+  IndexTensor u2 = sample_codes(m, x, 1, phi_other, false, 0.0, so);
+  MESSAGE("toy guidance-0 token accuracy " << accuracy(u, want));
+  CHECK(accuracy(u, u2) == 1.0);
 }
 
 TEST_CASE("train_flow resumed at step k ends bit-identical to an uninterrupted run (1 and 2 threads)") {
