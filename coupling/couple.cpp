@@ -11,11 +11,16 @@ namespace mf {
 CouplingMethod parse_coupling_method(const std::string& name) {
   if (name == "nn") return CouplingMethod::NearestNeighbour;
   if (name == "ot") return CouplingMethod::OptimalTransport;
-  throw std::invalid_argument("unknown coupling method '" + name + "' (expected nn or ot)");
+  if (name == "random") return CouplingMethod::Random;
+  throw std::invalid_argument("unknown coupling method '" + name + "' (expected nn, ot or random)");
 }
 
 const char* coupling_method_name(CouplingMethod method) {
-  return method == CouplingMethod::OptimalTransport ? "ot" : "nn";
+  switch (method) {
+    case CouplingMethod::OptimalTransport: return "ot";
+    case CouplingMethod::Random: return "random";
+    default: return "nn";
+  }
 }
 
 std::vector<int32_t> couple(const float* source, int64_t k, const float* target, int64_t kt, int64_t d,
@@ -26,8 +31,8 @@ std::vector<int32_t> couple(const float* source, int64_t k, const float* target,
     throw std::invalid_argument(who + ": expected non-empty feature sets [k, d], [k', d], got k = " +
                                 std::to_string(k) + ", k' = " + std::to_string(kt) + ", d = " +
                                 std::to_string(d));
-  if (method == CouplingMethod::OptimalTransport && k > kt)
-    throw std::invalid_argument(who + ": ot needs at least as many target rows as source rows, got k = " +
+  if (method != CouplingMethod::NearestNeighbour && k > kt)
+    throw std::invalid_argument(who + ": " + coupling_method_name(method) + " needs at least as many target rows as source rows, got k = " +
                                 std::to_string(k) + " > k' = " + std::to_string(kt));
   if (!source || !target) throw std::invalid_argument(who + ": null feature pointer");
   if (const int64_t bad = kernels::first_nonfinite(source, k * d); bad >= 0)
@@ -36,10 +41,15 @@ std::vector<int32_t> couple(const float* source, int64_t k, const float* target,
   if (const int64_t bad = kernels::first_nonfinite(target, kt * d); bad >= 0)
     throw std::invalid_argument(who + ": target feature [" + std::to_string(bad / d) + ", " +
                                 std::to_string(bad % d) + "] is not finite");
+  std::vector<int32_t> pi(static_cast<size_t>(k));
+  if (method == CouplingMethod::Random) {
+    // The batches were drawn independently: row i with row i is already a random pairing.
+    for (int64_t i = 0; i < k; ++i) pi[i] = static_cast<int32_t>(i);
+    return pi;
+  }
   // [k, kt] from the buffer pool: reused across training steps, never zero-filled.
   const Tensor cost = Tensor::empty({k, kt});
   pairwise_cost(metric, source, k, target, kt, d, cost.data());
-  std::vector<int32_t> pi(static_cast<size_t>(k));
   if (method == CouplingMethod::NearestNeighbour) {
     rowwise_argmin(cost.data(), k, kt, pi.data());
   } else {

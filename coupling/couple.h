@@ -4,6 +4,9 @@
 //   nn: pi[i] = argmin_j cost[i, j]            (many-to-one allowed)
 //   ot: pi = the permutation minimising sum_i cost[i, pi[i]] (exact, coupling/lsap.h); needs
 //       k <= k' (every source row gets a distinct target row)
+//   random: pi[i] = i, the ablation "random pairing instead of condition coupling": the trainer
+//       draws the source and target batches independently, so pairing row i with row i is a
+//       uniformly random pairing; the features are checked but not read; needs k <= k'
 // cost is the squared Euclidean (Eq. 14) or cosine distance of the features (coupling/cost.h).
 #pragma once
 #include <cstdint>
@@ -18,13 +21,14 @@ namespace mf {
 enum class CouplingMethod : int {
   NearestNeighbour = 0,  // "nn"
   OptimalTransport,      // "ot"
+  Random,                // "random"
 };
-// "nn" | "ot"; throws std::invalid_argument naming the accepted values.
+// "nn" | "ot" | "random"; throws std::invalid_argument naming the accepted values.
 CouplingMethod parse_coupling_method(const std::string& name);
 const char* coupling_method_name(CouplingMethod method);
 
 // source [k, d], target [kt, d] row-major -> pi [k] (indices into target rows). Throws
-// std::invalid_argument for empty sets, d < 1, non-finite features or (ot) k > kt.
+// std::invalid_argument for empty sets, d < 1, non-finite features or (ot, random) k > kt.
 std::vector<int32_t> couple(const float* source, int64_t k, const float* target, int64_t kt, int64_t d,
                             CouplingMethod method, CostMetric metric = CostMetric::SquaredEuclidean);
 // Tensor form: source [k, d], target [k', d] (float, any strides) -> IndexTensor [k].

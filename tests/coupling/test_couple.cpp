@@ -120,6 +120,32 @@ TEST_CASE("couple: errors name the method, metric and the problem") {
     parse_coupling_method("sinkhorn");
     FAIL("expected std::invalid_argument");
   } catch (const std::invalid_argument& e) {
-    CHECK(std::string(e.what()).find("nn or ot") != std::string::npos);
+    CHECK(std::string(e.what()).find("nn, ot or random") != std::string::npos);
   }
+}
+
+TEST_CASE("couple: random pairs row i with row i whatever the features") {
+  Rng rng(7);
+  const int64_t k = 9, kt = 12, d = 3;
+  const std::vector<float> s = normal(rng, k * d), t = normal(rng, kt * d);
+  const std::vector<int32_t> pi = couple(s.data(), k, t.data(), kt, d, CouplingMethod::Random);
+  REQUIRE(pi.size() == size_t(k));
+  for (int64_t i = 0; i < k; ++i) CHECK(pi[i] == i);
+  // Not the nearest neighbours: moving the target rows changes nn but not random.
+  std::vector<float> t2 = t;
+  std::reverse(t2.begin(), t2.end());
+  CHECK(couple(s.data(), k, t2.data(), kt, d, CouplingMethod::Random) == pi);
+  CHECK(parse_coupling_method("random") == CouplingMethod::Random);
+  CHECK(std::string(coupling_method_name(CouplingMethod::Random)) == "random");
+  try {
+    couple(t.data(), kt, s.data(), k, d, CouplingMethod::Random);
+    FAIL("expected std::invalid_argument");
+  } catch (const std::invalid_argument& e) {
+    CHECK(std::string(e.what()).find("couple(random, sqeuclidean): random needs") != std::string::npos);
+  }
+  std::vector<float> bad = s;
+  bad[4] = NAN;
+  CHECK_THROWS_AS(couple(bad.data(), k, t.data(), kt, d, CouplingMethod::Random), std::invalid_argument);
+  const IndexTensor pt = couple(Tensor::from({k, d}, s.data()), Tensor::from({kt, d}, t.data()), CouplingMethod::Random);
+  for (int64_t i = 0; i < k; ++i) CHECK(pt.data()[i] == i);
 }

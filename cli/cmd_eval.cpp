@@ -1,0 +1,134 @@
+// `moreflow eval --source-data HUMAN.mfd --target-data T.mfd [--target-data ...]
+//  [--model [LABEL=]RUN]... [--baseline ik|nn]... [--condition root-vel] [--guidance 2]
+//  [--out eval.json] [--models-root DIR]... [--max-clips N] [--seed S]`: the retargeting
+// evaluation (eval/evaluate.h, docs/eval.md). The source dataset's eval part gives the held-out
+// clips; each target dataset gives a target character and its nearest-neighbour pool. Prints
+// a Markdown table shaped like the paper's Table 1 (rows = method x target; FID, DIV, ALI, NAT
+// per category) on stdout, writes it as JSON to --out, and a progress line on stderr.
+// Without --model and --baseline it runs both baselines.
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "cli/command_registry.h"
+#include "core/parallel.h"
+#include "eval/evaluate.h"
+#include "eval/table.h"
+#include "flow/retarget.h"
+#include "kinematics/dataset.h"
+#include "kinematics/spec.h"
+
+namespace {
+
+using namespace mf;
+
+struct EvalArgs {
+  std::string source_data, out = "eval.json", condition = "root-vel";
+  std::vector<std::string> target_data, models, baselines, roots;
+  double guidance = 2.0;
+  int steps = 16, max_clips = 0, threads = 0, window_stride = 8, nn_stride = 4, div_pairs = 300;
+  uint64_t seed = 0;
+};
+
+// "label=RUN" -> (label, RUN); "RUN" -> (RUN's folder name, RUN).
+std::pair<std::string, std::string> split_model(const std::string& s) {
+  const size_t eq = s.find('=');
+  if (eq != std::string::npos && eq > 0) return {s.substr(0, eq), s.substr(eq + 1)};
+  std::filesystem::path p(s);
+  std::string name = p.filename().string();
+  if (name.empty()) name = p.parent_path().filename().string();
+  return {name.empty() ? s : name, s};
+}
+
+eval::EvalTarget load_target(const std::string& path, const kin::SpecSearchPaths& search) {
+  eval::EvalTarget t;
+  t.dataset = kin::Dataset::load(path);
+  t.character = kin::load_character_by_name(t.dataset.character(), search);
+  if (kin::character_spec_hash(t.character.spec) != t.dataset.spec_hash())
+    throw std::runtime_error(path + ": made for another spec of " + t.dataset.character() +
+                             " (spec hash differs from the built-in/--models-root spec)");
+  return t;
+}
+
+void add_eval(CLI::App& app) {
+  auto* cmd = app.add_subcommand("eval", "Evaluate retargeting (FID, DIV, ALI, NAT) of flow models and baselines");
+  static EvalArgs a;
+  cmd->add_option("--source-data", a.source_data, "source dataset with an eval part (prepare --keep source,eval)")->required();
+  cmd->add_option("--target-data", a.target_data, "target character's dataset (repeatable: one per target)")->required();
+  cmd->add_option("--model", a.models, "train-flow run, optionally LABEL=RUN (repeatable)");
+  cmd->add_option("--baseline", a.baselines, "ik or nn (repeatable; default both when no --model)");
+  cmd->add_option("--condition", a.condition, "condition the methods keep and ALI measures")->default_val("root-vel");
+  cmd->add_option("--guidance", a.guidance, "guidance scale gamma for flow rows (Eq. 10)")->default_val(2.0);
+  cmd->add_option("--steps", a.steps, "Euler steps for flow rows")->default_val(16);
+  cmd->add_option("--out", a.out, "JSON table")->default_val("eval.json");
+  cmd->add_option("--models-root", a.roots, "folder to resolve specs' relative model paths against (repeatable)");
+  cmd->add_option("--max-clips", a.max_clips, "at most N eval clips per category (0: all)")->default_val(0);
+  cmd->add_option("--seed", a.seed, "seed of DIV's pairs and of flow sampling")->default_val(0);
+  cmd->add_option("--window-stride", a.window_stride, "frames between metric windows")->default_val(8);
+  cmd->add_option("--nn-stride", a.nn_stride, "frames between nearest-neighbour pool windows")->default_val(4);
+  cmd->add_option("--div-pairs", a.div_pairs, "random pairs for DIV")->default_val(300);
+  cmd->add_option("--threads", a.threads, "OpenMP threads (0: the default)")->default_val(0);
+  cmd->callback([] {
+    if (a.threads > 0) set_num_threads(a.threads);
+    if (!a.roots.empty()) {  // flow runs find their characters through $MOREFLOW_MODELS_ROOT
+      std::string env;
+      for (const auto& r : a.roots) env += (env.empty() ? "" : ":") + std::filesystem::absolute(r).string();
+      if (const char* old = std::getenv("MOREFLOW_MODELS_ROOT"); old && *old) env += std::string(":") + old;
+      setenv("MOREFLOW_MODELS_ROOT", env.c_str(), 1);
+    }
+    const kin::SpecSearchPaths search = kin::search_paths_with_env({});
+    const kin::Dataset sds = kin::Dataset::load(a.source_data);
+    const kin::LoadedCharacter source = kin::load_character_by_name(sds.character(), search);
+    if (kin::character_spec_hash(source.spec) != sds.spec_hash())
+      throw std::runtime_error(a.source_data + ": made for another spec of " + sds.character());
+    std::vector<eval::EvalTarget> targets;
+    for (const auto& p : a.target_data) targets.push_back(load_target(p, search));
+    std::vector<eval::EvalMethod> methods;
+    std::vector<std::string> baselines = a.baselines;
+    if (baselines.empty() && a.models.empty()) baselines = {"ik", "nn"};
+    for (const auto& b : baselines) {
+      eval::EvalMethod m;
+      if (b == "ik") m.kind = eval::EvalMethod::Kind::Ik;
+      else if (b == "nn") m.kind = eval::EvalMethod::Kind::Nn;
+      else throw std::invalid_argument("--baseline: unknown baseline '" + b + "' (expected ik or nn)");
+      m.label = b;
+      methods.push_back(m);
+    }
+    for (const auto& s : a.models) {
+      const auto [label, run] = split_model(s);
+      eval::EvalMethod m;
+      m.kind = eval::EvalMethod::Kind::Flow;
+      m.label = label;
+      m.run = std::make_shared<flow::FlowRun>(flow::load_flow_run(run));
+      methods.push_back(std::move(m));
+    }
+    eval::EvalOptions o;
+    o.condition = a.condition;
+    o.guidance = a.guidance;
+    o.steps = a.steps;
+    o.seed = a.seed;
+    o.max_clips = a.max_clips;
+    o.window_stride = a.window_stride;
+    o.nn_pool_stride = a.nn_stride;
+    o.div_pairs = a.div_pairs;
+    o.progress = [](const std::string& line) {
+      std::fprintf(stderr, "\reval: %-78.78s", line.c_str());
+      std::fflush(stderr);
+    };
+    eval::EvalTable table = eval::evaluate(sds, source, targets, methods, o);
+    std::fprintf(stderr, "\n");
+    table.meta["source_dataset"] = a.source_data;
+    std::printf("condition %s, guidance %g, %d held-out clips of %s\n\n%s", a.condition.c_str(), a.guidance,
+                table.meta.value("source_clips", 0), a.source_data.c_str(), eval::table_markdown(table).c_str());
+    eval::write_table_json(table, a.out);
+    std::fprintf(stderr, "eval: wrote %s\n", a.out.c_str());
+  });
+}
+
+}  // namespace
+
+MF_REGISTER_COMMAND(add_eval);

@@ -1,0 +1,234 @@
+// The evaluation driver (see evaluate.h).
+#include "eval/evaluate.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <stdexcept>
+
+#include "eval/alignment.h"
+#include "eval/baseline_ik.h"
+#include "eval/baseline_nn.h"
+#include "eval/descriptor.h"
+#include "eval/diversity.h"
+#include "eval/fid.h"
+#include "kinematics/ik.h"
+
+namespace mf::eval {
+
+namespace {
+
+struct SourceClip {
+  int index = 0;  // in the source dataset
+  std::string name, category;
+  kin::Motion motion;
+  std::vector<int> starts;  // metric windows
+};
+
+// Per (row, clip): what the metrics need.
+struct ClipMeasures {
+  Eigen::MatrixXd descriptor;  // [windows, dim] raw
+  Eigen::MatrixXd phi;         // [windows, cdim]
+  NaturalnessReport nat;
+};
+
+Eigen::MatrixXd condition_rows(const kin::Character& ch, const kin::Motion& m, const kin::ConditionTerm& term,
+                               const std::vector<int>& starts, int window) {
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(starts.size()), term.dim());
+  for (size_t n = 0; n < starts.size(); ++n) {
+    if (term.dim() == 0) break;
+    const std::vector<double> v = kin::condition_window(ch, m, term, starts[n], window);
+    for (int j = 0; j < term.dim(); ++j) out(static_cast<Eigen::Index>(n), j) = v[j];
+  }
+  return out;
+}
+
+const kin::PairCondition& find_condition(const std::vector<kin::PairCondition>& set, const std::string& name) {
+  for (const auto& c : set)
+    if (c.name == name) return c;
+  throw std::invalid_argument("condition '" + name + "' was not built");
+}
+
+std::vector<std::string> ordered_categories(const std::vector<SourceClip>& clips) {
+  std::vector<std::string> cats;
+  for (const char* c : {"locomotion", "upper-body"})
+    for (const auto& s : clips)
+      if (s.category == c) {
+        cats.push_back(c);
+        break;
+      }
+  for (const auto& s : clips)
+    if (std::find(cats.begin(), cats.end(), s.category) == cats.end()) cats.push_back(s.category);
+  return cats;
+}
+
+}  // namespace
+
+EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, const std::vector<EvalTarget>& targets,
+                   const std::vector<EvalMethod>& methods, const EvalOptions& o) {
+  const kin::Character& sch = *source.character;
+  const int W = o.window;
+  if (W < 2 || o.window_stride < 1) throw std::invalid_argument("eval: window must be >= 2 and window stride >= 1");
+  if (targets.empty()) throw std::invalid_argument("eval: no target dataset");
+  // 1. the held-out clips, at most max_clips per category
+  std::vector<SourceClip> clips;
+  std::map<std::string, int> taken;
+  for (int c : sds.clip_indices(kin::SplitPart::Eval)) {
+    const kin::DatasetClip& dc = sds.clips()[c];
+    if (o.max_clips > 0 && taken[dc.category] >= o.max_clips) continue;
+    ++taken[dc.category];
+    SourceClip s;
+    s.index = c;
+    s.name = dc.name;
+    s.category = dc.category;
+    s.motion = dataset_clip_motion(sch, sds, c);
+    s.starts = kin::window_starts(static_cast<int>(s.motion.frames.size()), W, o.window_stride);
+    clips.push_back(std::move(s));
+  }
+  if (clips.empty())
+    throw std::invalid_argument("eval: " + sds.source_path() +
+                                " has no eval clips (build the source dataset with prepare --keep source,eval)");
+  // 2. flow models: which target each one serves
+  for (const EvalMethod& m : methods)
+    if (m.kind == EvalMethod::Kind::Flow) {
+      if (!m.run) throw std::invalid_argument("eval: model '" + m.label + "' is not loaded");
+      const std::string in = m.run->pair.source_lc.character->name(), out = m.run->pair.target_lc.character->name();
+      if (in != sch.name())
+        throw std::invalid_argument("eval: model '" + m.label + "' (" + m.run->path + ") maps " + in + " -> " + out +
+                                    ", but the source dataset is " + sch.name());
+      bool found = false;
+      for (const EvalTarget& t : targets) found |= t.character.character->name() == out;
+      if (!found) throw std::invalid_argument("eval: model '" + m.label + "' outputs " + out + ", which no --target-data holds");
+      flow::condition_index(*m.run, o.condition);  // throws listing the model's conditions
+    }
+
+  EvalTable table;
+  table.condition = o.condition;
+  table.guidance = o.guidance;
+  table.seed = o.seed;
+  table.categories = ordered_categories(clips);
+  const kin::Pose standing_src = kin::ik_reference_pose(source);
+  const std::vector<double> src_clear = ground_clearances(sch, standing_src);
+  nlohmann::json per_target = nlohmann::json::array();
+
+  for (const EvalTarget& target : targets) {
+    const kin::Character& tch = *target.character.character;
+    const DescriptorSpec spec = make_descriptor_spec(source, target.character);
+    const std::vector<kin::PairCondition> cset = kin::build_condition_set(source, target.character, {o.condition});
+    const kin::PairCondition& cond = find_condition(cset, o.condition);
+    const std::vector<double> tgt_clear = ground_clearances(tch, kin::ik_reference_pose(target.character));
+
+    // source measures (the reference of FID and ALI)
+    std::vector<ClipMeasures> ref(clips.size());
+    for (size_t i = 0; i < clips.size(); ++i) {
+      ref[i].descriptor = window_descriptors(spec, false, sch, clips[i].motion, clips[i].starts, W);
+      ref[i].phi = condition_rows(sch, clips[i].motion, cond.source, clips[i].starts, W);
+      ref[i].nat = naturalness(sch, clips[i].motion, src_clear, o.nat);
+    }
+    std::vector<Eigen::MatrixXd> all_d, all_phi;
+    for (const auto& r : ref) all_d.push_back(r.descriptor), all_phi.push_back(r.phi);
+    const Standardizer stdz = Standardizer::fit(stack_rows(all_d, spec.dim()));
+    const Eigen::RowVectorXd sigma = alignment_scale(stack_rows(all_phi, cond.source.dim()));
+
+    auto make_row = [&](const std::string& label, const std::vector<ClipMeasures>& rows) {
+      TableRow row;
+      row.method = label;
+      row.target = tch.name();
+      for (const std::string& cat : table.categories) {
+        std::vector<Eigen::MatrixXd> sd, rd, sp, rp;
+        NaturalnessReport nat;
+        CategoryMetrics m;
+        for (size_t i = 0; i < clips.size(); ++i) {
+          if (clips[i].category != cat) continue;
+          ++m.clips;
+          sd.push_back(ref[i].descriptor), rd.push_back(rows[i].descriptor);
+          sp.push_back(ref[i].phi), rp.push_back(rows[i].phi);
+          nat.add(rows[i].nat);
+        }
+        const Eigen::MatrixXd S = stdz.apply(stack_rows(sd, spec.dim())), R = stdz.apply(stack_rows(rd, spec.dim()));
+        m.windows = R.rows();
+        const double nan = std::numeric_limits<double>::quiet_NaN();
+        m.fid = S.rows() >= 2 && R.rows() >= 2 ? fid(S, R) : nan;
+        m.div = diversity(R, o.div_pairs, o.seed);
+        const Eigen::MatrixXd PS = stack_rows(sp, cond.source.dim()), PR = stack_rows(rp, cond.target.dim());
+        m.ali = alignment(PS, PR, sigma);
+        const Eigen::RowVectorXd fe = alignment_feature_error(PS, PR, sigma);
+        m.ali_feature_error.assign(fe.data(), fe.data() + fe.size());
+        m.nat = nat.natural_percent();
+        m.frames = nat.frames;
+        m.slide = nat.slide, m.penetration = nat.penetration, m.jerk = nat.jerk, m.joint_limit = nat.joint_limit;
+        row.metrics[cat] = m;
+      }
+      table.rows.push_back(std::move(row));
+    };
+
+    // the source row: the held-out clips measured as if they were the retargeted ones
+    make_row("source", ref);
+
+    std::unique_ptr<RetrievalPool> pool;
+    for (const EvalMethod& m : methods) {
+      if (m.kind == EvalMethod::Kind::Flow && m.run->pair.target_lc.character->name() != tch.name()) continue;
+      std::unique_ptr<IkBaseline> ik;
+      if (m.kind == EvalMethod::Kind::Ik) ik = std::make_unique<IkBaseline>(source, target.character);
+      if (m.kind == EvalMethod::Kind::Nn && !pool)
+        pool = std::make_unique<RetrievalPool>(
+            build_retrieval_pool(target.dataset, tch, cond.target, W, o.nn_pool_stride));
+      std::vector<ClipMeasures> rows(clips.size());
+      for (size_t i = 0; i < clips.size(); ++i) {
+        if (o.progress)
+          o.progress(m.label + " -> " + tch.name() + " " + std::to_string(i + 1) + "/" + std::to_string(clips.size()) +
+                     " " + clips[i].name);
+        kin::Motion out;
+        if (m.kind == EvalMethod::Kind::Ik) {
+          out = ik->retarget(clips[i].motion);
+        } else if (m.kind == EvalMethod::Kind::Nn) {
+          out = nn_retarget(sch, clips[i].motion, cond.source, *pool, tch, target.dataset, sigma).motion;
+        } else {
+          flow::RetargetOptions ro;
+          ro.condition = o.condition;
+          ro.guidance = o.guidance;
+          ro.steps = o.steps;
+          ro.seed = o.seed;
+          out = flow::retarget_motion(*m.run, clips[i].motion, ro);
+        }
+        if (out.frames.size() != clips[i].motion.frames.size())
+          throw std::runtime_error("eval: " + m.label + " gave " + std::to_string(out.frames.size()) + " frames for clip " +
+                                   clips[i].name + " of " + std::to_string(clips[i].motion.frames.size()));
+        rows[i].descriptor = window_descriptors(spec, true, tch, out, clips[i].starts, W);
+        rows[i].phi = condition_rows(tch, out, cond.target, clips[i].starts, W);
+        rows[i].nat = naturalness(tch, out, tgt_clear, o.nat);
+      }
+      make_row(m.label, rows);
+    }
+    per_target.push_back({{"character", tch.name()},
+                          {"dataset", target.dataset.source_path()},
+                          {"descriptor_columns", spec.columns},
+                          {"condition_dim", cond.target.dim()},
+                          {"nn_pool_windows", pool ? pool->size() : 0}});
+  }
+  nlohmann::json methods_j = nlohmann::json::array();
+  for (const EvalMethod& m : methods)
+    methods_j.push_back({{"label", m.label},
+                         {"kind", m.kind == EvalMethod::Kind::Ik ? "ik" : m.kind == EvalMethod::Kind::Nn ? "nn" : "flow"},
+                         {"run", m.run ? m.run->path : ""}});
+  table.meta = {{"source_dataset", sds.source_path()},
+                {"source_character", sch.name()},
+                {"source_clips", clips.size()},
+                {"targets", per_target},
+                {"methods", methods_j},
+                {"window", W},
+                {"window_stride", o.window_stride},
+                {"nn_pool_stride", o.nn_pool_stride},
+                {"div_pairs", o.div_pairs},
+                {"steps", o.steps},
+                {"thresholds",
+                 {{"contact_height_m", o.nat.contact_height},
+                  {"slide_speed_m_s", o.nat.slide_speed},
+                  {"penetration_m", o.nat.penetration},
+                  {"jerk_m_s3", o.nat.jerk},
+                  {"joint_limit_tolerance", o.nat.joint_limit_tolerance}}}};
+  return table;
+}
+
+}  // namespace mf::eval

@@ -1,0 +1,108 @@
+// NAT (see naturalness.h).
+#include "eval/naturalness.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace mf::eval {
+
+void NaturalnessReport::add(const NaturalnessReport& o) {
+  flags.insert(flags.end(), o.flags.begin(), o.flags.end());
+  frames += o.frames;
+  unnatural += o.unnatural;
+  slide += o.slide;
+  penetration += o.penetration;
+  jerk += o.jerk;
+  joint_limit += o.joint_limit;
+}
+
+std::vector<double> ground_clearances(const kin::Character& character, const kin::Pose& standing) {
+  kin::BodyFrames f;
+  character.forward_kinematics(standing, f);
+  std::vector<double> c(static_cast<size_t>(character.num_bodies()), 0.0);
+  const std::vector<int>& feet = character.foot_bodies();
+  if (feet.empty()) return c;
+  double lowest = f.position[feet[0]].z();
+  for (int b : feet) lowest = std::min(lowest, f.position[b].z());
+  for (int b : feet) c[b] = f.position[b].z() - lowest;
+  return c;
+}
+
+NaturalnessReport naturalness(const kin::Character& character, const kin::Motion& motion,
+                              const std::vector<double>& clearance, const NaturalnessThresholds& th) {
+  const int T = static_cast<int>(motion.frames.size()), B = character.num_bodies();
+  if (int(clearance.size()) != B)
+    throw std::invalid_argument("naturalness: " + std::to_string(clearance.size()) + " clearances for " +
+                                std::to_string(B) + " bodies of " + character.name());
+  if (!(motion.fps > 0)) throw std::invalid_argument("naturalness: fps must be > 0");
+  NaturalnessReport r;
+  r.frames = T;
+  r.flags.assign(static_cast<size_t>(T), 0);
+  if (T == 0) return r;
+  // world body positions [T][B]
+  std::vector<Eigen::Vector3d> x(static_cast<size_t>(T) * B);
+  kin::BodyFrames bf;
+  for (int t = 0; t < T; ++t) {
+    character.forward_kinematics(motion.frames[t], bf);
+    for (int b = 0; b < B; ++b) x[size_t(t) * B + b] = bf.position[b];
+  }
+  auto at = [&](int t, int b) -> const Eigen::Vector3d& { return x[size_t(t) * B + b]; };
+  const double fps = motion.fps;
+  // foot slide
+  for (int f : character.foot_bodies()) {
+    double planted = at(0, f).z();
+    for (int t = 1; t < T; ++t) planted = std::min(planted, at(t, f).z());
+    const double top = planted + th.contact_height;
+    for (int t = 1; t + 1 < T; ++t) {
+      if (at(t - 1, f).z() > top || at(t, f).z() > top || at(t + 1, f).z() > top) continue;
+      const double before = (at(t, f) - at(t - 1, f)).head<2>().norm() * fps;
+      const double after = (at(t + 1, f) - at(t, f)).head<2>().norm() * fps;
+      if (before > th.slide_speed && after > th.slide_speed) r.flags[t] |= kFootSlide;
+    }
+  }
+  // penetration
+  for (int t = 0; t < T; ++t)
+    for (int b = 0; b < B; ++b)
+      if (at(t, b).z() < clearance[b] - th.penetration) {
+        r.flags[t] |= kPenetration;
+        break;
+      }
+  // jerk: third difference over t-1 .. t+2
+  const double fps3 = fps * fps * fps;
+  for (int t = 1; t + 2 < T; ++t)
+    for (int b = 0; b < B; ++b) {
+      const Eigen::Vector3d d3 = at(t + 2, b) - 3.0 * at(t + 1, b) + 3.0 * at(t, b) - at(t - 1, b);
+      if (d3.norm() * fps3 > th.jerk) {
+        r.flags[t] |= kJerk;
+        break;
+      }
+    }
+  // joint limits
+  const auto& joints = character.joints();
+  for (int t = 0; t < T; ++t) {
+    const std::vector<double>& q = motion.frames[t].joint_values;
+    for (const kin::JointInfo& j : joints) {
+      if (!j.limited || j.kind == kin::JointKind::Ball) continue;
+      if (j.value_offset >= int(q.size()))
+        throw std::invalid_argument("naturalness: frame " + std::to_string(t) + " has " + std::to_string(q.size()) +
+                                    " joint values, joint " + j.name + " needs index " + std::to_string(j.value_offset));
+      const double v = q[j.value_offset];
+      if (v < j.lower - th.joint_limit_tolerance || v > j.upper + th.joint_limit_tolerance) {
+        r.flags[t] |= kJointLimit;
+        break;
+      }
+    }
+  }
+  for (uint8_t fl : r.flags) {
+    r.unnatural += fl != 0;
+    r.slide += (fl & kFootSlide) != 0;
+    r.penetration += (fl & kPenetration) != 0;
+    r.jerk += (fl & kJerk) != 0;
+    r.joint_limit += (fl & kJointLimit) != 0;
+  }
+  return r;
+}
+
+}  // namespace mf::eval

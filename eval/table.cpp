@@ -1,0 +1,163 @@
+// Table 1 as Markdown and JSON (see table.h).
+#include "eval/table.h"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <limits>
+#include <stdexcept>
+
+namespace mf::eval {
+
+namespace {
+
+nlohmann::json number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
+
+double read_number(const nlohmann::json& j, const char* key, const std::string& where) {
+  if (!j.contains(key)) throw std::runtime_error(where + ": field '" + key + "' is missing");
+  const auto& v = j.at(key);
+  if (v.is_null()) return std::numeric_limits<double>::quiet_NaN();
+  if (!v.is_number()) throw std::runtime_error(where + ": field '" + key + "': expected a number or null");
+  return v.get<double>();
+}
+
+int64_t read_count(const nlohmann::json& j, const char* key, const std::string& where) {
+  if (!j.contains(key) || !j.at(key).is_number_integer())
+    throw std::runtime_error(where + ": field '" + key + "': expected an integer");
+  return j.at(key).get<int64_t>();
+}
+
+std::string cell(double v, int decimals) {
+  if (!std::isfinite(v)) return "—";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
+  return buf;
+}
+
+}  // namespace
+
+nlohmann::json table_to_json(const EvalTable& t) {
+  nlohmann::json rows = nlohmann::json::array();
+  for (const TableRow& r : t.rows) {
+    nlohmann::json m = nlohmann::json::object();
+    for (const auto& [cat, c] : r.metrics) {
+      m[cat] = {{"fid", number(c.fid)},       {"div", number(c.div)},     {"ali", number(c.ali)},
+                {"nat", number(c.nat)},       {"clips", c.clips},         {"windows", c.windows},
+                {"frames", c.frames},         {"slide", c.slide},         {"penetration", c.penetration},
+                {"jerk", c.jerk},             {"joint_limit", c.joint_limit}};
+      nlohmann::json fe = nlohmann::json::array();
+      for (double v : c.ali_feature_error) fe.push_back(number(v));
+      m[cat]["ali_feature_error"] = fe;
+    }
+    rows.push_back({{"method", r.method}, {"target", r.target}, {"metrics", m}});
+  }
+  return {{"format", "moreflow-eval"}, {"version", 1},          {"condition", t.condition},
+          {"guidance", t.guidance},    {"seed", t.seed},        {"categories", t.categories},
+          {"meta", t.meta},            {"rows", rows}};
+}
+
+EvalTable table_from_json(const nlohmann::json& j, const std::string& origin) {
+  if (!j.is_object() || j.value("format", "") != "moreflow-eval")
+    throw std::runtime_error(origin + ": field 'format': expected \"moreflow-eval\"");
+  if (j.value("version", 0) != 1) throw std::runtime_error(origin + ": field 'version': expected 1");
+  EvalTable t;
+  try {
+    t.condition = j.at("condition").get<std::string>();
+    t.guidance = j.at("guidance").get<double>();
+    t.seed = j.at("seed").get<uint64_t>();
+    t.categories = j.at("categories").get<std::vector<std::string>>();
+    t.meta = j.value("meta", nlohmann::json::object());
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(origin + ": " + e.what());
+  }
+  if (!j.contains("rows") || !j.at("rows").is_array()) throw std::runtime_error(origin + ": field 'rows': expected an array");
+  size_t i = 0;
+  for (const auto& r : j.at("rows")) {
+    const std::string where = origin + ": rows[" + std::to_string(i++) + "]";
+    TableRow row;
+    if (!r.contains("method") || !r.at("method").is_string() || !r.contains("target") || !r.at("target").is_string())
+      throw std::runtime_error(where + ": fields 'method' and 'target': expected strings");
+    row.method = r.at("method").get<std::string>();
+    row.target = r.at("target").get<std::string>();
+    if (!r.contains("metrics") || !r.at("metrics").is_object()) throw std::runtime_error(where + ": field 'metrics': expected an object");
+    for (const auto& [cat, m] : r.at("metrics").items()) {
+      const std::string w = where + ".metrics." + cat;
+      CategoryMetrics c;
+      c.fid = read_number(m, "fid", w);
+      c.div = read_number(m, "div", w);
+      c.ali = read_number(m, "ali", w);
+      c.nat = read_number(m, "nat", w);
+      c.clips = read_count(m, "clips", w);
+      c.windows = read_count(m, "windows", w);
+      c.frames = read_count(m, "frames", w);
+      c.slide = read_count(m, "slide", w);
+      c.penetration = read_count(m, "penetration", w);
+      c.jerk = read_count(m, "jerk", w);
+      c.joint_limit = read_count(m, "joint_limit", w);
+      if (m.contains("ali_feature_error")) {
+        if (!m.at("ali_feature_error").is_array()) throw std::runtime_error(w + ": field 'ali_feature_error': expected an array");
+        for (const auto& v : m.at("ali_feature_error"))
+          c.ali_feature_error.push_back(v.is_number() ? v.get<double>() : std::numeric_limits<double>::quiet_NaN());
+      }
+      row.metrics[cat] = c;
+    }
+    t.rows.push_back(std::move(row));
+  }
+  return t;
+}
+
+void write_table_json(const EvalTable& table, const std::string& path) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    if (!out) throw std::runtime_error(path + ": cannot open for writing");
+    out << table_to_json(table).dump(2) << "\n";
+    if (!out) throw std::runtime_error(path + ": write failed");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error(path + ": cannot rename " + tmp + " onto it");
+}
+
+EvalTable read_table_json(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(path + ": " + e.what());
+  }
+  return table_from_json(j, path);
+}
+
+std::string category_label(const std::string& c) {
+  if (c == "locomotion") return "Loco.";
+  if (c == "upper-body") return "Upper.";
+  return c.empty() ? "(untagged)" : c;
+}
+
+std::string table_markdown(const EvalTable& t) {
+  std::string s = "| Method | Target |";
+  std::string rule = "|---|---|";
+  for (const std::string& c : t.categories) {
+    const std::string l = category_label(c);
+    s += " " + l + " FID | " + l + " DIV | " + l + " ALI | " + l + " NAT |";
+    rule += "--:|--:|--:|--:|";
+  }
+  s += "\n" + rule + "\n";
+  for (const TableRow& r : t.rows) {
+    s += "| " + r.method + " | " + r.target + " |";
+    for (const std::string& c : t.categories) {
+      auto it = r.metrics.find(c);
+      if (it == r.metrics.end()) {
+        s += " — | — | — | — |";
+        continue;
+      }
+      const CategoryMetrics& m = it->second;
+      s += " " + cell(m.fid, 3) + " | " + cell(m.div, 3) + " | " + cell(m.ali, 3) + " | " + cell(m.nat, 1) + " |";
+    }
+    s += "\n";
+  }
+  return s;
+}
+
+}  // namespace mf::eval

@@ -1,0 +1,54 @@
+// The evaluation table (shaped like the MoReFlow paper's Table 1): rows = method x target
+// character, columns = FID, DIV, ALI, NAT for each category (Loco., Upper.), as Markdown and
+// as JSON. Undefined values (ALI of the null condition, DIV of fewer than 2 windows) are NaN
+// in memory, "—" in Markdown and null in JSON.
+//
+// JSON: {"format": "moreflow-eval", "version": 1, "condition", "guidance", "seed",
+//        "categories": [...], "meta": {...},
+//        "rows": [{"method", "target", "metrics": {"<category>": {"fid", "div", "ali", "nat",
+//                  "clips", "windows", "frames", "slide", "penetration", "jerk", "joint_limit",
+//                  "ali_feature_error": [...]}}}]}
+#pragma once
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace mf::eval {
+
+struct CategoryMetrics {
+  double fid = 0, div = 0, ali = 0, nat = 0;     // nat in percent
+  int64_t clips = 0, windows = 0, frames = 0;
+  int64_t slide = 0, penetration = 0, jerk = 0, joint_limit = 0;  // frames with each NAT flag
+  std::vector<double> ali_feature_error;  // [d] ALI's E per condition feature (E = their mean)
+};
+
+struct TableRow {
+  std::string method;  // "source", "ik", "nn", or a model's label
+  std::string target;  // target character name
+  std::map<std::string, CategoryMetrics> metrics;  // by category
+};
+
+struct EvalTable {
+  std::string condition;
+  double guidance = 1.0;
+  uint64_t seed = 0;
+  std::vector<std::string> categories;  // column groups, in order
+  std::vector<TableRow> rows;
+  nlohmann::json meta = nlohmann::json::object();  // datasets, runs, thresholds, descriptor
+};
+
+nlohmann::json table_to_json(const EvalTable& table);
+// Throws std::runtime_error("<origin>: field '...': ...") for a malformed document.
+EvalTable table_from_json(const nlohmann::json& j, const std::string& origin);
+void write_table_json(const EvalTable& table, const std::string& path);  // throws naming the path
+EvalTable read_table_json(const std::string& path);
+
+// "locomotion" -> "Loco.", "upper-body" -> "Upper.", others as they are.
+std::string category_label(const std::string& category);
+// | Method | Target | Loco. FID | Loco. DIV | Loco. ALI | Loco. NAT | Upper. FID | ... |
+std::string table_markdown(const EvalTable& table);
+
+}  // namespace mf::eval

@@ -1,0 +1,142 @@
+// End to end on tiny synthetic data: synth -> prepare (human source+eval, small-humanoid
+// target by IK) -> evaluate with the IK and NN baselines and a randomly initialised flow
+// model (human -> small-humanoid) -> the table. Checks the table's shape and the metrics'
+// invariants (the source row is FID 0 / ALI 1, every value in range), not quality. Under
+// MF_SANITIZED (the ASan/UBSan CI run) it evaluates one clip per category instead of two.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <unistd.h>
+
+#include "core/rng.h"
+#include "eval/evaluate.h"
+#include "kinematics/dataset_prepare.h"
+#include "kinematics/skeleton_character.h"
+#include "kinematics/synth.h"
+#include "vq/config.h"
+
+using namespace mf;
+using namespace mf::eval;
+
+namespace {
+
+vq::LoadedTokenizer random_tokenizer(const kin::LoadedCharacter& lc, uint64_t seed) {
+  vq::VqArch arch;
+  arch.input_dim = kin::make_feature_layout(*lc.character).dim;
+  arch.nb_code = 64;
+  arch.code_dim = 16;
+  arch.width = 16;
+  arch.depth = 1;
+  vq::LoadedTokenizer t;
+  t.model = std::make_shared<vq::VqVae>(arch, seed);
+  Tensor cb = Tensor::empty({arch.nb_code, arch.code_dim});
+  Rng r(seed + 1);
+  for (int64_t i = 0; i < cb.numel(); ++i) cb.data()[i] = r.uniform(-1, 1);
+  t.model->quantizer->set_codebook(cb);
+  t.model->eval();
+  t.model->freeze();
+  t.path = "random-" + lc.character->name();
+  return t;
+}
+
+std::shared_ptr<flow::FlowRun> random_flow(const kin::Dataset& sds, const kin::Dataset& tds) {
+  auto run = std::make_shared<flow::FlowRun>();
+  run->pair.source_lc = kin::load_character_by_name("human");
+  run->pair.target_lc = kin::load_character_by_name("small-humanoid");
+  run->pair.source_tok = random_tokenizer(run->pair.source_lc, 1);
+  run->pair.target_tok = random_tokenizer(run->pair.target_lc, 2);
+  run->pair.source_stats = sds.stats();
+  run->pair.target_stats = tds.stats();
+  run->pair.conditions = kin::build_condition_set(run->pair.source_lc, run->pair.target_lc, {"null", "root-vel"});
+  flow::FlowArch a;
+  a.d_model = 32;
+  a.layers = 1;
+  a.heads = 4;
+  a.d_ff = 64;
+  a.source_vocab = 64;
+  a.target_vocab = 64;
+  a.num_conditions = 2;
+  a.cond_max_dim = 6;
+  run->model = std::make_shared<flow::FlowModel>(a, 9);
+  run->model->eval();
+  run->model->prepare_inference();
+  run->path = "random";
+  return run;
+}
+
+}  // namespace
+
+TEST_CASE("eval: end to end on synthetic clips with both baselines and a flow model") {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("mf-eval-e2e-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const kin::LoadedCharacter human = kin::load_character_by_name("human");
+  const kin::LoadedCharacter robot = kin::load_character_by_name("small-humanoid");
+  const auto* sk = dynamic_cast<const kin::SkeletonCharacter*>(human.character.get());
+  REQUIRE(sk != nullptr);
+  const auto clips = kin::synthesize_clips(*sk, 10, 5, kin::parse_synth_kinds("walk,wave-left,run,wave-right"), 2.5);
+  kin::write_synth_clips(*sk, clips, dir);
+  kin::PrepareOptions po;
+  for (const auto& c : clips) po.categories[c.name] = kin::synth_category_name(c.category);
+  po.split = kin::parse_split_option("ratio=0.3:0.3:0.4,seed=1");
+  const std::vector<std::string> files = kin::collect_motion_files(dir.string());
+  po.keep = {kin::SplitPart::Source, kin::SplitPart::Eval};
+  const kin::Dataset sds = kin::prepare_dataset(human, human, files, po);
+  po.keep = {kin::SplitPart::Target};
+  const kin::Dataset tds = kin::prepare_dataset(human, robot, files, po);
+  REQUIRE(!sds.clip_indices(kin::SplitPart::Eval, "locomotion").empty());
+  REQUIRE(!sds.clip_indices(kin::SplitPart::Eval, "upper-body").empty());
+
+  std::vector<EvalTarget> targets(1);
+  targets[0].dataset = tds;
+  targets[0].character = kin::load_character_by_name("small-humanoid");
+  std::vector<EvalMethod> methods(3);
+  methods[0].kind = EvalMethod::Kind::Ik, methods[0].label = "ik";
+  methods[1].kind = EvalMethod::Kind::Nn, methods[1].label = "nn";
+  methods[2].kind = EvalMethod::Kind::Flow, methods[2].label = "flow-random";
+  methods[2].run = random_flow(sds, tds);
+  EvalOptions o;
+  o.condition = "root-vel";
+  o.guidance = 2.0;
+  o.steps = 4;
+  o.max_clips = std::getenv("MF_SANITIZED") ? 1 : 2;  // under ASan/UBSan: one clip per category
+  int progress_calls = 0;
+  o.progress = [&](const std::string&) { ++progress_calls; };
+  const EvalTable t = evaluate(sds, human, targets, methods, o);
+  fs::remove_all(dir);
+
+  CHECK(t.categories == std::vector<std::string>{"locomotion", "upper-body"});
+  REQUIRE(t.rows.size() == 4);
+  CHECK(t.rows[0].method == "source");
+  CHECK(t.rows[1].method == "ik");
+  CHECK(t.rows[2].method == "nn");
+  CHECK(t.rows[3].method == "flow-random");
+  const int64_t clips_used = t.meta.at("source_clips").get<int64_t>();
+  CHECK(progress_calls == 3 * clips_used);
+  for (const TableRow& r : t.rows) {
+    CHECK(r.target == "small-humanoid");
+    for (const std::string& cat : t.categories) {
+      const CategoryMetrics& m = r.metrics.at(cat);
+      CHECK(m.clips >= 1);
+      CHECK(m.windows >= 2);
+      CHECK(m.frames == t.rows[0].metrics.at(cat).frames);  // same clips, same frame counts
+      CHECK(std::isfinite(m.fid));
+      CHECK(m.fid >= 0);
+      CHECK(m.div > 0);
+      CHECK(m.ali > 0);
+      CHECK(m.ali <= 1);
+      CHECK(m.nat >= 0);
+      CHECK(m.nat <= 100);
+    }
+  }
+  for (const std::string& cat : t.categories) {
+    CHECK(t.rows[0].metrics.at(cat).fid < 1e-9);
+    CHECK(t.rows[0].metrics.at(cat).ali == 1.0);
+    // the random model's output is no retargeting: further from the source than IK
+    CHECK(t.rows[3].metrics.at(cat).fid > t.rows[1].metrics.at(cat).fid);
+  }
+  // the JSON written is the table read back
+  CHECK(table_to_json(table_from_json(table_to_json(t), "mem")) == table_to_json(t));
+}
