@@ -284,7 +284,7 @@ void run_demo(const DemoOptions& o) {
     if (has_command("view")) {
       const std::string page = (out / "view-cmu-clip.html").string();
       run_moreflow(with_roots({"view", "--source", o.real_clip, "--source-character", spec_path, "--target", chained,
-                               "--character", b, "--condition", "root-vel", "--out", page},
+                               "--character", b, "--condition", "root-vel", "--fps", "30", "--out", page},
                               o));
       written.push_back({"viewer page CMU clip vs " + b, page});
     }
