@@ -2,14 +2,21 @@
 //  --target-data D --config CONFIG --out RUN [--resume] [--threads N]`: trains the codebook flow
 // between two characters (flow/trainer.h) on unpaired windows of the two datasets, printing the
 // progress line (L_FM, L_feat, coupling cost, it/s, ETA) and writing RUN/log.csv and atomic
-// checkpoints; --resume continues bit-identically.
+// checkpoints; --resume continues bit-identically. Data parallel as train-vq (docs/distributed.md):
+// `mpirun -np N`, `--accumulate A`, `--comm-timeout S`, `--stop-after K`.
+#include <algorithm>
 #include <cstdio>
+#include <memory>
 #include <filesystem>
 #include <sstream>
 #include <string>
 
 #include "cli/command_registry.h"
 #include "core/parallel.h"
+#include "nn/distributed.h"
+#ifdef MF_HAVE_MPI
+#include "dist/mpi_communicator.h"
+#endif
 #include "flow/config.h"
 #include "flow/data.h"
 #include "flow/trainer.h"
@@ -34,7 +41,8 @@ void add_train_flow(CLI::App& app) {
   static std::string src_tok, tgt_tok, src_data, tgt_data, config = "cpu", out, conditions;
   static bool resume = false;
   static int threads = 0;
-  static int64_t iterations = 0;
+  static int64_t iterations = 0, accumulate = 1, stop_after = -1;
+  static double comm_timeout = 120;
   cmd->add_option("--source-tokenizer", src_tok, "source character's train-vq run directory")->required();
   cmd->add_option("--target-tokenizer", tgt_tok, "target character's train-vq run directory")->required();
   cmd->add_option("--source-data", src_data, "source character's dataset file")->required();
@@ -44,10 +52,30 @@ void add_train_flow(CLI::App& app) {
   cmd->add_flag("--resume", resume, "continue from the run's latest checkpoint (bit-identical to an uninterrupted run)");
   cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
   cmd->add_option("--iterations", iterations, "override the config's iteration count (0: keep)")->default_val(0);
+  cmd->add_option("--accumulate", accumulate,
+                  "micro-batches per step (gradient accumulation; the batch must be a multiple of ranks x N)")
+      ->default_val(1)
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--comm-timeout", comm_timeout, "under mpirun: seconds to wait for another rank before stopping")
+      ->default_val(120)
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--stop-after", stop_after, "stop (checkpointed) after this many total steps, as if killed (tests)")
+      ->default_val(-1);
   cmd->add_option("--conditions", conditions, "comma-separated condition names (default: the config's, else the target spec's)");
   cmd->callback([] {
     namespace fs = std::filesystem;
     if (threads > 0) set_num_threads(threads);
+    // Under mpirun (and built with MPI): data parallel over the ranks; else this process alone.
+    std::unique_ptr<Communicator> world;
+#ifdef MF_HAVE_MPI
+    world = dist::make_world_communicator(comm_timeout);
+    if (world && threads <= 0) {  // split the machine's cores among the ranks on it
+      const int per_rank = std::max(1, num_threads() / static_cast<dist::MpiCommunicator&>(*world).ranks_on_this_node());
+      set_num_threads(per_rank);
+    }
+#endif
+    Communicator& comm = world ? *world : local_communicator();
+    const bool root = comm.is_root();
     FlowConfig cfg = load_flow_config(config);
     if (iterations > 0) {
       cfg.train.iterations = iterations;
@@ -65,6 +93,13 @@ void add_train_flow(CLI::App& app) {
     FlowRunOptions o;
     o.run_dir = out;
     o.resume = resume;
+    o.comm = &comm;
+    o.accumulate = accumulate;
+    o.stop_after = stop_after;
+    if (root && (comm.size() > 1 || accumulate > 1))
+      if (root) std::fprintf(stderr, "%s: data parallel: %s, %lld micro-batch(es) per rank of %lld rows each\n", "train-flow",
+                   comm.describe().c_str(), (long long)accumulate,
+                   (long long)(cfg.train.batch / std::max<int64_t>(1, comm.size() * accumulate)));
     o.identity = {{"source_tokenizer", src_abs}, {"target_tokenizer", tgt_abs},
                   {"source_character", pair.source_lc.character->name()},
                   {"target_character", pair.target_lc.character->name()}, {"conditions", names}};
@@ -79,6 +114,7 @@ void add_train_flow(CLI::App& app) {
                  (long long)data.target.tokens.size(0), cfg.train.coupling.c_str(), (long long)cfg.train.coupling_k,
                  num_threads(), list.c_str());
     FlowTrainResult r = train_flow(cfg, data, o);
+    if (!root) return;  // rank 0 reports
     // r.last is the final step alone; a step that drew the null condition has no feature loss
     // and no coupling cost, so say which it was (log.csv has the running means).
     std::printf("steps %lld in %.1f s; last step: L_FM %.4f, L_feat %.4f, coupling cost %.4f%s\n", (long long)r.steps,

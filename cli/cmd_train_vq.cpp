@@ -2,12 +2,22 @@
 // trains one character's motion tokenizer (vq/trainer.h) on the dataset's training windows,
 // printing the progress line and writing RUN_DIR/log.csv and checkpoints, then evaluates the
 // held-out (eval split) windows: MPJPE in mm after de-normalisation and codebook usage.
+// Data parallel (docs/distributed.md): `mpirun -np N moreflow train-vq ...` splits every batch
+// over the ranks (when built with MPI); `--accumulate A` runs A micro-batches per rank and step;
+// N ranks and 1 process with --accumulate N write bit-identical checkpoints. `--comm-timeout S`
+// bounds how long a rank waits for another; `--stop-after K` stops (checkpointed) at step K.
+#include <algorithm>
 #include <cstdio>
+#include <memory>
 #include <sstream>
 #include <string>
 
 #include "cli/command_registry.h"
 #include "core/parallel.h"
+#include "nn/distributed.h"
+#ifdef MF_HAVE_MPI
+#include "dist/mpi_communicator.h"
+#endif
 #include "kinematics/dataset.h"
 #include "vq/config.h"
 #include "vq/trainer.h"
@@ -28,7 +38,8 @@ void add_train_vq(CLI::App& app) {
   static std::string dataset_path, config = "cpu", out;
   static bool resume = false;
   static int threads = 0, window_stride = 4;
-  static int64_t iterations = 0;
+  static int64_t iterations = 0, accumulate = 1, stop_after = -1;
+  static double comm_timeout = 120;
   cmd->add_option("--dataset", dataset_path, "dataset file (moreflow prepare / dataset build)")->required();
   cmd->add_option("--config", config, "tokenizer config: paper, cpu or a .json file")->default_val("cpu");
   cmd->add_option("--out", out, "run directory (config.json, log.csv, checkpoints/)")->required();
@@ -36,8 +47,28 @@ void add_train_vq(CLI::App& app) {
   cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
   cmd->add_option("--window-stride", window_stride, "frames between training window starts")->default_val(4);
   cmd->add_option("--iterations", iterations, "override the config's iteration count (0: keep)")->default_val(0);
+  cmd->add_option("--accumulate", accumulate,
+                  "micro-batches per step (gradient accumulation; the batch must be a multiple of ranks x N)")
+      ->default_val(1)
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--comm-timeout", comm_timeout, "under mpirun: seconds to wait for another rank before stopping")
+      ->default_val(120)
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--stop-after", stop_after, "stop (checkpointed) after this many total steps, as if killed (tests)")
+      ->default_val(-1);
   cmd->callback([] {
     if (threads > 0) set_num_threads(threads);
+    // Under mpirun (and built with MPI): data parallel over the ranks; else this process alone.
+    std::unique_ptr<Communicator> world;
+#ifdef MF_HAVE_MPI
+    world = dist::make_world_communicator(comm_timeout);
+    if (world && threads <= 0) {  // split the machine's cores among the ranks on it
+      const int per_rank = std::max(1, num_threads() / static_cast<dist::MpiCommunicator&>(*world).ranks_on_this_node());
+      set_num_threads(per_rank);
+    }
+#endif
+    Communicator& comm = world ? *world : local_communicator();
+    const bool root = comm.is_root();
     const kin::Dataset ds = kin::Dataset::load(dataset_path);
     VqConfig cfg = load_vq_config(config, ds.character());
     if (iterations > 0) cfg.train.iterations = iterations;
@@ -55,14 +86,22 @@ void add_train_vq(CLI::App& app) {
     VqRunOptions o;
     o.run_dir = out;
     o.resume = resume;
+    o.comm = &comm;
+    o.accumulate = accumulate;
+    o.stop_after = stop_after;
+    if (root && (comm.size() > 1 || accumulate > 1))
+      std::fprintf(stderr, "%s: data parallel: %s, %lld micro-batch(es) per rank of %lld rows each\n", "train-vq",
+                   comm.describe().c_str(), (long long)accumulate,
+                   (long long)(cfg.train.batch / std::max<int64_t>(1, comm.size() * accumulate)));
     const double fps = ds.clips().empty() ? 30.0 : ds.clips()[0].fps;
     o.identity = {{"character", ds.character()}, {"spec_hash", hex64(ds.spec_hash())}, {"dim", layout.dim},
                   {"fps", fps}, {"stats", ds.stats().to_json()}};
-    std::fprintf(stderr, "train-vq: %s, config %s (width %lld, codes %lld x %lld), %lld training windows, %lld held out, %d threads\n",
+    if (root) std::fprintf(stderr, "train-vq: %s, config %s (width %lld, codes %lld x %lld), %lld training windows, %lld held out, %d threads\n",
                  ds.character().c_str(), cfg.name.c_str(), (long long)cfg.arch.width, (long long)cfg.arch.nb_code,
                  (long long)cfg.arch.code_dim, (long long)data.train.size(0),
                  (long long)(data.eval.defined() ? data.eval.size(0) : 0), num_threads());
     VqTrainResult r = train_vq(cfg, data, o);
+    if (!root) return;  // rank 0 reports
     std::printf("steps %lld in %.1f s\n", (long long)r.steps, r.seconds);
     std::printf("%s reconstruction: MPJPE %.2f mm over %lld windows, smooth-L1 %.5f\n",
                 r.eval.held_out ? "held-out" : "training (no eval split)", r.eval.mpjpe_mm, (long long)r.eval.windows,

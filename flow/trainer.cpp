@@ -73,15 +73,16 @@ void check_data(const FlowTrainData& d) {
 }
 
 // Feature loss of one direction: mean over kept rows of |(phi_hat - phi) / std|^2 / dim.
+// `denominator` is max(1, kept) * dim for the whole batch (a shard passes the global one / S).
 Tensor feature_loss(const Tensor& logits, const Tensor& codebook, const FeatureDecoder& decode, int64_t c,
-                    const Tensor& phi_in, const Tensor& inv_std, const Tensor& keep, double kept) {
+                    const Tensor& phi_in, const Tensor& inv_std, const Tensor& keep, double denominator) {
   Tensor post = softmax(logits);                                    // [B, L, V]
   Tensor emb = matmul(post, codebook);                              // [B, L, C_code]: E[e] under the posterior
   Tensor z = emb.transpose_last2().contiguous();                    // [B, C_code, L]
   Tensor phi_hat = decode(z, c);                                    // [B, dim]
   Tensor diff = mul(sub(phi_hat, phi_in), inv_std);                 // [B, dim]
   Tensor per_row = sum(square(diff), 1);                            // [B]
-  return div_scalar(sum_all(mul(per_row, keep)), static_cast<float>(std::max(1.0, kept) * double(phi_in.size(1))));
+  return div_scalar(sum_all(mul(per_row, keep)), static_cast<float>(denominator));
 }
 
 }  // namespace
@@ -128,14 +129,25 @@ FlowTrainer::FlowTrainer(const FlowConfig& c, const FlowTrainData& d)
   ft_.resize(fs_.size());
 }
 
-FlowStepStats FlowTrainer::step(int64_t step) {
+void FlowTrainer::set_data_parallel(Communicator& comm, int64_t accumulate) {
+  comm_ = &comm;
+  plan_.ranks = comm.size();
+  plan_.rank = comm.rank();
+  plan_.accumulate = accumulate;
+  plan_.shard_rows(cfg.train.batch, "train_flow");  // validates
+  if (plan_.shards() > 1) {
+    grads_ = std::make_unique<GradientAccumulator>(params_);
+    shard_rngs_ = std::make_unique<ShardRngStreams>(*model);
+    const int64_t R = (cfg.train.reverse ? 2 : 1) * cfg.train.batch;
+    q_.resize(R);
+    drop_.resize(R);
+    take_.resize(R * cfg.arch.seq_len);
+  }
+}
+
+int64_t FlowTrainer::draw_and_couple(FlowStepStats& st) {
   const FlowTrainOptions& o = cfg.train;
-  const int64_t k = o.coupling_k, B = o.batch, L = cfg.arch.seq_len;
-  const int64_t Vs = cfg.arch.source_vocab;
-  const int64_t dirs = o.reverse ? 2 : 1, R = dirs * B;
-  FlowStepStats st;
-  st.lr = schedule.lr(step);
-  optimizer->set_lr(st.lr);
+  const int64_t k = o.coupling_k, B = o.batch;
 
   // 1. condition and independent batches
   const int64_t C = cfg.arch.num_conditions;
@@ -156,7 +168,7 @@ FlowStepStats FlowTrainer::step(int64_t step) {
       model->normalize_condition(fs_.data() + i * dim, Fs + int64_t(rows_s_[i]) * dim, c, dim);
       model->normalize_condition(ft_.data() + i * dim, Ft + int64_t(rows_t_[i]) * dim, c, dim);
     }
-    pi_ = couple(fs_.data(), k, ft_.data(), k, dim, coupling);
+    pi_ = couple(fs_.data(), k, ft_.data(), k, dim, coupling, parse_cost_metric(cfg.train.coupling_metric));
     double cost = 0;
     for (int64_t i = 0; i < B; ++i)
       for (int64_t j = 0; j < dim; ++j) {
@@ -165,6 +177,21 @@ FlowStepStats FlowTrainer::step(int64_t step) {
       }
     st.coupling_cost = cost / double(B);
   }
+  return c;
+}
+
+FlowStepStats FlowTrainer::step(int64_t step) {
+  const FlowTrainOptions& o = cfg.train;
+  const int64_t B = o.batch, L = cfg.arch.seq_len;
+  const int64_t Vs = cfg.arch.source_vocab;
+  const int64_t dirs = o.reverse ? 2 : 1, R = dirs * B;
+  FlowStepStats st;
+  st.lr = schedule.lr(step);
+  optimizer->set_lr(st.lr);
+  if (comm_) comm_->set_step(step + 1);
+  const int64_t c = draw_and_couple(st);
+  if (plan_.shards() > 1) return step_sharded(step, st, c);
+  const int64_t dim = data.condition_dims[c];
 
   // 3. the mixture-path batch: rows [0, B) forward, [B, 2B) reverse
   FlowInput in;
@@ -224,10 +251,10 @@ FlowStepStats FlowTrainer::step(int64_t step) {
     Tensor feat;
     if (data.decode_target && kept_fwd > 0)
       feat = feature_loss(logits_f, data.target_codebook, data.decode_target, c, phi_fwd, inv_std, keep.narrow0(0, B),
-                          kept_fwd);
+                          std::max(1.0, kept_fwd) * double(phi_fwd.size(1)));
     if (o.reverse && data.decode_source && kept_rev > 0) {
       Tensor fr = feature_loss(logits_r, data.source_codebook, data.decode_source, c, phi_rev, inv_std,
-                               keep.narrow0(B, B), kept_rev);
+                               keep.narrow0(B, B), std::max(1.0, kept_rev) * double(phi_rev.size(1)));
       feat = feat.defined() ? add(feat, fr) : fr;
     }
     if (feat.defined()) {
@@ -247,14 +274,139 @@ FlowStepStats FlowTrainer::step(int64_t step) {
   return st;
 }
 
+FlowStepStats FlowTrainer::step_sharded(int64_t step, FlowStepStats st, int64_t c) {
+  const FlowTrainOptions& o = cfg.train;
+  const int64_t B = o.batch, L = cfg.arch.seq_len, Vs = cfg.arch.source_vocab, Vt = cfg.arch.target_vocab;
+  const int64_t dirs = o.reverse ? 2 : 1;
+  const int64_t b = plan_.shard_rows(B, "train_flow"), S = plan_.shards(), Rm = dirs * b;
+  const int64_t dim = data.condition_dims[c];
+
+  // 3a. every pair's draws, in the plain step's order (dir outer, pair inner), on every rank
+  double kept_global[2] = {0, 0};
+  for (int64_t dir = 0; dir < dirs; ++dir)
+    for (int64_t i = 0; i < B; ++i) {
+      const int64_t r = dir * B + i;
+      const double q = data_rng.uniform_double();
+      const bool dropped = c == 0 || data_rng.uniform_double() < o.p_mask;
+      const double kq = kappa.kappa(q);
+      for (int64_t l = 0; l < L; ++l) take_[r * L + l] = data_rng.uniform_double() < kq;
+      q_[r] = static_cast<float>(q);
+      drop_[r] = dropped;
+      if (c != 0) kept_global[dir] += dropped ? 0.0 : 1.0;
+    }
+  const bool feature_terms = c != 0 && o.alpha > 0 && (data.decode_target || data.decode_source);
+  std::vector<float> sd;
+  Tensor inv_std;
+  if (feature_terms) {
+    sd = model->condition_std(c, dim);
+    inv_std = Tensor::empty({1, dim});
+    for (int64_t j = 0; j < dim; ++j) inv_std.data()[j] = 1.0f / sd[j];
+  }
+
+  // 3b-5. this rank's shards: rows [0, b) forward and [b, 2b) reverse of pairs [i0, i0 + b)
+  double sums[3] = {0, 0, 0};  // loss, fm, feat over this rank's shards
+  optimizer->zero_grad();
+  shard_rngs_->begin_step();
+  for (int64_t m = 0; m < plan_.accumulate; ++m) {
+    const int64_t s = plan_.first_shard() + m, i0 = s * b;
+    FlowInput in;
+    in.tokens = IndexTensor::empty({Rm, L});
+    in.q.resize(static_cast<size_t>(Rm));
+    in.cond = Tensor::empty({Rm, model->cond_input_dim()});
+    in.null_mask = Tensor::empty({Rm, 1});
+    in.direction = IndexTensor::empty({Rm});
+    IndexTensor target_fwd = IndexTensor::empty({b * L}), target_rev = IndexTensor::empty({b * L});
+    Tensor keep = Tensor::empty({Rm});
+    Tensor phi_fwd = Tensor::empty({b, std::max<int64_t>(dim, 1)}), phi_rev = Tensor::empty({b, std::max<int64_t>(dim, 1)});
+    double kept[2] = {0, 0};
+    for (int64_t dir = 0; dir < dirs; ++dir)
+      for (int64_t j = 0; j < b; ++j) {
+        const int64_t i = i0 + j, r = dir * B + i, rr = dir * b + j;
+        const int32_t* src = data.source.tokens.data() + int64_t(rows_s_[i]) * L;
+        const int32_t* tgt = data.target.tokens.data() + int64_t(rows_t_[pi_[i]]) * L;
+        for (int64_t l = 0; l < L; ++l) {
+          const bool take_x1 = take_[r * L + l];
+          const int32_t s_id = src[l], t_id = static_cast<int32_t>(Vs + tgt[l]);
+          in.tokens.data()[rr * L + l] = dir == 0 ? (take_x1 ? t_id : s_id) : (take_x1 ? s_id : t_id);
+          (dir == 0 ? target_fwd : target_rev).data()[j * L + l] = dir == 0 ? tgt[l] : src[l];
+        }
+        const bool dropped = drop_[r];
+        in.q[rr] = q_[r];
+        in.null_mask.data()[rr] = dropped ? 1.0f : 0.0f;
+        keep.data()[rr] = dropped ? 0.0f : 1.0f;
+        in.direction.data()[rr] = static_cast<int32_t>(dir);
+        const Tensor& F = dir == 0 ? data.source.features[c] : data.target.features[c];
+        const int64_t fr = dir == 0 ? rows_s_[i] : rows_t_[pi_[i]];
+        const float* phi = c == 0 ? nullptr : F.data() + fr * dim;
+        model->condition_input(in.cond.data(), rr, 1, c, phi, dim);
+        if (c != 0) {
+          std::copy(phi, phi + dim, (dir == 0 ? phi_fwd : phi_rev).data() + j * dim);
+          kept[dir] += dropped ? 0.0 : 1.0;
+        }
+      }
+
+    shard_rngs_->begin_shard(s);
+    Tensor hidden = model->encode(in);  // [Rm, L, d]
+    Tensor logits_f = model->logits_target(hidden.narrow0(0, b));
+    Tensor loss = cross_entropy(logits_f.reshape({b * L, Vt}), target_fwd);
+    Tensor logits_r;
+    if (o.reverse) {
+      logits_r = model->logits_source(hidden.narrow0(b, b));
+      loss = add(loss, cross_entropy(logits_r.reshape({b * L, Vs}), target_rev));
+    }
+    const double fm = loss.item();
+    double feat_v = 0;
+    if (feature_terms) {
+      // the global batch's denominator over S shards: the shards' mean is the batch's L_feat
+      const double den_f = std::max(1.0, kept_global[0]) * double(dim) / double(S);
+      const double den_r = std::max(1.0, kept_global[1]) * double(dim) / double(S);
+      Tensor feat;
+      if (data.decode_target && kept[0] > 0)
+        feat = feature_loss(logits_f, data.target_codebook, data.decode_target, c, phi_fwd, inv_std,
+                            keep.narrow0(0, b), den_f);
+      if (o.reverse && data.decode_source && kept[1] > 0) {
+        Tensor fr = feature_loss(logits_r, data.source_codebook, data.decode_source, c, phi_rev, inv_std,
+                                 keep.narrow0(b, b), den_r);
+        feat = feat.defined() ? add(feat, fr) : fr;
+      }
+      if (feat.defined()) {
+        feat_v = feat.item();
+        loss = add(loss, mul_scalar(feat, static_cast<float>(o.alpha)));
+      }
+    }
+    const double lv = loss.item();
+    check_finite(lv, "loss", step + 1);
+    backward(loss);
+    grads_->add_micro_batch(m);
+    const double parts[3] = {lv, fm, feat_v};
+    for (int j = 0; j < 3; ++j) sums[j] = m == 0 ? parts[j] : sums[j] + parts[j];
+  }
+  shard_rngs_->end_step(S);
+
+  comm_->allreduce_sum(sums, 3);
+  st.loss = sums[0] / double(S);
+  st.fm = sums[1] / double(S);
+  st.feat = sums[2] / double(S);
+  grads_->finish(*comm_, S);
+  check_finite_gradients(params_, step + 1);
+  st.grad_norm = o.grad_clip > 0 ? clip_grad_norm(params_, o.grad_clip) : grad_norm(model->parameters());
+  optimizer->step();
+  return st;
+}
+
 nlohmann::json flow_checkpoint_config(const FlowConfig& cfg, const FlowArch& arch, const nlohmann::json& identity) {
   return {{"kind", "flow"}, {"config_name", cfg.name}, {"arch", arch.to_json()}, {"train", cfg.train.to_json()},
           {"identity", identity}};
 }
 
 FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& opt) {
-  RunDir run(opt.run_dir);
+  Communicator& comm = opt.comm ? *opt.comm : local_communicator();
+  const bool root = comm.is_root();
+  std::FILE* progress_out = root ? opt.progress_out : nullptr;
+  RunDir run(opt.run_dir, root);
   FlowTrainer tr(cfg, data);
+  tr.set_data_parallel(comm, opt.accumulate);
+  const bool sharded = tr.plan().shards() > 1;
   const nlohmann::json ckpt_config = flow_checkpoint_config(cfg, tr.arch(), opt.identity);
   int64_t step = 0;
   if (opt.resume) {
@@ -266,26 +418,39 @@ FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, con
       tr.optimizer->set_num_steps(ck.optimizer_steps);
       tr.data_rng = ck.rng("data");
       step = ck.step;
-      if (opt.progress_out)
-        std::fprintf(opt.progress_out, "train-flow: resuming from %s at step %lld\n", path->c_str(), (long long)step);
-    } else if (opt.progress_out) {
-      std::fprintf(opt.progress_out, "train-flow: --resume: no checkpoint in %s, starting fresh\n", run.path().c_str());
+      if (progress_out)
+        std::fprintf(progress_out, "train-flow: resuming from %s at step %lld\n", path->c_str(), (long long)step);
+    } else if (progress_out) {
+      std::fprintf(progress_out, "train-flow: --resume: no checkpoint in %s, starting fresh\n", run.path().c_str());
     }
   }
-  {
+  if (sharded) {  // every rank must have found the same checkpoint (a shared or copied run directory)
+    double st = static_cast<double>(step), st0 = st;
+    comm.broadcast(&st0, 1, 0);
+    if (st0 != st)
+      throw std::runtime_error("train_flow: rank " + std::to_string(comm.rank()) + " resumes at step " +
+                               std::to_string(step) + " but rank 0 at step " + std::to_string(int64_t(st0)) +
+                               " (every rank needs the same run directory " + run.path() + ")");
+  }
+  if (root) {
     std::ofstream cj(run.config_json());
     cj << ckpt_config.dump(2) << "\n";
   }
   const int64_t total = cfg.train.iterations;
   const int64_t end = opt.stop_after >= 0 ? std::min(total, opt.stop_after) : total;
-  CsvLog log(run.log_csv(), {"step", "lr", "loss", "l_fm", "l_feat", "coupling_cost", "condition", "grad_norm"},
-             opt.resume ? step : -1);
+  std::unique_ptr<CsvLog> log;
+  if (root)
+    log = std::make_unique<CsvLog>(
+        run.log_csv(),
+        std::vector<std::string>{"step", "lr", "loss", "l_fm", "l_feat", "coupling_cost", "condition", "grad_norm"},
+        opt.resume ? step : -1);
   ProgressOptions po;
   po.print_every = cfg.train.log_every;
   std::unique_ptr<ProgressPrinter> progress;
-  if (opt.progress_out) progress = std::make_unique<ProgressPrinter>(total, opt.progress_out, po);
+  if (progress_out) progress = std::make_unique<ProgressPrinter>(total, progress_out, po);
   if (progress) progress->start(step);
   auto save = [&](int64_t s) {
+    if (!root) return;
     Checkpoint ck = make_checkpoint(*tr.model, tr.optimizer.get(), ckpt_config, s);
     ck.add_rng("data", tr.data_rng);
     save_checkpoint(run.checkpoint(s), ck);
@@ -308,7 +473,7 @@ FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, con
     const double m_fm = acc_fm / acc_n, m_feat = acc_feat_n ? acc_feat / acc_feat_n : 0.0,
                  m_cost = acc_cost_n ? acc_cost / acc_cost_n : 0.0;
     if (s1 % cfg.train.log_every == 0 || s1 == end) {
-      log.write_row({double(s1), res.last.lr, res.last.loss, m_fm, m_feat, m_cost, double(res.last.condition),
+      if (log) log->write_row({double(s1), res.last.lr, res.last.loss, m_fm, m_feat, m_cost, double(res.last.condition),
                      res.last.grad_norm});
       acc_fm = acc_feat = acc_cost = 0;
       acc_n = acc_feat_n = acc_cost_n = 0;
@@ -320,6 +485,7 @@ FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, con
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   res.steps = step;
   save(step);
+  if (sharded) comm.barrier();  // the last checkpoint is on disk before any rank returns
   res.model = tr.model;
   return res;
 }

@@ -15,6 +15,18 @@
 // Determinism: every draw comes from the random stream "data" (saved in checkpoints) in a fixed
 // order; dropout masks from the model's streams; ops are bit-identical for any thread count.
 // So a run stopped at step k and resumed ends bit-identical to an uninterrupted run.
+//
+// Data parallel (nn/distributed.h, docs/distributed.md): with R ranks and A micro-batches per
+// rank (set_data_parallel), steps 1-2 run identically on every rank (each holds the whole data
+// set and the same "data" stream, so the coupling is computed once per rank on the whole source
+// and target batch, with no gather), step 3 draws every pair's random numbers in the order
+// above, then the B pairs are cut into S = R * A shards of B / S pairs (forward and reverse rows
+// of the same pairs); shard s runs on rank s / A as its micro-batch s % A, with the dropout
+// streams at a fixed offset per shard (ShardRngStreams). A shard's L_FM is its own mean; its
+// L_feat is divided by the GLOBAL kept-row count / S, so the mean over shards is the global
+// L_feat. The gradient is (g_0 + ... + g_{S-1}) / S in shard order (GradientAccumulator):
+// R ranks and one process with --accumulate R give bit-identical checkpoints; S = 1 is the
+// plain step, unchanged. Only rank 0 writes config.json, log.csv, checkpoints and progress.
 // Not here: reading datasets and tokenizers (flow/data.h builds FlowTrainData).
 #pragma once
 #include <cstdint>
@@ -31,6 +43,7 @@
 #include "flow/config.h"
 #include "flow/model.h"
 #include "flow/path.h"
+#include "nn/distributed.h"
 #include "nn/optim.h"
 #include "nn/schedule.h"
 
@@ -70,6 +83,10 @@ class FlowTrainer {
   // One update at 0-based `step` (sets the learning rate from the schedule).
   FlowStepStats step(int64_t step);
   FlowArch arch() const { return model->arch; }
+  // Runs each step as R = comm.size() ranks x `accumulate` micro-batches (see above). Throws
+  // std::invalid_argument when the batch is not a multiple of R * accumulate.
+  void set_data_parallel(Communicator& comm, int64_t accumulate);
+  const DataParallelPlan& plan() const { return plan_; }
 
   FlowConfig cfg;
   const FlowTrainData& data;
@@ -81,10 +98,22 @@ class FlowTrainer {
   KappaScheduler kappa;
 
  private:
+  // Steps 1-2 (condition, independent batches, coupling); returns the condition.
+  int64_t draw_and_couple(FlowStepStats& st);
+  FlowStepStats step_sharded(int64_t step, FlowStepStats st, int64_t c);
+
   std::vector<NamedTensor> params_;
   // scratch reused every step (sized once)
   std::vector<int32_t> rows_s_, rows_t_, pi_;
   std::vector<float> fs_, ft_;
+  // data parallel
+  Communicator* comm_ = nullptr;
+  DataParallelPlan plan_;
+  std::unique_ptr<GradientAccumulator> grads_;
+  std::unique_ptr<ShardRngStreams> shard_rngs_;
+  std::vector<float> q_;            // [dirs * B] per-row q
+  std::vector<unsigned char> drop_; // [dirs * B] condition dropped
+  std::vector<unsigned char> take_; // [dirs * B * L] x_q takes x1 at the position
 };
 
 struct FlowRunOptions {
@@ -93,6 +122,9 @@ struct FlowRunOptions {
   int64_t stop_after = -1;           // >= 0: stop (checkpointed) after this many total steps
   std::FILE* progress_out = stderr;  // nullptr: silent
   nlohmann::json identity = nlohmann::json::object();  // must match on resume
+  // Data parallel: the ranks (nullptr: this process alone) and micro-batches per rank and step.
+  Communicator* comm = nullptr;
+  int64_t accumulate = 1;
 };
 
 struct FlowTrainResult {

@@ -187,6 +187,20 @@ void QuantizeEMAReset::set_codebook(const Tensor& cb) {
   initialised_.fill_(1.0f);
 }
 
+void QuantizeEMAReset::init_codebook(const float* x, int64_t rows) {
+  tile_codes(codebook.data(), x, rows, nb_code, code_dim, *rng_);
+  code_sum.copy_from_(codebook);
+  code_count.fill_(1.0f);
+  initialised_.fill_(1.0f);
+}
+
+void QuantizeEMAReset::ema_update(const float* x, const int32_t* idx, int64_t rows, float* batch_count) {
+  Tensor code_rand = Tensor::empty({nb_code, code_dim});
+  tile_codes(code_rand.data(), x, rows, nb_code, code_dim, *rng_);
+  ema_reset_update(codebook.data(), code_sum.data(), code_count.data(), batch_count, x, idx, code_rand.data(), rows,
+                   nb_code, code_dim, static_cast<float>(mu));
+}
+
 QuantizeResult QuantizeEMAReset::quantize(const Tensor& z) {
   if (z.ndim() != 3 || z.size(1) != code_dim)
     throw_shape_error("QuantizeEMAReset::quantize", "z [N, " + std::to_string(code_dim) + ", T]", z.shape());
@@ -194,13 +208,12 @@ QuantizeResult QuantizeEMAReset::quantize(const Tensor& z) {
   Tensor x = z.transpose_last2().contiguous().reshape({rows, C});  // [N T', C], keeps the grad path
   Tensor xd = x.detach();
   const bool train = is_training() && grad_enabled();
-  if (train && !initialised()) {  // T2M-GPT init_codebook
-    tile_codes(codebook.data(), xd.data(), rows, K, C, *rng_);
-    code_sum.copy_from_(codebook);
-    code_count.fill_(1.0f);
-    initialised_.fill_(1.0f);
-  }
+  const bool update = train && !defer_update;
+  if (train && defer_update && !initialised())
+    throw std::logic_error("QuantizeEMAReset::quantize: defer_update with an uninitialised codebook (call init_codebook first)");
+  if (update && !initialised()) init_codebook(xd.data(), rows);  // T2M-GPT init_codebook
   QuantizeResult r;
+  r.rows = xd;
   r.codes = IndexTensor::empty({N, Tq});
   {
     Tensor scratch = Tensor::empty({rows + 1, K});
@@ -211,11 +224,8 @@ QuantizeResult QuantizeEMAReset::quantize(const Tensor& z) {
   for (int64_t i = 0; i < rows; ++i)
     std::copy(codebook.data() + idx[i] * C, codebook.data() + (idx[i] + 1) * C, e.data() + i * C);
   Tensor batch_count = Tensor::zeros({K});
-  if (train) {
-    Tensor code_rand = Tensor::empty({K, C});
-    tile_codes(code_rand.data(), xd.data(), rows, K, C, *rng_);
-    ema_reset_update(codebook.data(), code_sum.data(), code_count.data(), batch_count.data(), xd.data(), idx,
-                     code_rand.data(), rows, K, C, static_cast<float>(mu));
+  if (update) {
+    ema_update(xd.data(), idx, rows, batch_count.data());
   } else {
     for (int64_t i = 0; i < rows; ++i) batch_count.data()[idx[i]] += 1;
   }

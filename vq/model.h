@@ -95,6 +95,7 @@ struct QuantizeResult {
   Tensor quantized;    // [N, C, T'] x + sg[e_idx - x] (straight through)
   Tensor commit_loss;  // 0-dim mean((x - sg[e_idx])^2)
   IndexTensor codes;   // [N, T'] idx
+  Tensor rows;         // [N T', C] the detached rows x (what the EMA update reads)
   double perplexity = 0;
   int64_t codes_used = 0;  // distinct codes in this batch
 };
@@ -110,6 +111,18 @@ class QuantizeEMAReset : public Module {
   bool initialised() const { return initialised_.data()[0] != 0.0f; }
   // Sets the codebook directly (tests, tools); marks the quantizer initialised.
   void set_codebook(const Tensor& codebook);
+
+  // --- the two state changes of a training forward, callable on their own (data-parallel
+  // training runs them once per step on the GLOBAL batch's rows, gathered from every shard) ---
+  // T2M-GPT init_codebook: codebook <- tile(x [rows, C]), code_sum <- codebook, code_count <- 1.
+  void init_codebook(const float* x, int64_t rows);
+  // The EMA-reset update for rows x [rows, C] with codes idx [rows]: draws code_rand = tile(x)
+  // from the noise stream, then ema_reset_update. Writes batch_count [K] (n_k).
+  void ema_update(const float* x, const int32_t* idx, int64_t rows, float* batch_count);
+  // When true, a training-mode quantize() neither initialises nor updates the codebook (it
+  // throws if the codebook is not initialised); perplexity and codes_used are then those of
+  // this call's rows against the unchanged codebook. The data-parallel trainer sets it.
+  bool defer_update = false;
 
   int64_t nb_code, code_dim;
   double mu;

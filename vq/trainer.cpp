@@ -141,14 +141,33 @@ nlohmann::json vq_checkpoint_config(const VqConfig& cfg, const nlohmann::json& i
           {"train", cfg.train.to_json()}, {"identity", identity}};
 }
 
+namespace {
+
+// One step's loss parts summed over this rank's shards: total, recon, commit, position.
+struct ShardLossSums {
+  double v[4] = {0, 0, 0, 0};
+};
+
+}  // namespace
+
 VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRunOptions& opt) {
   const VqTrainOptions& o = cfg.train;
   check_data(data, cfg.arch, o.window);
-  RunDir run(opt.run_dir);
+  Communicator& comm = opt.comm ? *opt.comm : local_communicator();
+  DataParallelPlan plan;
+  plan.ranks = comm.size();
+  plan.rank = comm.rank();
+  plan.accumulate = opt.accumulate;
+  const int64_t shard_rows = plan.shard_rows(o.batch, "train_vq");
+  const int64_t S = plan.shards();
+  const bool root = comm.is_root();
+  std::FILE* progress_out = root ? opt.progress_out : nullptr;
+  RunDir run(opt.run_dir, root);
   const nlohmann::json ckpt_config = vq_checkpoint_config(cfg, opt.identity);
 
   auto model = std::make_shared<VqVae>(cfg.arch, o.seed);
   model->quantizer->mu = o.ema_mu;
+  model->quantizer->defer_update = S > 1;
   model->train();
   AdamWOptions ao;
   ao.lr = o.lr;
@@ -176,28 +195,39 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
       load_optimizer_state(ck, optimizer);
       data_rng = ck.rng("data");
       step = ck.step;
-      if (opt.progress_out) std::fprintf(opt.progress_out, "train-vq: resuming from %s at step %lld\n", path->c_str(),
-                                         static_cast<long long>(step));
-    } else if (opt.progress_out) {
-      std::fprintf(opt.progress_out, "train-vq: --resume: no checkpoint in %s, starting fresh\n", run.path().c_str());
+      if (progress_out) std::fprintf(progress_out, "train-vq: resuming from %s at step %lld\n", path->c_str(),
+                                     static_cast<long long>(step));
+    } else if (progress_out) {
+      std::fprintf(progress_out, "train-vq: --resume: no checkpoint in %s, starting fresh\n", run.path().c_str());
     }
   }
-  {
+  if (S > 1) {  // every rank must have found the same checkpoint (a shared or copied run directory)
+    double st = static_cast<double>(step), st0 = st;
+    comm.broadcast(&st0, 1, 0);
+    if (st0 != st)
+      throw std::runtime_error("train_vq: rank " + std::to_string(comm.rank()) + " resumes at step " +
+                               std::to_string(step) + " but rank 0 at step " + std::to_string(int64_t(st0)) +
+                               " (every rank needs the same run directory " + run.path() + ")");
+  }
+  if (root) {
     std::ofstream cj(run.config_json());
     cj << cfg.document.dump(2) << "\n";
   }
   const int64_t total = o.iterations;
   const int64_t end = opt.stop_after >= 0 ? std::min(total, opt.stop_after) : total;
-  CsvLog log(run.log_csv(),
-             {"step", "lr", "loss", "recon", "commit", "position", "perplexity", "codes_used", "grad_norm"},
-             opt.resume ? step : -1);
+  std::unique_ptr<CsvLog> log;
+  if (root)
+    log = std::make_unique<CsvLog>(run.log_csv(), std::vector<std::string>{"step", "lr", "loss", "recon", "commit", "position",
+                                                                          "perplexity", "codes_used", "grad_norm"},
+                                   opt.resume ? step : -1);
   ProgressOptions po;
   po.print_every = o.log_every;
   std::unique_ptr<ProgressPrinter> progress;
-  if (opt.progress_out) progress = std::make_unique<ProgressPrinter>(total, opt.progress_out, po);
+  if (progress_out) progress = std::make_unique<ProgressPrinter>(total, progress_out, po);
   if (progress) progress->start(step);
 
   auto save = [&](int64_t s) {
+    if (!root) return;
     Checkpoint ck = make_checkpoint(*model, &optimizer, ckpt_config, s);
     ck.add_rng("data", data_rng);
     save_checkpoint(run.checkpoint(s), ck);
@@ -207,9 +237,24 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
   VqTrainResult res;
   const int64_t N = data.train.size(0), B = o.batch;
   std::vector<int64_t> rows(B);
+  // data-parallel scratch, sized once: this rank's and the global batch's encoder rows and codes
+  const int64_t Tq = o.window / cfg.arch.downsample_factor(), C = cfg.arch.code_dim, K = cfg.arch.nb_code;
+  const int64_t local_rows = plan.accumulate * shard_rows * Tq, global_rows = B * Tq;
+  std::unique_ptr<GradientAccumulator> grads;
+  std::vector<float> x_local, x_global, batch_count;
+  std::vector<int32_t> idx_local, idx_global;
+  if (S > 1) {
+    grads = std::make_unique<GradientAccumulator>(params);
+    x_local.resize(local_rows * C);
+    x_global.resize(global_rows * C);
+    idx_local.resize(local_rows);
+    idx_global.resize(global_rows);
+    batch_count.resize(K);
+  }
   const auto t0 = std::chrono::steady_clock::now();
   for (; step < end; ++step) {
     const int64_t s1 = step + 1;
+    comm.set_step(s1);
     optimizer.set_lr(schedule.lr(step));
     for (int64_t i = 0; i < B; ++i) rows[i] = static_cast<int64_t>(data_rng.below(static_cast<uint64_t>(N)));
     Tensor batch = Tensor::empty({B, cfg.arch.input_dim, o.window});
@@ -217,41 +262,97 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
     if (opt.before_step) opt.before_step(s1, *model, batch);
     check_finite(batch, "input batch", s1);
 
-    VqForward fwd;
-    fwd.latent = model->encoder->forward(batch);
-    check_finite(fwd.latent, "encoder output z", s1);  // before the quantizer's EMA sees it
-    fwd.q = model->quantizer->quantize(fwd.latent);
-    fwd.reconstruction = model->decoder->forward(fwd.q.quantized);
-    check_finite(fwd.reconstruction, "decoder output", s1);
-    VqLoss loss = vq_loss(fwd, batch, o, data.position_offset, data.position_count);
-    check_finite(loss.total.item(), "loss", s1);
+    double gnorm = 0, perplexity = 0;
+    int64_t codes_used = 0;
+    ShardLossSums ls;
+    if (S == 1) {  // the plain step
+      VqForward fwd;
+      fwd.latent = model->encoder->forward(batch);
+      check_finite(fwd.latent, "encoder output z", s1);  // before the quantizer's EMA sees it
+      fwd.q = model->quantizer->quantize(fwd.latent);
+      fwd.reconstruction = model->decoder->forward(fwd.q.quantized);
+      check_finite(fwd.reconstruction, "decoder output", s1);
+      VqLoss loss = vq_loss(fwd, batch, o, data.position_offset, data.position_count);
+      check_finite(loss.total.item(), "loss", s1);
 
-    optimizer.zero_grad();
-    backward(loss.total);
-    check_finite_gradients(params, s1);
-    const double gnorm = o.grad_clip > 0 ? clip_grad_norm(params, o.grad_clip) : grad_norm(param_tensors);
-    optimizer.step();
+      optimizer.zero_grad();
+      backward(loss.total);
+      check_finite_gradients(params, s1);
+      gnorm = o.grad_clip > 0 ? clip_grad_norm(params, o.grad_clip) : grad_norm(param_tensors);
+      optimizer.step();
+      ls.v[0] = loss.total.item();
+      ls.v[1] = loss.recon;
+      ls.v[2] = loss.commit;
+      ls.v[3] = loss.position;
+      perplexity = fwd.q.perplexity;
+      codes_used = fwd.q.codes_used;
+    } else {  // shards: this rank's micro-batches, then one reduction (trainer.h)
+      auto shard = [&](int64_t m) { return batch.narrow0((plan.first_shard() + m) * shard_rows, shard_rows).contiguous(); };
+      if (!model->quantizer->initialised()) {  // init_codebook from the global batch's encoder rows
+        NoGradGuard ng;
+        for (int64_t m = 0; m < plan.accumulate; ++m) {
+          Tensor z = model->encoder->forward(shard(m));
+          check_finite(z, "encoder output z", s1);
+          Tensor zr = z.transpose_last2().contiguous();  // [b, T', C]
+          std::copy(zr.data(), zr.data() + shard_rows * Tq * C, x_local.data() + m * shard_rows * Tq * C);
+        }
+        comm.allgather(x_local.data(), local_rows * C, x_global.data());
+        model->quantizer->init_codebook(x_global.data(), global_rows);
+      }
+      optimizer.zero_grad();
+      for (int64_t m = 0; m < plan.accumulate; ++m) {
+        Tensor x = shard(m);
+        VqForward fwd;
+        fwd.latent = model->encoder->forward(x);
+        check_finite(fwd.latent, "encoder output z", s1);
+        fwd.q = model->quantizer->quantize(fwd.latent);
+        fwd.reconstruction = model->decoder->forward(fwd.q.quantized);
+        check_finite(fwd.reconstruction, "decoder output", s1);
+        VqLoss loss = vq_loss(fwd, x, o, data.position_offset, data.position_count);
+        check_finite(loss.total.item(), "loss", s1);
+        backward(loss.total);
+        grads->add_micro_batch(m);
+        const int64_t n = shard_rows * Tq;
+        std::copy(fwd.q.rows.data(), fwd.q.rows.data() + n * C, x_local.data() + m * n * C);
+        std::copy(fwd.q.codes.data(), fwd.q.codes.data() + n, idx_local.data() + m * n);
+        const double parts[4] = {loss.total.item(), loss.recon, loss.commit, loss.position};
+        for (int j = 0; j < 4; ++j) ls.v[j] = m == 0 ? parts[j] : ls.v[j] + parts[j];
+      }
+      // the quantizer's EMA-reset update on the global batch, identically on every rank
+      comm.allgather(x_local.data(), local_rows * C, x_global.data());
+      comm.allgather(idx_local.data(), local_rows, idx_global.data());
+      model->quantizer->ema_update(x_global.data(), idx_global.data(), global_rows, batch_count.data());
+      perplexity = code_perplexity(batch_count.data(), K);
+      for (int64_t k = 0; k < K; ++k) codes_used += batch_count[k] > 0;
+      comm.allreduce_sum(ls.v, 4);
+      for (double& v : ls.v) v /= static_cast<double>(S);
+      grads->finish(comm, S);
+      check_finite_gradients(params, s1);
+      gnorm = o.grad_clip > 0 ? clip_grad_norm(params, o.grad_clip) : grad_norm(param_tensors);
+      optimizer.step();
+    }
 
-    res.last_loss = loss.total.item();
-    res.last_recon = loss.recon;
-    res.last_commit = loss.commit;
-    res.last_position = loss.position;
-    res.last_perplexity = fwd.q.perplexity;
-    res.last_codes_used = fwd.q.codes_used;
-    if (s1 % o.log_every == 0 || s1 == end) {
-      log.write_row({double(s1), optimizer.lr(), res.last_loss, loss.recon, loss.commit, loss.position,
-                     fwd.q.perplexity, double(fwd.q.codes_used), gnorm});
+    res.last_loss = ls.v[0];
+    res.last_recon = ls.v[1];
+    res.last_commit = ls.v[2];
+    res.last_position = ls.v[3];
+    res.last_perplexity = perplexity;
+    res.last_codes_used = codes_used;
+    if (log && (s1 % o.log_every == 0 || s1 == end)) {
+      log->write_row({double(s1), optimizer.lr(), res.last_loss, res.last_recon, res.last_commit, res.last_position,
+                      perplexity, double(codes_used), gnorm});
     }
     if (progress)
-      progress->update(s1, {{"loss", res.last_loss}, {"rec", loss.recon}, {"commit", loss.commit},
-                            {"pos", loss.position}, {"ppl", fwd.q.perplexity}, {"used", double(fwd.q.codes_used)}});
+      progress->update(s1, {{"loss", res.last_loss}, {"rec", res.last_recon}, {"commit", res.last_commit},
+                            {"pos", res.last_position}, {"ppl", perplexity}, {"used", double(codes_used)}});
     if (s1 % o.checkpoint_every == 0 && s1 != end) save(s1);
   }
   if (progress) progress->finish();
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   res.steps = step;
   save(step);
-  if (opt.evaluate && step == total) {
+  if (S > 1) comm.barrier();  // the last checkpoint is on disk before any rank returns
+  if (opt.evaluate && step == total && root) {
     const bool held_out = data.eval.defined() && data.eval.size(0) > 0;
     res.eval = evaluate_vq(*model, held_out ? data.eval : data.train, data);
     res.eval.held_out = held_out;

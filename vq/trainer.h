@@ -8,6 +8,17 @@
 // model's own streams are module state, the schedule is a pure function of the step, and every
 // op is bit-identical for any thread count; so a run stopped at step k and resumed ends
 // bit-identical to an uninterrupted one, with 1 or 2 threads.
+//
+// Data parallel (nn/distributed.h, docs/distributed.md): with R ranks (VqRunOptions::comm) and
+// A micro-batches per rank (--accumulate A), each global batch of B windows is cut into
+// S = R * A shards of B / S rows in row order; shard s runs on rank s / A as its micro-batch
+// s % A. Each shard's loss is its own mean; the step's gradient is (g_0 + ... + g_{S-1}) / S
+// summed in shard order (GradientAccumulator). The quantizer does not update per shard: the
+// shards' encoder rows and codes are gathered into the global batch's and the EMA-reset update
+// (and the first step's codebook initialisation, from a no-grad encoder pass over all shards)
+// runs once on them, identically on every rank. So R ranks and one process with --accumulate R
+// perform the same float operations and write bit-identical checkpoints; S = 1 is the plain
+// loop above, unchanged. Only rank 0 writes config.json, log.csv, checkpoints and progress.
 // Not here: reading datasets or characters (the train-vq command builds VqTrainData).
 #pragma once
 #include <cstdint>
@@ -20,6 +31,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/tensor.h"
+#include "nn/distributed.h"
 #include "vq/config.h"
 #include "vq/model.h"
 
@@ -71,7 +83,11 @@ struct VqRunOptions {
   bool evaluate = true;             // held-out evaluation at the end
   // Must match on resume (character, spec hash, normalisation stats...); saved in the config.
   nlohmann::json identity = nlohmann::json::object();
-  // Test hook, called before each step's forward with the 1-based step number.
+  // Data parallel: the ranks (nullptr: this process alone) and micro-batches per rank and step.
+  Communicator* comm = nullptr;
+  int64_t accumulate = 1;
+  // Test hook, called before each step's forward with the 1-based step number (with the
+  // global batch, on every rank).
   std::function<void(int64_t step, VqVae& model, Tensor& batch)> before_step;
 };
 

@@ -1,0 +1,201 @@
+// Data-parallel flow training without MPI (issue #10): `--accumulate N` in one process against
+// N ranks that are threads of this process (nn/distributed.h ThreadCommunicator, the trainer's
+// MPI path): bit-identical models with dropout, OT coupling, guidance masking and the feature
+// loss on; resume with a different rank count; the one-shard path untouched; a clear error for
+// a batch that does not split. On a small toy pair (random tokens, a per-position feature, a
+// linear "decoder" for the feature loss).
+#include <doctest/doctest.h>
+
+#include <unistd.h>
+
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "core/ops/elementwise.h"
+#include "core/ops/reduce.h"
+#include "core/parallel.h"
+#include "flow/trainer.h"
+#include "nn/distributed.h"
+
+using namespace mf;
+using namespace mf::flow;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int64_t kVocab = 12, kLen = 8, kPool = 64, kCode = 4;
+
+FlowTrainData toy_data() {
+  FlowTrainData d;
+  Rng rng(11);
+  d.condition_names = {"null", "per-position"};
+  d.condition_dims = {0, kLen};
+  for (FlowSide* side : {&d.source, &d.target}) {
+    side->tokens = IndexTensor::empty({kPool, kLen});
+    for (int64_t i = 0; i < side->tokens.numel(); ++i) side->tokens.data()[i] = static_cast<int32_t>(rng.below(kVocab));
+    side->vocab = kVocab;
+    side->features.resize(2);
+    side->features[1] = Tensor::empty({kPool, kLen});
+    for (int64_t i = 0; i < kPool * kLen; ++i)
+      side->features[1].data()[i] = 0.3f * float(side->tokens.data()[i]) + 0.1f * rng.uniform(-1, 1);
+  }
+  d.source_codebook = Tensor::empty({kVocab, kCode});
+  d.target_codebook = Tensor::empty({kVocab, kCode});
+  for (int64_t i = 0; i < kVocab * kCode; ++i) {
+    d.source_codebook.data()[i] = rng.uniform(-1, 1);
+    d.target_codebook.data()[i] = rng.uniform(-1, 1);
+  }
+  // "decoder": Phi [B, L] = sum over code channels of z [B, C, L] (differentiable in z, no state)
+  d.decode_target = [](const Tensor& z, int64_t) { return sum(z, 1); };
+  d.decode_source = d.decode_target;
+  return d;
+}
+
+FlowConfig toy_config(int64_t iterations) {
+  FlowConfig c;
+  c.name = "toy";
+  c.arch.d_model = 16;
+  c.arch.layers = 1;
+  c.arch.heads = 2;
+  c.arch.d_ff = 32;
+  c.arch.dropout = 0.1;  // the dropout streams must give each shard the same masks on any rank
+  c.train.iterations = iterations;
+  c.train.batch = 8;
+  c.train.coupling = "ot";
+  c.train.coupling_k = 12;
+  c.train.lr = 3e-3;
+  c.train.warmup = 2;
+  c.train.min_lr = 2e-4;
+  c.train.p_mask = 0.3;
+  c.train.alpha = 0.5;
+  c.train.seed = 3;
+  c.train.log_every = 1;
+  c.train.checkpoint_every = 2;
+  return c;
+}
+
+std::string temp_dir(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("mf_flow_accum_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p.string();
+}
+
+std::vector<float> params_of(const FlowModel& m) {
+  std::vector<float> v;
+  for (const Tensor& p : m.parameters()) v.insert(v.end(), p.data(), p.data() + p.numel());
+  return v;
+}
+
+bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
+}
+
+FlowRunOptions quiet(const std::string& dir) {
+  FlowRunOptions o;
+  o.progress_out = nullptr;
+  o.run_dir = dir;
+  return o;
+}
+
+FlowTrainResult train_on_thread_ranks(const FlowConfig& cfg, const FlowTrainData& data, FlowRunOptions o, int ranks) {
+  ThreadGroup group(ranks);
+  std::vector<FlowTrainResult> res(ranks);
+  std::vector<std::string> errors(ranks);
+  std::vector<std::thread> threads;
+  for (int r = 0; r < ranks; ++r)
+    threads.emplace_back([&, r] {
+      try {
+        ThreadCommunicator comm(group, r);
+        comm.timeout_seconds = 60;
+        FlowRunOptions mine = o;
+        mine.comm = &comm;
+        res[r] = train_flow(cfg, data, mine);
+      } catch (const std::exception& e) {
+        errors[r] = e.what();
+      }
+    });
+  for (auto& t : threads) t.join();
+  for (int r = 0; r < ranks; ++r) REQUIRE_MESSAGE(errors[r].empty(), "rank " << r << ": " << errors[r]);
+  for (int r = 1; r < ranks; ++r) CHECK(same_bits(params_of(*res[0].model), params_of(*res[r].model)));
+  return res[0];
+}
+
+}  // namespace
+
+TEST_CASE("train_flow --accumulate 2 equals 2 thread ranks bit for bit with dropout and the feature loss") {
+  set_num_threads(1);
+  const FlowTrainData data = toy_data();
+  const FlowConfig cfg = toy_config(6);
+  FlowRunOptions o = quiet(temp_dir("acc2"));
+  o.accumulate = 2;
+  const FlowTrainResult acc = train_flow(cfg, data, o);
+  REQUIRE(acc.steps == 6);
+  const std::string ranks_dir = temp_dir("ranks2");
+  const FlowTrainResult ranks = train_on_thread_ranks(cfg, data, quiet(ranks_dir), 2);
+  CHECK(same_bits(params_of(*acc.model), params_of(*ranks.model)));
+  CHECK(acc.last.loss == ranks.last.loss);
+  CHECK(acc.last.feat == ranks.last.feat);
+  CHECK(fs::exists(fs::path(ranks_dir) / "checkpoints" / "latest.mfckpt"));
+
+  // one shard is the plain step: a different float computation (and different dropout masks)
+  const FlowTrainResult plain = train_flow(cfg, data, quiet(temp_dir("plain")));
+  CHECK_FALSE(same_bits(params_of(*plain.model), params_of(*acc.model)));
+  for (const auto& d : {o.run_dir, ranks_dir, temp_dir("plain")}) fs::remove_all(d);
+  set_num_threads(2);
+}
+
+TEST_CASE("train_flow: the accumulated loss is the mean of the shards and the feature term is the batch's") {
+  // One step with 1 shard and with 4 (no dropout, no masking): the losses agree to float
+  // rounding, the feature term included (it is divided by the global kept count / shards).
+  set_num_threads(1);
+  const FlowTrainData data = toy_data();
+  FlowConfig cfg = toy_config(4);
+  cfg.arch.dropout = 0.0;
+  cfg.train.p_mask = 0.0;
+  bool saw_feat = false;
+  for (uint64_t seed = 1; seed < 12 && !saw_feat; ++seed) {
+    cfg.train.seed = seed;
+    FlowTrainer one(cfg, data), four(cfg, data);
+    four.set_data_parallel(local_communicator(), 4);
+    const FlowStepStats a = one.step(0), b = four.step(0);
+    REQUIRE(a.condition == b.condition);
+    CHECK(b.fm == doctest::Approx(a.fm).epsilon(1e-4));
+    CHECK(b.feat == doctest::Approx(a.feat).epsilon(1e-4));
+    CHECK(b.coupling_cost == a.coupling_cost);
+    saw_feat = a.feat > 0;
+  }
+  CHECK(saw_feat);
+  set_num_threads(2);
+}
+
+TEST_CASE("train_flow: 2 thread ranks stopped at step 3 resume as 1 process with --accumulate 2 bit-identically") {
+  set_num_threads(1);
+  const FlowTrainData data = toy_data();
+  const FlowConfig cfg = toy_config(6);
+  FlowRunOptions full = quiet(temp_dir("full"));
+  full.accumulate = 2;
+  const FlowTrainResult ref = train_flow(cfg, data, full);
+  FlowRunOptions o = quiet(temp_dir("switch"));
+  o.stop_after = 3;
+  train_on_thread_ranks(cfg, data, o, 2);
+  o.stop_after = -1;
+  o.resume = true;
+  o.accumulate = 2;
+  const FlowTrainResult resumed = train_flow(cfg, data, o);
+  CHECK(resumed.steps == 6);
+  CHECK(same_bits(params_of(*ref.model), params_of(*resumed.model)));
+  fs::remove_all(full.run_dir);
+  fs::remove_all(o.run_dir);
+  set_num_threads(2);
+}
+
+TEST_CASE("train_flow: a batch that does not split into ranks x micro-batches is refused with the numbers") {
+  FlowRunOptions o = quiet(temp_dir("bad"));
+  o.accumulate = 3;
+  CHECK_THROWS_WITH_AS(train_flow(toy_config(4), toy_data(), o), doctest::Contains("the batch of 8 rows does not split"),
+                       std::invalid_argument);
+  fs::remove_all(o.run_dir);
+}
