@@ -74,7 +74,8 @@ FlowArch flow_arch_from_json(const nlohmann::json& j, const std::string& origin)
 }
 
 nlohmann::json FlowTrainOptions::to_json() const {
-  return {{"iterations", iterations}, {"batch", batch}, {"coupling", coupling}, {"coupling_k", coupling_k},
+  return {{"iterations", iterations}, {"batch", batch}, {"coupling", coupling},
+          {"coupling_metric", coupling_metric}, {"coupling_k", coupling_k},
           {"lr", lr}, {"min_lr", min_lr}, {"warmup", warmup}, {"beta1", beta1}, {"beta2", beta2},
           {"weight_decay", weight_decay}, {"grad_clip", grad_clip}, {"alpha", alpha}, {"p_mask", p_mask},
           {"kappa_exponent", kappa_exponent}, {"reverse", reverse}, {"window_stride", window_stride},
@@ -89,7 +90,10 @@ void FlowTrainOptions::validate(const std::string& origin) const {
   if (iterations < 1) bad("iterations", "must be >= 1");
   if (coupling_k < 1) bad("coupling_k", "must be >= 1");
   if (batch < 1 || batch > coupling_k) bad("batch", "must be in [1, coupling_k = " + std::to_string(coupling_k) + "]");
-  if (coupling != "nn" && coupling != "ot") bad("coupling", "must be \"nn\" or \"ot\" (got \"" + coupling + "\")");
+  if (coupling != "nn" && coupling != "ot" && coupling != "random")
+    bad("coupling", "must be \"nn\", \"ot\" or \"random\" (got \"" + coupling + "\")");
+  if (coupling_metric != "sqeuclidean" && coupling_metric != "cosine")
+    bad("coupling_metric", "must be \"sqeuclidean\" or \"cosine\" (got \"" + coupling_metric + "\")");
   if (!(lr > 0)) bad("lr", "must be > 0");
   if (warmup < 0 || warmup >= iterations) bad("warmup", "must be in [0, iterations)");
   if (!(alpha >= 0)) bad("alpha", "must be >= 0");
@@ -109,13 +113,14 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
   if (j.contains("train")) {
     const nlohmann::json& t = j.at("train");
     const std::string where = origin + ": train";
-    check_keys(t, {"iterations", "batch", "coupling", "coupling_k", "lr", "min_lr", "warmup", "beta1", "beta2",
+    check_keys(t, {"iterations", "batch", "coupling", "coupling_metric", "coupling_k", "lr", "min_lr", "warmup", "beta1", "beta2",
                    "weight_decay", "grad_clip", "alpha", "p_mask", "kappa_exponent", "reverse", "window_stride",
                    "conditions", "seed", "log_every", "checkpoint_every"}, where);
     FlowTrainOptions& o = c.train;
     read(t, "iterations", o.iterations, where);
     read(t, "batch", o.batch, where);
     read(t, "coupling", o.coupling, where);
+    read(t, "coupling_metric", o.coupling_metric, where);
     read(t, "coupling_k", o.coupling_k, where);
     read(t, "lr", o.lr, where);
     read(t, "min_lr", o.min_lr, where);

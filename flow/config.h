@@ -35,7 +35,8 @@ struct FlowArch {
 struct FlowTrainOptions {
   int64_t iterations = 200000;
   int64_t batch = 512;            // coupled pairs trained on per step (<= coupling_k)
-  std::string coupling = "nn";    // "nn" | "ot"
+  std::string coupling = "nn";    // "nn" | "ot" | "random" (the ablation: no condition coupling)
+  std::string coupling_metric = "sqeuclidean";  // "sqeuclidean" (Eq. 14) | "cosine" (the window-64 ablation)
   int64_t coupling_k = 512;       // independently drawn windows per side per step
   double lr = 1e-4, min_lr = 0.0;
   int64_t warmup = 1000;          // linear warm-up, then cosine to min_lr at `iterations`

@@ -298,3 +298,18 @@ TEST_CASE("the built-in flow configs load: paper is Table 3, cpu is smaller") {
   CHECK(cpu.train.iterations < paper.train.iterations);
   CHECK_THROWS_WITH_AS(load_flow_config("tiny"), doctest::Contains("no built-in config"), std::invalid_argument);
 }
+
+TEST_CASE("flow config: coupling random and coupling_metric cosine parse and bad values name the field") {
+  nlohmann::json j = load_flow_config("demo").document;
+  j["train"]["coupling"] = "random";
+  j["train"]["coupling_metric"] = "cosine";
+  const FlowConfig c = parse_flow_config(j, "test.json");
+  CHECK(c.train.coupling == "random");
+  CHECK(c.train.coupling_metric == "cosine");
+  CHECK(c.train.to_json().at("coupling_metric") == "cosine");
+  j["train"]["coupling_metric"] = "manhattan";
+  CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("coupling_metric"), std::invalid_argument);
+  j["train"]["coupling_metric"] = "sqeuclidean";
+  j["train"]["coupling"] = "hungarian";
+  CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("'coupling'"), std::invalid_argument);
+}
