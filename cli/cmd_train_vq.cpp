@@ -14,10 +14,8 @@
 
 #include "cli/command_registry.h"
 #include "core/parallel.h"
+#include "cli/training_communicator.h"
 #include "nn/distributed.h"
-#ifdef MF_HAVE_MPI
-#include "dist/mpi_communicator.h"
-#endif
 #include "kinematics/dataset.h"
 #include "vq/config.h"
 #include "vq/trainer.h"
@@ -59,15 +57,8 @@ void add_train_vq(CLI::App& app) {
   cmd->callback([] {
     if (threads > 0) set_num_threads(threads);
     // Under mpirun (and built with MPI): data parallel over the ranks; else this process alone.
-    std::unique_ptr<Communicator> world;
-#ifdef MF_HAVE_MPI
-    world = dist::make_world_communicator(comm_timeout);
-    if (world && threads <= 0) {  // split the machine's cores among the ranks on it
-      const int per_rank = std::max(1, num_threads() / static_cast<dist::MpiCommunicator&>(*world).ranks_on_this_node());
-      set_num_threads(per_rank);
-    }
-#endif
-    Communicator& comm = world ? *world : local_communicator();
+    cli::TrainingCommunicator world = cli::make_training_communicator(threads, comm_timeout);
+    Communicator& comm = world.get();
     const bool root = comm.is_root();
     const kin::Dataset ds = kin::Dataset::load(dataset_path);
     VqConfig cfg = load_vq_config(config, ds.character());
