@@ -36,8 +36,8 @@ void add_train_vq(CLI::App& app) {
   static std::string dataset_path, config = "cpu", out;
   static bool resume = false;
   static int threads = 0, window_stride = 4;
-  static int64_t iterations = 0, accumulate = 1, stop_after = -1;
-  static double comm_timeout = 120;
+  static int64_t iterations = 0;
+  static cli::DataParallelOptions parallel;
   cmd->add_option("--dataset", dataset_path, "dataset file (moreflow prepare / dataset build)")->required();
   cmd->add_option("--config", config, "tokenizer config: paper, cpu or a .json file")->default_val("cpu");
   cmd->add_option("--out", out, "run directory (config.json, log.csv, checkpoints/)")->required();
@@ -45,19 +45,11 @@ void add_train_vq(CLI::App& app) {
   cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
   cmd->add_option("--window-stride", window_stride, "frames between training window starts")->default_val(4);
   cmd->add_option("--iterations", iterations, "override the config's iteration count (0: keep)")->default_val(0);
-  cmd->add_option("--accumulate", accumulate,
-                  "micro-batches per step (gradient accumulation; the batch must be a multiple of ranks x N)")
-      ->default_val(1)
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--comm-timeout", comm_timeout, "under mpirun: seconds to wait for another rank before stopping")
-      ->default_val(120)
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--stop-after", stop_after, "stop (checkpointed) after this many total steps, as if killed (tests)")
-      ->default_val(-1);
+  cli::add_data_parallel_options(cmd, parallel);
   cmd->callback([] {
     if (threads > 0) set_num_threads(threads);
     // Under mpirun (and built with MPI): data parallel over the ranks; else this process alone.
-    cli::TrainingCommunicator world = cli::make_training_communicator(threads, comm_timeout);
+    cli::TrainingCommunicator world = cli::make_training_communicator(threads, parallel.comm_timeout);
     Communicator& comm = world.get();
     const bool root = comm.is_root();
     const kin::Dataset ds = kin::Dataset::load(dataset_path);
@@ -78,12 +70,9 @@ void add_train_vq(CLI::App& app) {
     o.run_dir = out;
     o.resume = resume;
     o.comm = &comm;
-    o.accumulate = accumulate;
-    o.stop_after = stop_after;
-    if (root && (comm.size() > 1 || accumulate > 1))
-      std::fprintf(stderr, "%s: data parallel: %s, %lld micro-batch(es) per rank of %lld rows each\n", "train-vq",
-                   comm.describe().c_str(), (long long)accumulate,
-                   (long long)(cfg.train.batch / std::max<int64_t>(1, comm.size() * accumulate)));
+    o.accumulate = parallel.accumulate;
+    o.stop_after = parallel.stop_after;
+    cli::report_data_parallel("train-vq", comm, parallel.accumulate, cfg.train.batch);
     const double fps = ds.clips().empty() ? 30.0 : ds.clips()[0].fps;
     o.identity = {{"character", ds.character()}, {"spec_hash", hex64(ds.spec_hash())}, {"dim", layout.dim},
                   {"fps", fps}, {"stats", ds.stats().to_json()}};

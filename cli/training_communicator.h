@@ -3,7 +3,11 @@
 // --threads, the machine's cores are split among the ranks on each node.
 #pragma once
 #include <algorithm>
+#include <cstdint>
+#include <cstdio>
 #include <memory>
+
+#include <CLI/CLI.hpp>
 
 #include "core/parallel.h"
 #include "nn/distributed.h"
@@ -32,6 +36,33 @@ inline TrainingCommunicator make_training_communicator(int threads, double comm_
   (void)comm_timeout;
 #endif
   return tc;
+}
+
+// The data-parallel options train-vq and train-flow share.
+struct DataParallelOptions {
+  int64_t accumulate = 1;   // --accumulate: micro-batches per rank and step
+  double comm_timeout = 120; // --comm-timeout: seconds a rank waits for another
+  int64_t stop_after = -1;  // --stop-after: stop (checkpointed) after this many total steps
+};
+
+inline void add_data_parallel_options(CLI::App* cmd, DataParallelOptions& o) {
+  cmd->add_option("--accumulate", o.accumulate,
+                  "micro-batches per step (gradient accumulation; the batch must be a multiple of ranks x N)")
+      ->default_val(1)
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--comm-timeout", o.comm_timeout, "under mpirun: seconds to wait for another rank before stopping")
+      ->default_val(120)
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--stop-after", o.stop_after, "stop (checkpointed) after this many total steps, as if killed (tests)")
+      ->default_val(-1);
+}
+
+// On rank 0, when the step is split: "<command>: data parallel: <world>, A micro-batch(es) ...".
+inline void report_data_parallel(const char* command, Communicator& comm, int64_t accumulate, int64_t batch) {
+  if (!comm.is_root() || (comm.size() <= 1 && accumulate <= 1)) return;
+  std::fprintf(stderr, "%s: data parallel: %s, %lld micro-batch(es) per rank of %lld rows each\n", command,
+               comm.describe().c_str(), (long long)accumulate,
+               (long long)(batch / std::max<int64_t>(1, comm.size() * accumulate)));
 }
 
 }  // namespace mf::cli

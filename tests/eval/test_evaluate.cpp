@@ -15,6 +15,7 @@
 #include "kinematics/dataset_prepare.h"
 #include "kinematics/skeleton_character.h"
 #include "kinematics/synth.h"
+#include "tests/support/random_flow_run.h"
 #include "vq/config.h"
 
 using namespace mf;
@@ -22,48 +23,8 @@ using namespace mf::eval;
 
 namespace {
 
-vq::LoadedTokenizer random_tokenizer(const kin::LoadedCharacter& lc, uint64_t seed) {
-  vq::VqArch arch;
-  arch.input_dim = kin::make_feature_layout(*lc.character).dim;
-  arch.nb_code = 64;
-  arch.code_dim = 16;
-  arch.width = 16;
-  arch.depth = 1;
-  vq::LoadedTokenizer t;
-  t.model = std::make_shared<vq::VqVae>(arch, seed);
-  Tensor cb = Tensor::empty({arch.nb_code, arch.code_dim});
-  Rng r(seed + 1);
-  for (int64_t i = 0; i < cb.numel(); ++i) cb.data()[i] = r.uniform(-1, 1);
-  t.model->quantizer->set_codebook(cb);
-  t.model->eval();
-  t.model->freeze();
-  t.path = "random-" + lc.character->name();
-  return t;
-}
-
 std::shared_ptr<flow::FlowRun> random_flow(const kin::Dataset& sds, const kin::Dataset& tds) {
-  auto run = std::make_shared<flow::FlowRun>();
-  run->pair.source_lc = kin::load_character_by_name("human");
-  run->pair.target_lc = kin::load_character_by_name("small-humanoid");
-  run->pair.source_tok = random_tokenizer(run->pair.source_lc, 1);
-  run->pair.target_tok = random_tokenizer(run->pair.target_lc, 2);
-  run->pair.source_stats = sds.stats();
-  run->pair.target_stats = tds.stats();
-  run->pair.conditions = kin::build_condition_set(run->pair.source_lc, run->pair.target_lc, {"null", "root-vel"});
-  flow::FlowArch a;
-  a.d_model = 32;
-  a.layers = 1;
-  a.heads = 4;
-  a.d_ff = 64;
-  a.source_vocab = 64;
-  a.target_vocab = 64;
-  a.num_conditions = 2;
-  a.cond_max_dim = 6;
-  run->model = std::make_shared<flow::FlowModel>(a, 9);
-  run->model->eval();
-  run->model->prepare_inference();
-  run->path = "random";
-  return run;
+  return test::random_flow_run("human", "small-humanoid", sds.stats(), tds.stats(), {"null", "root-vel"}, 6);
 }
 
 }  // namespace

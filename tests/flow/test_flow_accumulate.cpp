@@ -19,6 +19,7 @@
 #include "core/parallel.h"
 #include "flow/trainer.h"
 #include "nn/distributed.h"
+#include "tests/support/thread_ranks.h"
 
 using namespace mf;
 using namespace mf::flow;
@@ -77,11 +78,7 @@ FlowConfig toy_config(int64_t iterations) {
   return c;
 }
 
-std::string temp_dir(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("mf_flow_accum_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  return p.string();
-}
+std::string temp_dir(const std::string& name) { return test::fresh_temp_dir("mf_flow_accum_test", name); }
 
 std::vector<float> params_of(const FlowModel& m) {
   std::vector<float> v;
@@ -89,9 +86,7 @@ std::vector<float> params_of(const FlowModel& m) {
   return v;
 }
 
-bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
-}
+using test::same_bits;
 
 FlowRunOptions quiet(const std::string& dir) {
   FlowRunOptions o;
@@ -101,24 +96,8 @@ FlowRunOptions quiet(const std::string& dir) {
 }
 
 FlowTrainResult train_on_thread_ranks(const FlowConfig& cfg, const FlowTrainData& data, FlowRunOptions o, int ranks) {
-  ThreadGroup group(ranks);
-  std::vector<FlowTrainResult> res(ranks);
-  std::vector<std::string> errors(ranks);
-  std::vector<std::thread> threads;
-  for (int r = 0; r < ranks; ++r)
-    threads.emplace_back([&, r] {
-      try {
-        ThreadCommunicator comm(group, r);
-        comm.timeout_seconds = 60;
-        FlowRunOptions mine = o;
-        mine.comm = &comm;
-        res[r] = train_flow(cfg, data, mine);
-      } catch (const std::exception& e) {
-        errors[r] = e.what();
-      }
-    });
-  for (auto& t : threads) t.join();
-  for (int r = 0; r < ranks; ++r) REQUIRE_MESSAGE(errors[r].empty(), "rank " << r << ": " << errors[r]);
+  std::vector<FlowTrainResult> res = test::run_on_thread_ranks<FlowTrainResult>(
+      ranks, o, [&](const FlowRunOptions& mine) { return train_flow(cfg, data, mine); });
   for (int r = 1; r < ranks; ++r) CHECK(same_bits(params_of(*res[0].model), params_of(*res[r].model)));
   return res[0];
 }

@@ -5,6 +5,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <utility>
 
 #include "core/autograd.h"
 #include "core/ops/reduce.h"
@@ -14,6 +15,7 @@
 #include "kinematics/motion_features.h"
 #include "kinematics/spec.h"
 #include "tests/support/check.h"
+#include "tests/support/random_flow_run.h"
 #include "vq/config.h"
 
 using namespace mf;
@@ -21,53 +23,16 @@ using namespace mf::flow;
 
 namespace {
 
-vq::LoadedTokenizer random_tokenizer(const kin::LoadedCharacter& lc, uint64_t seed) {
-  vq::VqArch arch;
-  arch.input_dim = kin::make_feature_layout(*lc.character).dim;
-  arch.nb_code = 64;
-  arch.code_dim = 16;
-  arch.width = 16;
-  arch.depth = 1;
-  vq::LoadedTokenizer t;
-  t.model = std::make_shared<vq::VqVae>(arch, seed);
-  Tensor cb = Tensor::empty({arch.nb_code, arch.code_dim});
-  Rng r(seed + 1);
-  for (int64_t i = 0; i < cb.numel(); ++i) cb.data()[i] = r.uniform(-1, 1);
-  t.model->quantizer->set_codebook(cb);
-  t.model->eval();
-  t.model->freeze();
-  t.path = "random-" + lc.character->name();
-  return t;
-}
-
+// human -> half-human, statistics mean 0 / std 0.5, conditions null, root-vel, world-z.
 FlowRun random_run() {
-  FlowRun run;
-  run.pair.source_lc = kin::load_character_by_name("human");
-  run.pair.target_lc = kin::load_character_by_name("half-human");
-  run.pair.source_tok = random_tokenizer(run.pair.source_lc, 1);
-  run.pair.target_tok = random_tokenizer(run.pair.target_lc, 2);
+  kin::FeatureStats st[2];
+  const char* names[2] = {"human", "half-human"};
   for (int side = 0; side < 2; ++side) {
-    const auto& lc = side ? run.pair.target_lc : run.pair.source_lc;
-    kin::FeatureStats& st = side ? run.pair.target_stats : run.pair.source_stats;
-    const int64_t D = kin::make_feature_layout(*lc.character).dim;
-    st.mean.assign(D, 0.0);
-    st.std.assign(D, 0.5);
+    const int64_t D = kin::make_feature_layout(*kin::load_character_by_name(names[side]).character).dim;
+    st[side].mean.assign(D, 0.0);
+    st[side].std.assign(D, 0.5);
   }
-  run.pair.conditions = kin::build_condition_set(run.pair.source_lc, run.pair.target_lc, {"null", "root-vel", "world-z"});
-  FlowArch a;
-  a.d_model = 32;
-  a.layers = 1;
-  a.heads = 4;
-  a.d_ff = 64;
-  a.source_vocab = 64;
-  a.target_vocab = 64;
-  a.num_conditions = 3;
-  a.cond_max_dim = 6;
-  run.model = std::make_shared<FlowModel>(a, 9);
-  run.model->eval();
-  run.model->prepare_inference();
-  run.path = "random";
-  return run;
+  return std::move(*test::random_flow_run("human", "half-human", st[0], st[1], {"null", "root-vel", "world-z"}, 6));
 }
 
 Tensor random_windows(int64_t n, int64_t D, uint64_t seed) {

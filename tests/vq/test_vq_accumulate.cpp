@@ -19,6 +19,7 @@
 #include "core/rng.h"
 #include "nn/checkpoint.h"
 #include "nn/distributed.h"
+#include "tests/support/thread_ranks.h"
 #include "vq/config.h"
 #include "vq/trainer.h"
 
@@ -28,11 +29,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::string temp_dir(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("mf_vq_accum_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  return p.string();
-}
+std::string temp_dir(const std::string& name) { return test::fresh_temp_dir("mf_vq_accum_test", name); }
 
 // nb_code 16 with 4 windows x 2 latent frames = 8 rows < 16: the codebook initialisation tiles
 // with noise (draws from the quantizer stream) and dead codes are reset every step.
@@ -67,9 +64,7 @@ std::vector<float> state_of(const VqVae& m) {
   return v;
 }
 
-bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
-}
+using test::same_bits;
 
 VqRunOptions quiet(const std::string& dir) {
   VqRunOptions o;
@@ -83,24 +78,8 @@ VqRunOptions quiet(const std::string& dir) {
 // `ranks` thread ranks train together; returns rank 0's result (the others' models are checked
 // equal to it).
 VqTrainResult train_on_thread_ranks(const VqConfig& cfg, const VqTrainData& data, VqRunOptions o, int ranks) {
-  ThreadGroup group(ranks);
-  std::vector<VqTrainResult> res(ranks);
-  std::vector<std::string> errors(ranks);
-  std::vector<std::thread> threads;
-  for (int r = 0; r < ranks; ++r)
-    threads.emplace_back([&, r] {
-      try {
-        ThreadCommunicator comm(group, r);
-        comm.timeout_seconds = 60;
-        VqRunOptions mine = o;
-        mine.comm = &comm;
-        res[r] = train_vq(cfg, data, mine);
-      } catch (const std::exception& e) {
-        errors[r] = e.what();
-      }
-    });
-  for (auto& t : threads) t.join();
-  for (int r = 0; r < ranks; ++r) REQUIRE_MESSAGE(errors[r].empty(), "rank " << r << ": " << errors[r]);
+  std::vector<VqTrainResult> res = test::run_on_thread_ranks<VqTrainResult>(
+      ranks, o, [&](const VqRunOptions& mine) { return train_vq(cfg, data, mine); });
   for (int r = 1; r < ranks; ++r) CHECK(same_bits(state_of(*res[0].model), state_of(*res[r].model)));
   return res[0];
 }
