@@ -3,7 +3,9 @@
 // between two characters (flow/trainer.h) on unpaired windows of the two datasets, printing the
 // progress line (L_FM, L_feat, coupling cost, it/s, ETA) and writing RUN/log.csv and atomic
 // checkpoints; --resume continues bit-identically. Data parallel as train-vq (docs/distributed.md):
-// `mpirun -np N`, `--accumulate A`, `--comm-timeout S`, `--stop-after K`.
+// `mpirun -np N`, `--accumulate A`, `--comm-timeout S`, `--stop-after K` (the discrete flow only:
+// a config with train.latent "continuous", e.g. --config cpu-continuous, trains the
+// continuous-latent variant, flow/continuous_trainer.h, which refuses data parallel options).
 #include <algorithm>
 #include <cstdio>
 #include <memory>
@@ -16,6 +18,7 @@
 #include "cli/training_communicator.h"
 #include "nn/distributed.h"
 #include "flow/config.h"
+#include "flow/continuous_trainer.h"
 #include "flow/data.h"
 #include "flow/trainer.h"
 #include "kinematics/dataset.h"
@@ -39,32 +42,24 @@ void add_train_flow(CLI::App& app) {
   static std::string src_tok, tgt_tok, src_data, tgt_data, config = "cpu", out, conditions;
   static bool resume = false;
   static int threads = 0;
-  static int64_t iterations = 0, accumulate = 1, stop_after = -1;
-  static double comm_timeout = 120;
+  static int64_t iterations = 0;
+  static cli::DataParallelOptions parallel;
   cmd->add_option("--source-tokenizer", src_tok, "source character's train-vq run directory")->required();
   cmd->add_option("--target-tokenizer", tgt_tok, "target character's train-vq run directory")->required();
   cmd->add_option("--source-data", src_data, "source character's dataset file")->required();
   cmd->add_option("--target-data", tgt_data, "target character's dataset file")->required();
-  cmd->add_option("--config", config, "flow config: paper, cpu or a .json file")->default_val("cpu");
+  cmd->add_option("--config", config, "flow config: paper, cpu, cpu-continuous or a .json file")->default_val("cpu");
   cmd->add_option("--out", out, "run directory (config.json, log.csv, checkpoints/)")->required();
   cmd->add_flag("--resume", resume, "continue from the run's latest checkpoint (bit-identical to an uninterrupted run)");
   cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
   cmd->add_option("--iterations", iterations, "override the config's iteration count (0: keep)")->default_val(0);
-  cmd->add_option("--accumulate", accumulate,
-                  "micro-batches per step (gradient accumulation; the batch must be a multiple of ranks x N)")
-      ->default_val(1)
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--comm-timeout", comm_timeout, "under mpirun: seconds to wait for another rank before stopping")
-      ->default_val(120)
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--stop-after", stop_after, "stop (checkpointed) after this many total steps, as if killed (tests)")
-      ->default_val(-1);
+  cli::add_data_parallel_options(cmd, parallel);
   cmd->add_option("--conditions", conditions, "comma-separated condition names (default: the config's, else the target spec's)");
   cmd->callback([] {
     namespace fs = std::filesystem;
     if (threads > 0) set_num_threads(threads);
     // Under mpirun (and built with MPI): data parallel over the ranks; else this process alone.
-    cli::TrainingCommunicator world = cli::make_training_communicator(threads, comm_timeout);
+    cli::TrainingCommunicator world = cli::make_training_communicator(threads, parallel.comm_timeout);
     Communicator& comm = world.get();
     const bool root = comm.is_root();
     FlowConfig cfg = load_flow_config(config);
@@ -73,24 +68,22 @@ void add_train_flow(CLI::App& app) {
       if (cfg.train.warmup >= iterations) cfg.train.warmup = iterations / 10;
     }
     if (!conditions.empty()) cfg.train.conditions = split_commas(conditions);
+    check_continuous_single_process(cfg, comm.size(), parallel.accumulate);  // before the data is read
     const std::string src_abs = fs::absolute(src_tok).lexically_normal().string();
     const std::string tgt_abs = fs::absolute(tgt_tok).lexically_normal().string();
     FlowPair pair = load_flow_pair(src_abs, tgt_abs, cfg.train.conditions);
     const kin::Dataset sds = kin::Dataset::load(src_data);
     const kin::Dataset tds = kin::Dataset::load(tgt_data);
-    FlowTrainData data = build_flow_train_data(pair, sds, tds, cfg.train.window_stride);
+    FlowTrainData data = build_flow_train_data(pair, sds, tds, cfg.train);  // latents too when train.latent is continuous
     std::vector<std::string> names;
     for (const auto& c : pair.conditions) names.push_back(c.name);
     FlowRunOptions o;
     o.run_dir = out;
     o.resume = resume;
     o.comm = &comm;
-    o.accumulate = accumulate;
-    o.stop_after = stop_after;
-    if (root && (comm.size() > 1 || accumulate > 1))
-      if (root) std::fprintf(stderr, "%s: data parallel: %s, %lld micro-batch(es) per rank of %lld rows each\n", "train-flow",
-                   comm.describe().c_str(), (long long)accumulate,
-                   (long long)(cfg.train.batch / std::max<int64_t>(1, comm.size() * accumulate)));
+    o.accumulate = parallel.accumulate;
+    o.stop_after = parallel.stop_after;
+    if (!cfg.train.continuous()) cli::report_data_parallel("train-flow", comm, parallel.accumulate, cfg.train.batch);
     o.identity = {{"source_tokenizer", src_abs}, {"target_tokenizer", tgt_abs},
                   {"source_character", pair.source_lc.character->name()},
                   {"target_character", pair.target_lc.character->name()}, {"conditions", names}};

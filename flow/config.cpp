@@ -32,11 +32,13 @@ void read(const nlohmann::json& j, const char* key, V& out, const std::string& w
 }  // namespace
 
 nlohmann::json FlowArch::to_json() const {
-  return {{"d_model", d_model},           {"layers", layers},
-          {"heads", heads},               {"d_ff", d_ff},
-          {"dropout", dropout},           {"seq_len", seq_len},
-          {"source_vocab", source_vocab}, {"target_vocab", target_vocab},
-          {"num_conditions", num_conditions}, {"cond_max_dim", cond_max_dim}};
+  nlohmann::json j = {{"d_model", d_model},           {"layers", layers},
+                      {"heads", heads},               {"d_ff", d_ff},
+                      {"dropout", dropout},           {"seq_len", seq_len},
+                      {"source_vocab", source_vocab}, {"target_vocab", target_vocab},
+                      {"num_conditions", num_conditions}, {"cond_max_dim", cond_max_dim}};
+  if (code_dim > 0) j["code_dim"] = code_dim;  // continuous variant only: discrete configs unchanged
+  return j;
 }
 
 void FlowArch::validate(const std::string& origin) const {
@@ -52,12 +54,13 @@ void FlowArch::validate(const std::string& origin) const {
   if (source_vocab < 1 || target_vocab < 1) bad("source_vocab/target_vocab", "must be >= 1");
   if (num_conditions < 1) bad("num_conditions", "must be >= 1 (null)");
   if (cond_max_dim < 0) bad("cond_max_dim", "must be >= 0");
+  if (code_dim < 0) bad("code_dim", "must be >= 0");
 }
 
 FlowArch flow_arch_from_json(const nlohmann::json& j, const std::string& origin) {
   const std::string where = origin + ": arch";
   check_keys(j, {"d_model", "layers", "heads", "d_ff", "dropout", "seq_len", "source_vocab", "target_vocab",
-                 "num_conditions", "cond_max_dim"}, where);
+                 "num_conditions", "cond_max_dim", "code_dim"}, where);
   FlowArch a;
   read(j, "d_model", a.d_model, where);
   read(j, "layers", a.layers, where);
@@ -69,18 +72,21 @@ FlowArch flow_arch_from_json(const nlohmann::json& j, const std::string& origin)
   read(j, "target_vocab", a.target_vocab, where);
   read(j, "num_conditions", a.num_conditions, where);
   read(j, "cond_max_dim", a.cond_max_dim, where);
+  read(j, "code_dim", a.code_dim, where);
   a.validate(origin);
   return a;
 }
 
 nlohmann::json FlowTrainOptions::to_json() const {
-  return {{"iterations", iterations}, {"batch", batch}, {"coupling", coupling},
+  nlohmann::json j = {{"iterations", iterations}, {"batch", batch}, {"coupling", coupling},
           {"coupling_metric", coupling_metric}, {"coupling_k", coupling_k},
           {"lr", lr}, {"min_lr", min_lr}, {"warmup", warmup}, {"beta1", beta1}, {"beta2", beta2},
           {"weight_decay", weight_decay}, {"grad_clip", grad_clip}, {"alpha", alpha}, {"p_mask", p_mask},
           {"kappa_exponent", kappa_exponent}, {"reverse", reverse}, {"window_stride", window_stride},
           {"conditions", conditions}, {"seed", seed}, {"log_every", log_every},
           {"checkpoint_every", checkpoint_every}};
+  if (latent != "discrete") j["latent"] = latent;  // discrete checkpoints keep their config
+  return j;
 }
 
 void FlowTrainOptions::validate(const std::string& origin) const {
@@ -102,6 +108,8 @@ void FlowTrainOptions::validate(const std::string& origin) const {
   if (window_stride < 1) bad("window_stride", "must be >= 1");
   if (log_every < 1) bad("log_every", "must be >= 1");
   if (checkpoint_every < 1) bad("checkpoint_every", "must be >= 1");
+  if (latent != "discrete" && latent != "continuous")
+    bad("latent", "must be \"discrete\" or \"continuous\" (got \"" + latent + "\")");
 }
 
 FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin) {
@@ -115,7 +123,7 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
     const std::string where = origin + ": train";
     check_keys(t, {"iterations", "batch", "coupling", "coupling_metric", "coupling_k", "lr", "min_lr", "warmup", "beta1", "beta2",
                    "weight_decay", "grad_clip", "alpha", "p_mask", "kappa_exponent", "reverse", "window_stride",
-                   "conditions", "seed", "log_every", "checkpoint_every"}, where);
+                   "conditions", "seed", "log_every", "checkpoint_every", "latent"}, where);
     FlowTrainOptions& o = c.train;
     read(t, "iterations", o.iterations, where);
     read(t, "batch", o.batch, where);
@@ -138,6 +146,7 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
     read(t, "seed", o.seed, where);
     read(t, "log_every", o.log_every, where);
     read(t, "checkpoint_every", o.checkpoint_every, where);
+    read(t, "latent", o.latent, where);
   }
   c.train.validate(origin);
   return c;
@@ -162,7 +171,7 @@ FlowConfig load_flow_config(const std::string& name_or_path) {
     text = builtin_flow_config_text(name_or_path);
     origin = "flow config '" + name_or_path + "'";
     if (text.empty())
-      throw std::invalid_argument(origin + ": no built-in config of that name (expected paper, cpu or a .json path)");
+      throw std::invalid_argument(origin + ": no built-in config of that name (expected paper, cpu, cpu-continuous or a .json path)");
   }
   nlohmann::json j;
   try {

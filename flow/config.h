@@ -2,7 +2,12 @@
 // (assets/configs/flow-paper.json, flow-cpu.json; docs/flow.md lists every field).
 //
 //   {"name": "cpu", "arch": {"d_model", "layers", "heads", "d_ff", "dropout"},
-//    "train": {"iterations", "batch", "coupling", "coupling_k", "lr", ...}}
+//    "train": {"iterations", "batch", "coupling", "coupling_k", "lr", ..., "latent"}}
+//
+// train.latent: "discrete" (the default: the codebook flow over tokens) or "continuous" (the
+// continuous-latent variant over the encoders' pre-quantisation latents, flow/continuous_trainer.h;
+// docs/flow.md "Continuous-latent variant"). It is written to checkpoints only when continuous,
+// so discrete checkpoints and their resume checks are unchanged.
 //
 // Vocabulary sizes, sequence length and the condition set come from the tokenizers and the
 // character pair at training time, not from the file. Unknown fields throw (a typo is not
@@ -28,6 +33,7 @@ struct FlowArch {
   int64_t target_vocab = 512;   // target tokenizer's nb_code
   int64_t num_conditions = 1;   // the condition set, null included (index 0)
   int64_t cond_max_dim = 0;     // widest condition feature vector
+  int64_t code_dim = 0;         // continuous variant: latent channels C_code (0: discrete; written only when > 0)
   nlohmann::json to_json() const;
   void validate(const std::string& origin) const;  // throws std::invalid_argument naming origin and field
 };
@@ -50,6 +56,8 @@ struct FlowTrainOptions {
   int64_t window_stride = 4;      // frames between training window starts
   std::vector<std::string> conditions;  // empty: the target spec's list
   uint64_t seed = 1234;
+  std::string latent = "discrete";  // "discrete" | "continuous" (the no-quantisation ablation)
+  bool continuous() const { return latent == "continuous"; }
   int64_t log_every = 100;
   int64_t checkpoint_every = 5000;
   nlohmann::json to_json() const;

@@ -58,7 +58,16 @@ Tensor dataset_windows(const kin::Dataset& ds, const kin::FeatureStats& stats, k
   return out;
 }
 
-FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& windows) {
+int64_t continuous_code_dim(const FlowPair& pair) {
+  const int64_t cs = pair.source_tok.model->arch.code_dim, ct = pair.target_tok.model->arch.code_dim;
+  if (cs != ct)
+    throw std::invalid_argument("continuous-latent flow: the source tokenizer " + pair.source_tok.path + " has code_dim " +
+                                std::to_string(cs) + " but the target tokenizer " + pair.target_tok.path +
+                                " has code_dim " + std::to_string(ct) + " (the latents must have the same width)");
+  return cs;
+}
+
+FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& windows, bool with_latents) {
   const vq::LoadedTokenizer& tok = target_side ? pair.target_tok : pair.source_tok;
   const kin::LoadedCharacter& lc = target_side ? pair.target_lc : pair.source_lc;
   const kin::FeatureStats& stats = target_side ? pair.target_stats : pair.source_stats;
@@ -71,6 +80,7 @@ FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& wi
   side.vocab = tok.model->arch.nb_code;
   const int64_t L = W / tok.model->arch.downsample_factor();
   side.tokens = IndexTensor::empty({N, L});
+  if (with_latents) side.latents = Tensor::empty({N, tok.model->arch.code_dim, L});
   side.features.resize(pair.conditions.size());
   for (size_t c = 1; c < pair.conditions.size(); ++c) {
     const kin::ConditionTerm& term = target_side ? pair.conditions[c].target : pair.conditions[c].source;
@@ -82,6 +92,10 @@ FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& wi
     Tensor x = windows.narrow0(s, n).contiguous();
     IndexTensor codes = tok.model->encode(x);
     std::copy(codes.data(), codes.data() + n * L, side.tokens.data() + s * L);
+    if (with_latents) {
+      const Tensor z = tok.model->encoder->forward(x).contiguous();  // [n, C_code, L]
+      std::copy(z.data(), z.data() + z.numel(), side.latents.data() + s * z.size(1) * L);
+    }
     Tensor xw = x.transpose_last2().contiguous();  // [n, W, D]
     for (size_t c = 1; c < pair.conditions.size(); ++c) {
       const kin::ConditionTerm& term = target_side ? pair.conditions[c].target : pair.conditions[c].source;
@@ -107,7 +121,7 @@ FeatureDecoder make_feature_decoder(const FlowPair& pair, bool target_side) {
 }
 
 FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& src_ds, const kin::Dataset& tgt_ds,
-                                    int64_t stride, std::FILE* log) {
+                                    int64_t stride, std::FILE* log, bool with_latents) {
   auto check_ds = [](const kin::Dataset& ds, const vq::LoadedTokenizer& tok) {
     const std::string ch = tok.config.at("identity").value("character", "");
     if (ds.character() != ch)
@@ -124,8 +138,8 @@ FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& sr
                              std::to_string(pair.window) + " frames");
   if (log) std::fprintf(log, "train-flow: tokenizing %lld source and %lld target windows\n", (long long)ws.size(0),
                         (long long)wt.size(0));
-  d.source = make_flow_side(pair, false, ws);
-  d.target = make_flow_side(pair, true, wt);
+  d.source = make_flow_side(pair, false, ws, with_latents);
+  d.target = make_flow_side(pair, true, wt, with_latents);
   for (const kin::PairCondition& pc : pair.conditions) {
     d.condition_names.push_back(pc.name);
     d.condition_dims.push_back(pc.source.dim());
@@ -138,6 +152,12 @@ FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& sr
   d.decode_target = make_feature_decoder(pair, true);
   d.decode_source = make_feature_decoder(pair, false);
   return d;
+}
+
+FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& src_ds, const kin::Dataset& tgt_ds,
+                                    const FlowTrainOptions& train, std::FILE* log) {
+  if (train.continuous()) continuous_code_dim(pair);  // throws when the widths differ
+  return build_flow_train_data(pair, src_ds, tgt_ds, train.window_stride, log, train.continuous());
 }
 
 }  // namespace mf::flow

@@ -11,104 +11,27 @@
 
 namespace mf::flow {
 
-Tensor sinusoidal_embedding(const std::vector<float>& t, int64_t d, double scale) {
-  const int64_t B = static_cast<int64_t>(t.size());
-  Tensor out = Tensor::empty({B, d});
-  for (int64_t b = 0; b < B; ++b)
-    for (int64_t j = 0; j < d / 2; ++j) {
-      const double w = std::pow(10000.0, -2.0 * double(j) / double(d));
-      const double a = scale * double(t[b]) * w;
-      out.data()[b * d + 2 * j] = static_cast<float>(std::sin(a));
-      out.data()[b * d + 2 * j + 1] = static_cast<float>(std::cos(a));
-    }
-  if (d % 2) for (int64_t b = 0; b < B; ++b) out.data()[b * d + d - 1] = 0.0f;
-  return out;
-}
-
-FlowModel::FlowModel(const FlowArch& a, uint64_t seed) : Module("FlowModel"), arch(a) {
-  arch.validate("FlowModel");
+FlowModel::FlowModel(const FlowArch& a, uint64_t seed) : FlowBackbone("FlowModel", a) {
   Rng rng(seed);
   const int64_t d = arch.d_model;
   token_embedding = register_module("token_embedding",
                                     std::make_shared<Embedding>(rng, arch.source_vocab + arch.target_vocab, d));
-  time_mlp = register_module("time_mlp", std::make_shared<Sequential>());
-  time_mlp->emplace_back<Linear>(rng, d, d);
-  time_mlp->emplace_back<SiLU>();
-  time_mlp->emplace_back<Linear>(rng, d, d);
-  cond_mlp = register_module("cond_mlp", std::make_shared<Sequential>());
-  cond_mlp->emplace_back<Linear>(rng, cond_input_dim(), d);
-  cond_mlp->emplace_back<SiLU>();
-  cond_mlp->emplace_back<Linear>(rng, d, d);
-  Tensor nul = Tensor::empty({d});
-  normal_(nul, rng, 0.0, 0.02);
-  null_condition = register_parameter("null_condition", nul);
-  direction_embedding = register_module("direction_embedding", std::make_shared<Embedding>(rng, 2, d));
-  auto stack = register_module("layers", std::make_shared<Sequential>());
-  for (int64_t i = 0; i < arch.layers; ++i) {
-    auto layer = std::make_shared<TransformerEncoderLayer>(rng, d, arch.heads, arch.d_ff, arch.dropout,
-                                                           Rng(seed, 10 + static_cast<uint64_t>(i)));
-    stack->push_back(layer);
-    layers.push_back(layer);
-  }
+  build_conditioning(rng);
+  build_layers(rng, seed);
   head_target = register_module("head_target", std::make_shared<Linear>(rng, d, arch.target_vocab));
   head_source = register_module("head_source", std::make_shared<Linear>(rng, d, arch.source_vocab));
-  std::vector<float> pos(static_cast<size_t>(arch.seq_len));
-  for (int64_t l = 0; l < arch.seq_len; ++l) pos[l] = static_cast<float>(l);
-  positions = register_buffer("positions", sinusoidal_embedding(pos, d, 1.0));
-  const int64_t md = std::max<int64_t>(1, arch.cond_max_dim);
-  cond_mean = register_buffer("cond_mean", Tensor::zeros({arch.num_conditions, md}));
-  cond_std = register_buffer("cond_std", Tensor::full({arch.num_conditions, md}, 1.0f));
-}
-
-void FlowModel::set_condition_stats(const std::vector<std::vector<double>>& mean,
-                                    const std::vector<std::vector<double>>& std) {
-  const int64_t md = cond_mean.size(1);
-  cond_mean.fill_(0.0f);
-  cond_std.fill_(1.0f);
-  for (size_t c = 0; c < mean.size() && int64_t(c) < arch.num_conditions; ++c)
-    for (size_t j = 0; j < mean[c].size() && int64_t(j) < md; ++j) {
-      cond_mean.data()[c * md + j] = static_cast<float>(mean[c][j]);
-      cond_std.data()[c * md + j] = static_cast<float>(std::max(std[c][j], 1e-3));
-    }
-}
-
-void FlowModel::normalize_condition(float* out, const float* phi, int64_t c, int64_t dim) const {
-  const int64_t md = cond_mean.size(1);
-  for (int64_t j = 0; j < dim; ++j)
-    out[j] = (phi[j] - cond_mean.data()[c * md + j]) / cond_std.data()[c * md + j];
-}
-
-std::vector<float> FlowModel::condition_std(int64_t c, int64_t dim) const {
-  const int64_t md = cond_std.size(1);
-  return std::vector<float>(cond_std.data() + c * md, cond_std.data() + c * md + dim);
-}
-
-void FlowModel::condition_input(float* out, int64_t first, int64_t rows, int64_t c, const float* phi,
-                                int64_t dim) const {
-  if (c < 0 || c >= arch.num_conditions)
-    throw std::invalid_argument("FlowModel::condition_input: condition index " + std::to_string(c) + " outside [0, " +
-                                std::to_string(arch.num_conditions) + ")");
-  if (dim > arch.cond_max_dim)
-    throw std::invalid_argument("FlowModel::condition_input: " + std::to_string(dim) + " features, the model takes at most " +
-                                std::to_string(arch.cond_max_dim));
-  const int64_t w = cond_input_dim();
-  for (int64_t r = 0; r < rows; ++r) {
-    float* row = out + (first + r) * w;
-    std::fill(row, row + w, 0.0f);
-    row[c] = 1.0f;
-    if (c != 0 && phi) normalize_condition(row + arch.num_conditions, phi + r * dim, c, dim);
-  }
+  build_buffers();
 }
 
 void FlowModel::prepare_inference() {
-  for (auto& layer : layers) layer->set_inference_cache(true);
+  set_layers_inference_cache(true);
   head_target_t_ = transposed_copy(head_target->weight);
   head_source_t_ = transposed_copy(head_source->weight);
 }
 
 void FlowModel::on_mode_change() {
   if (!is_training()) return;
-  for (auto& layer : layers) layer->set_inference_cache(false);
+  set_layers_inference_cache(false);
   head_target_t_ = Tensor();
   head_source_t_ = Tensor();
 }
@@ -126,22 +49,14 @@ Tensor FlowModel::logits_source(const Tensor& hidden) {
 }
 
 Tensor FlowModel::encode(const FlowInput& in) {
-  const int64_t B = in.tokens.size(0), L = in.tokens.size(1), d = arch.d_model;
+  const int64_t B = in.tokens.size(0), L = in.tokens.size(1);
   if (in.tokens.ndim() != 2 || L != arch.seq_len || int64_t(in.q.size()) != B || in.cond.shape() != Shape{B, cond_input_dim()} ||
       in.null_mask.shape() != Shape{B, 1} || in.direction.shape() != Shape{B})
     throw_shape_error("FlowModel::encode", "expected tokens [B, " + std::to_string(arch.seq_len) +
                                                "], q [B], cond [B, " + std::to_string(cond_input_dim()) +
                                                "], null_mask [B, 1], direction [B]", in.tokens.shape(), in.cond.shape());
-  Tensor tok = token_embedding->forward(in.tokens);                              // [B, L, d]
-  Tensor temb = time_mlp->forward(sinusoidal_embedding(in.q, d, 1000.0));        // [B, d]
-  Tensor cemb = cond_mlp->forward(in.cond);                                      // [B, d]
-  // e_cond = (1 - m) MLP_cond + m null    (m = null_mask)
-  Tensor keep = rsub_scalar(1.0f, in.null_mask);
-  Tensor e_cond = add(mul(cemb, keep), mul(in.null_mask, null_condition.reshape({1, d})));
-  Tensor per_row = add(add(temb, e_cond), direction_embedding->forward(in.direction));  // [B, d]
-  Tensor h = add(add(tok, positions.reshape({1, L, d})), per_row.reshape({B, 1, d}));
-  for (auto& layer : layers) h = layer->forward(h);
-  return h;
+  Tensor tok = token_embedding->forward(in.tokens);  // [B, L, d]
+  return encode_inputs(tok, in.q, in.cond, in.null_mask, in.direction);
 }
 
 }  // namespace mf::flow

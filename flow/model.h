@@ -9,7 +9,9 @@
 // Token ids are unified: [0, V_s) are source codes, [V_s, V_s + V_t) target codes. P is the
 // sinusoidal position table (Vaswani et al.), sin(q) the sinusoidal embedding of 1000 q; both
 // MLPs are Linear(., d) SiLU Linear(d, d). The condition statistics (mean_c, std_c) are module
-// buffers, set by the trainer from the training features, so checkpoints carry them.
+// buffers, set by the trainer from the training features, so checkpoints carry them. The
+// conditioning, positions and encoder stack are FlowBackbone's (flow/backbone.h), shared with the
+// continuous-latent variant (flow/continuous_model.h).
 // Not here: the path, losses and sampling (flow/path.h, flow/trainer.h, flow/sampler.h).
 #pragma once
 #include <cstdint>
@@ -17,6 +19,7 @@
 #include <vector>
 
 #include "core/tensor.h"
+#include "flow/backbone.h"
 #include "flow/config.h"
 #include "flow/transformer.h"
 #include "nn/layers.h"
@@ -35,7 +38,7 @@ struct FlowInput {
   IndexTensor direction;  // [B] 0 forward, 1 reverse
 };
 
-class FlowModel : public Module {
+class FlowModel : public FlowBackbone {
  public:
   // Parameters drawn from Rng(seed) in construction order; dropout streams Rng(seed, 10 + i).
   FlowModel(const FlowArch& arch, uint64_t seed);
@@ -48,29 +51,10 @@ class FlowModel : public Module {
   // the weights change (load_flow_run calls it).
   void prepare_inference();
 
-  // Row b of the condition input for condition `c` with raw features phi[b, dim_c] (row-major;
-  // ignored for c = 0, null): [onehot(c) ; (phi - mean_c) / std_c ; zeros]. Writes `rows` rows
-  // of out [rows, num_conditions + cond_max_dim] starting at row `first`.
-  void condition_input(float* out, int64_t first, int64_t rows, int64_t c, const float* phi, int64_t dim) const;
-  int64_t cond_input_dim() const { return arch.num_conditions + arch.cond_max_dim; }
-  // (phi - mean_c) / std_c for one row of `dim` values.
-  void normalize_condition(float* out, const float* phi, int64_t c, int64_t dim) const;
-  // Sets the condition statistics (mean, std per condition and dim; std floored at 1e-3).
-  void set_condition_stats(const std::vector<std::vector<double>>& mean, const std::vector<std::vector<double>>& std);
-  // Per-condition std (for the feature loss), dim values.
-  std::vector<float> condition_std(int64_t c, int64_t dim) const;
-
-  FlowArch arch;
+  // (condition_input, normalize_condition, set_condition_stats, condition_std, arch, the
+  // conditioning modules, layers and buffers: FlowBackbone)
   std::shared_ptr<Embedding> token_embedding;  // [V_s + V_t, d]
-  std::shared_ptr<Sequential> time_mlp;        // Linear(d, d), SiLU, Linear(d, d)
-  std::shared_ptr<Sequential> cond_mlp;        // Linear(C + maxdim, d), SiLU, Linear(d, d)
-  Tensor null_condition;                       // [d]
-  std::shared_ptr<Embedding> direction_embedding;  // [2, d]
-  std::vector<std::shared_ptr<TransformerEncoderLayer>> layers;
   std::shared_ptr<Linear> head_target, head_source;
-  Tensor positions;   // [L, d] buffer (sinusoidal)
-  Tensor cond_mean;   // [C, max(1, maxdim)] buffer
-  Tensor cond_std;    // [C, max(1, maxdim)] buffer
 
  protected:
   void on_mode_change() override;
@@ -78,9 +62,5 @@ class FlowModel : public Module {
  private:
   Tensor head_target_t_, head_source_t_;  // W^T inference copies, undefined when not prepared
 };
-
-// Sinusoidal embedding of scalar times: out[b, 2j] = sin(s t_b w_j), out[b, 2j+1] = cos(s t_b w_j),
-// w_j = 10000^(-2j/d). t [B] -> [B, d] (d even).
-Tensor sinusoidal_embedding(const std::vector<float>& t, int64_t d, double scale);
 
 }  // namespace mf::flow

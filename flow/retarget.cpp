@@ -7,6 +7,7 @@
 
 #include "core/autograd.h"
 #include "core/ops/nn.h"
+#include "flow/continuous_sampler.h"
 #include "kinematics/motion_features.h"
 #include "nn/checkpoint.h"
 #include "nn/training_utils.h"
@@ -33,10 +34,22 @@ FlowRun load_flow_run(const std::string& path) {
   r.pair = load_flow_pair(id.at("source_tokenizer").get<std::string>(), id.at("target_tokenizer").get<std::string>(),
                           id.at("conditions").get<std::vector<std::string>>());
   const FlowArch arch = flow_arch_from_json(ck.config.at("arch"), file);
-  r.model = std::make_shared<FlowModel>(arch, 0);
-  load_module_state(ck, *r.model);
-  r.model->eval();
-  r.model->prepare_inference();
+  const bool continuous = arch.code_dim > 0 || ck.config.at("train").value("latent", std::string("discrete")) == "continuous";
+  if (continuous) {
+    const int64_t C = continuous_code_dim(r.pair);
+    if (C != arch.code_dim)
+      throw std::runtime_error(file + ": the continuous flow was trained on code_dim " + std::to_string(arch.code_dim) +
+                               ", the tokenizers now have " + std::to_string(C));
+    r.continuous = std::make_shared<ContinuousFlowModel>(arch, 0);
+    load_module_state(ck, *r.continuous);
+    r.continuous->eval();
+    r.continuous->prepare_inference();
+  } else {
+    r.model = std::make_shared<FlowModel>(arch, 0);
+    load_module_state(ck, *r.model);
+    r.model->eval();
+    r.model->prepare_inference();
+  }
   r.kappa.exponent = ck.config.at("train").value("kappa_exponent", 1.0);
   if (int64_t(r.pair.conditions.size()) != arch.num_conditions)
     throw std::runtime_error(file + ": the model has " + std::to_string(arch.num_conditions) + " conditions, the pair " +
@@ -99,6 +112,8 @@ IndexTensor sample_codes(FlowModel& model, const IndexTensor& codes, int64_t c, 
 }
 
 IndexTensor retarget_tokens(FlowRun& run, const IndexTensor& codes, const Tensor& phi, const RetargetOptions& o) {
+  if (!run.model)
+    throw std::invalid_argument("retarget_tokens: " + run.path + " is a continuous-latent flow run (no tokens)");
   SamplerOptions so;
   so.steps = o.steps;
   so.sample = o.sample;
@@ -114,13 +129,20 @@ WindowResult retarget_windows(FlowRun& run, const Tensor& windows, const Retarge
   const kin::LoadedCharacter& in_lc = input_character(run, o.reverse);
   const kin::FeatureStats& in_stats = o.reverse ? run.pair.target_stats : run.pair.source_stats;
   WindowResult r;
-  r.input_codes = in_tok.model->encode(windows);
   const int64_t c = condition_index(run, o.condition);
   Tensor phi;
   if (c != 0) {
     const kin::ConditionTerm& term = o.reverse ? run.pair.conditions[c].target : run.pair.conditions[c].source;
     phi = kin::condition_features(windows.transpose_last2().contiguous(), in_stats, *in_lc.character, term, run.pair.fps);
   }
+  if (run.continuous) {
+    // z_in -> Euler ODE -> z_out -> the output decoder (no quantisation on either side)
+    const Tensor z = in_tok.model->encoder->forward(windows);  // [N, C_code, L]
+    const Tensor z_out = transport_latents(*run.continuous, z, c, phi, o.reverse, o.guidance, o.steps);
+    r.output = out_tok.model->decoder->forward(z_out);
+    return r;
+  }
+  r.input_codes = in_tok.model->encode(windows);
   r.output_codes = retarget_tokens(run, r.input_codes, phi, o);
   r.output = out_tok.model->decode(r.output_codes);
   return r;

@@ -9,12 +9,18 @@
 // at the input's world position and heading, so it is continuous across windows. A clip shorter
 // than W is padded with its last frame and cropped back.
 // Reverse (target -> source) runs the same model with the direction flag and the source head.
+// Continuous-latent runs (train.latent "continuous"): FlowRun holds the ContinuousFlowModel instead
+// and retarget_windows transports the input encoder's pre-quantisation latents with the guided
+// Euler ODE (flow/continuous_sampler.h) and decodes them directly (no codebook lookup); the
+// WindowResult codes are then left empty and `sample`/`seed` have no effect (the ODE is
+// deterministic). Everything downstream (stitching, retarget_motion) is shared.
 #pragma once
 #include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "flow/continuous_model.h"
 #include "flow/data.h"
 #include "flow/model.h"
 #include "flow/sampler.h"
@@ -23,7 +29,9 @@
 namespace mf::flow {
 
 struct FlowRun {
-  std::shared_ptr<FlowModel> model;  // eval mode
+  std::shared_ptr<FlowModel> model;  // eval mode; null for a continuous-latent run
+  std::shared_ptr<ContinuousFlowModel> continuous;  // eval mode; the continuous-latent run's model, else null
+  bool is_continuous() const { return continuous != nullptr; }
   nlohmann::json config;             // flow_checkpoint_config
   FlowPair pair;
   std::string path;                  // the checkpoint read
@@ -56,11 +64,12 @@ PosteriorFn model_posterior(FlowModel& model, bool reverse, int64_t c, const Ten
 IndexTensor sample_codes(FlowModel& model, const IndexTensor& codes, int64_t c, const Tensor& phi, bool reverse,
                          double guidance, const SamplerOptions& sampler);
 
-// Input tokens [N, L] (codes of the input character) -> output codes [N, L].
+// Input tokens [N, L] (codes of the input character) -> output codes [N, L]. Discrete runs only
+// (throws std::invalid_argument for a continuous-latent run).
 IndexTensor retarget_tokens(FlowRun& run, const IndexTensor& codes, const Tensor& phi, const RetargetOptions& o);
 
 struct WindowResult {
-  IndexTensor input_codes, output_codes;  // [N, L]
+  IndexTensor input_codes, output_codes;  // [N, L] (undefined for a continuous-latent run)
   Tensor output;                          // [N, D_out, W] normalised decoded windows
 };
 // windows [N, D_in, W] normalised for the input character (channel-first).

@@ -12,16 +12,15 @@
 #include "core/ops/linalg.h"
 #include "core/ops/nn.h"
 #include "core/ops/reduce.h"
+#include "flow/continuous_trainer.h"
 #include "nn/checkpoint.h"
 #include "nn/training_utils.h"
 
 namespace mf::flow {
 
-namespace {
-
 // Mean and std (population) of each feature column over the rows of both sides.
-void condition_stats(const FlowTrainData& d, std::vector<std::vector<double>>& mean,
-                     std::vector<std::vector<double>>& stdv) {
+void flow_condition_stats(const FlowTrainData& d, std::vector<std::vector<double>>& mean,
+                          std::vector<std::vector<double>>& stdv) {
   const size_t C = d.condition_names.size();
   mean.assign(C, {});
   stdv.assign(C, {});
@@ -47,22 +46,109 @@ void condition_stats(const FlowTrainData& d, std::vector<std::vector<double>>& m
   }
 }
 
-void check_data(const FlowTrainData& d) {
+void check_flow_conditions(const FlowTrainData& d) {
   const size_t C = d.condition_names.size();
   if (C == 0 || d.condition_names[0] != "null") throw std::invalid_argument("FlowTrainData: the condition set must start with null");
   if (d.condition_dims.size() != C) throw std::invalid_argument("FlowTrainData: condition_dims and condition_names differ in size");
   for (const FlowSide* side : {&d.source, &d.target}) {
     const char* who = side == &d.source ? "source" : "target";
-    if (side->tokens.ndim() != 2 || side->tokens.size(0) < 1)
-      throw std::invalid_argument(std::string("FlowTrainData: ") + who + " tokens must be [N >= 1, L]");
     if (side->features.size() != C)
       throw std::invalid_argument(std::string("FlowTrainData: ") + who + " has features for " +
                                   std::to_string(side->features.size()) + " conditions, expected " + std::to_string(C));
     for (size_t c = 1; c < C; ++c)
-      if (side->features[c].shape() != Shape{side->tokens.size(0), d.condition_dims[c]})
+      if (side->features[c].shape() != Shape{side->rows(), d.condition_dims[c]})
         throw std::invalid_argument(std::string("FlowTrainData: ") + who + " features of '" + d.condition_names[c] +
                                     "' are " + side->features[c].shape().str() + ", expected [" +
-                                    std::to_string(side->tokens.size(0)) + ", " + std::to_string(d.condition_dims[c]) + "]");
+                                    std::to_string(side->rows()) + ", " + std::to_string(d.condition_dims[c]) + "]");
+  }
+}
+
+Tensor feature_loss_of_latent(const Tensor& z, const FeatureDecoder& decode, int64_t c, const Tensor& phi_in,
+                              const Tensor& inv_std, const Tensor& keep, double denominator) {
+  Tensor phi_hat = decode(z, c);                                    // [B, dim]
+  Tensor diff = mul(sub(phi_hat, phi_in), inv_std);                 // [B, dim]
+  Tensor per_row = sum(square(diff), 1);                            // [B]
+  return div_scalar(sum_all(mul(per_row, keep)), static_cast<float>(denominator));
+}
+
+std::unique_ptr<AdamW> make_flow_optimizer(Module& model, const FlowTrainOptions& o) {
+  // No weight decay on biases, norms and embeddings' null/positions (as is usual for transformers).
+  ParamGroup decay, no_decay;
+  no_decay.weight_decay = 0.0;
+  for (const NamedTensor& p : model.named_parameters()) {
+    const bool is_matrix = p.tensor.ndim() >= 2 && p.name.find("norm") == std::string::npos;
+    (is_matrix ? decay : no_decay).params.push_back(p);
+  }
+  AdamWOptions ao;
+  ao.lr = o.lr;
+  ao.beta1 = o.beta1;
+  ao.beta2 = o.beta2;
+  ao.weight_decay = o.weight_decay;
+  return std::make_unique<AdamW>(std::vector<ParamGroup>{decay, no_decay}, ao);
+}
+
+CosineWithWarmup make_flow_schedule(const FlowTrainOptions& o) {
+  CosineWithWarmup schedule;
+  schedule.base_lr = o.lr;
+  schedule.min_lr = o.min_lr;
+  schedule.warmup_steps = o.warmup;
+  schedule.total_steps = o.iterations;
+  schedule.validate();
+  return schedule;
+}
+
+FlowPairDraw::FlowPairDraw(const FlowTrainOptions& o, int64_t cond_max_dim)
+    : k_(o.coupling_k), batch_(o.batch), coupling_(parse_coupling_method(o.coupling)),
+      metric_(parse_cost_metric(o.coupling_metric)) {
+  rows_s.resize(k_);
+  rows_t.resize(k_);
+  pi.resize(k_);
+  fs_.resize(static_cast<size_t>(k_ * std::max<int64_t>(1, cond_max_dim)));
+  ft_.resize(fs_.size());
+}
+
+int64_t FlowPairDraw::draw(Rng& rng, const FlowTrainData& data, const FlowBackbone& model, FlowStepStats& st) {
+  const int64_t k = k_, B = batch_;
+
+  // 1. condition and independent batches
+  const int64_t C = model.arch.num_conditions;
+  const int64_t c = static_cast<int64_t>(rng.below(static_cast<uint64_t>(C)));
+  st.condition = c;
+  const int64_t Ns = data.source.rows(), Nt = data.target.rows();
+  for (int64_t i = 0; i < k; ++i) rows_s[i] = static_cast<int32_t>(rng.below(static_cast<uint64_t>(Ns)));
+  for (int64_t i = 0; i < k; ++i) rows_t[i] = static_cast<int32_t>(rng.below(static_cast<uint64_t>(Nt)));
+
+  // 2. coupling on normalised condition features
+  const int64_t dim = data.condition_dims[c];
+  if (c == 0) {
+    for (int64_t i = 0; i < k; ++i) pi[i] = static_cast<int32_t>(i);
+  } else {
+    const float* Fs = data.source.features[c].data();
+    const float* Ft = data.target.features[c].data();
+    for (int64_t i = 0; i < k; ++i) {
+      model.normalize_condition(fs_.data() + i * dim, Fs + int64_t(rows_s[i]) * dim, c, dim);
+      model.normalize_condition(ft_.data() + i * dim, Ft + int64_t(rows_t[i]) * dim, c, dim);
+    }
+    pi = couple(fs_.data(), k, ft_.data(), k, dim, coupling_, metric_);
+    double cost = 0;
+    for (int64_t i = 0; i < B; ++i)
+      for (int64_t j = 0; j < dim; ++j) {
+        const double dd = fs_[i * dim + j] - ft_[int64_t(pi[i]) * dim + j];
+        cost += dd * dd;
+      }
+    st.coupling_cost = cost / double(B);
+  }
+  return c;
+}
+
+namespace {
+
+void check_data(const FlowTrainData& d) {
+  check_flow_conditions(d);
+  for (const FlowSide* side : {&d.source, &d.target}) {
+    const char* who = side == &d.source ? "source" : "target";
+    if (side->tokens.ndim() != 2 || side->tokens.size(0) < 1)
+      throw std::invalid_argument(std::string("FlowTrainData: ") + who + " tokens must be [N >= 1, L]");
     for (int64_t i = 0; i < side->tokens.numel(); ++i)
       if (side->tokens.data()[i] < 0 || side->tokens.data()[i] >= side->vocab)
         throw std::invalid_argument(std::string("FlowTrainData: ") + who + " token " + std::to_string(side->tokens.data()[i]) +
@@ -72,23 +158,22 @@ void check_data(const FlowTrainData& d) {
     throw std::invalid_argument("FlowTrainData: source and target windows have different token counts");
 }
 
-// Feature loss of one direction: mean over kept rows of |(phi_hat - phi) / std|^2 / dim.
-// `denominator` is max(1, kept) * dim for the whole batch (a shard passes the global one / S).
+// Feature loss of one direction from the posterior: z = E[e] under softmax(logits), then Eq. 12
+// (feature_loss_of_latent). `denominator` is max(1, kept) * dim for the whole batch (a shard
+// passes the global one / S).
 Tensor feature_loss(const Tensor& logits, const Tensor& codebook, const FeatureDecoder& decode, int64_t c,
                     const Tensor& phi_in, const Tensor& inv_std, const Tensor& keep, double denominator) {
   Tensor post = softmax(logits);                                    // [B, L, V]
   Tensor emb = matmul(post, codebook);                              // [B, L, C_code]: E[e] under the posterior
   Tensor z = emb.transpose_last2().contiguous();                    // [B, C_code, L]
-  Tensor phi_hat = decode(z, c);                                    // [B, dim]
-  Tensor diff = mul(sub(phi_hat, phi_in), inv_std);                 // [B, dim]
-  Tensor per_row = sum(square(diff), 1);                            // [B]
-  return div_scalar(sum_all(mul(per_row, keep)), static_cast<float>(denominator));
+  return feature_loss_of_latent(z, decode, c, phi_in, inv_std, keep, denominator);
 }
 
 }  // namespace
 
 FlowTrainer::FlowTrainer(const FlowConfig& c, const FlowTrainData& d)
-    : cfg(c), data(d), data_rng(c.train.seed, 2), coupling(parse_coupling_method(c.train.coupling)) {
+    : cfg(c), data(d), data_rng(c.train.seed, 2),
+      draw_(c.train, 0) {
   check_data(d);
   cfg.arch.seq_len = d.source.tokens.size(1);
   cfg.arch.source_vocab = d.source.vocab;
@@ -100,33 +185,12 @@ FlowTrainer::FlowTrainer(const FlowConfig& c, const FlowTrainData& d)
   model = std::make_shared<FlowModel>(cfg.arch, cfg.train.seed);
   model->train();
   std::vector<std::vector<double>> mean, stdv;
-  condition_stats(d, mean, stdv);
+  flow_condition_stats(d, mean, stdv);
   model->set_condition_stats(mean, stdv);
-  // No weight decay on biases, norms and embeddings' null/positions (as is usual for transformers).
-  ParamGroup decay, no_decay;
-  no_decay.weight_decay = 0.0;
-  for (const NamedTensor& p : model->named_parameters()) {
-    const bool is_matrix = p.tensor.ndim() >= 2 && p.name.find("norm") == std::string::npos;
-    (is_matrix ? decay : no_decay).params.push_back(p);
-  }
-  AdamWOptions ao;
-  ao.lr = cfg.train.lr;
-  ao.beta1 = cfg.train.beta1;
-  ao.beta2 = cfg.train.beta2;
-  ao.weight_decay = cfg.train.weight_decay;
-  optimizer = std::make_unique<AdamW>(std::vector<ParamGroup>{decay, no_decay}, ao);
+  optimizer = make_flow_optimizer(*model, cfg.train);
   params_ = model->named_parameters();
-  schedule.base_lr = cfg.train.lr;
-  schedule.min_lr = cfg.train.min_lr;
-  schedule.warmup_steps = cfg.train.warmup;
-  schedule.total_steps = cfg.train.iterations;
-  schedule.validate();
-  const int64_t k = cfg.train.coupling_k;
-  rows_s_.resize(k);
-  rows_t_.resize(k);
-  pi_.resize(k);
-  fs_.resize(static_cast<size_t>(k * std::max<int64_t>(1, cfg.arch.cond_max_dim)));
-  ft_.resize(fs_.size());
+  schedule = make_flow_schedule(cfg.train);
+  draw_ = FlowPairDraw(cfg.train, cfg.arch.cond_max_dim);
 }
 
 void FlowTrainer::set_data_parallel(Communicator& comm, int64_t accumulate) {
@@ -145,41 +209,6 @@ void FlowTrainer::set_data_parallel(Communicator& comm, int64_t accumulate) {
   }
 }
 
-int64_t FlowTrainer::draw_and_couple(FlowStepStats& st) {
-  const FlowTrainOptions& o = cfg.train;
-  const int64_t k = o.coupling_k, B = o.batch;
-
-  // 1. condition and independent batches
-  const int64_t C = cfg.arch.num_conditions;
-  const int64_t c = static_cast<int64_t>(data_rng.below(static_cast<uint64_t>(C)));
-  st.condition = c;
-  const int64_t Ns = data.source.tokens.size(0), Nt = data.target.tokens.size(0);
-  for (int64_t i = 0; i < k; ++i) rows_s_[i] = static_cast<int32_t>(data_rng.below(static_cast<uint64_t>(Ns)));
-  for (int64_t i = 0; i < k; ++i) rows_t_[i] = static_cast<int32_t>(data_rng.below(static_cast<uint64_t>(Nt)));
-
-  // 2. coupling on normalised condition features
-  const int64_t dim = data.condition_dims[c];
-  if (c == 0) {
-    for (int64_t i = 0; i < k; ++i) pi_[i] = static_cast<int32_t>(i);
-  } else {
-    const float* Fs = data.source.features[c].data();
-    const float* Ft = data.target.features[c].data();
-    for (int64_t i = 0; i < k; ++i) {
-      model->normalize_condition(fs_.data() + i * dim, Fs + int64_t(rows_s_[i]) * dim, c, dim);
-      model->normalize_condition(ft_.data() + i * dim, Ft + int64_t(rows_t_[i]) * dim, c, dim);
-    }
-    pi_ = couple(fs_.data(), k, ft_.data(), k, dim, coupling, parse_cost_metric(cfg.train.coupling_metric));
-    double cost = 0;
-    for (int64_t i = 0; i < B; ++i)
-      for (int64_t j = 0; j < dim; ++j) {
-        const double dd = fs_[i * dim + j] - ft_[int64_t(pi_[i]) * dim + j];
-        cost += dd * dd;
-      }
-    st.coupling_cost = cost / double(B);
-  }
-  return c;
-}
-
 FlowStepStats FlowTrainer::step(int64_t step) {
   const FlowTrainOptions& o = cfg.train;
   const int64_t B = o.batch, L = cfg.arch.seq_len;
@@ -189,7 +218,7 @@ FlowStepStats FlowTrainer::step(int64_t step) {
   st.lr = schedule.lr(step);
   optimizer->set_lr(st.lr);
   if (comm_) comm_->set_step(step + 1);
-  const int64_t c = draw_and_couple(st);
+  const int64_t c = draw_.draw(data_rng, data, *model, st);
   if (plan_.shards() > 1) return step_sharded(step, st, c);
   const int64_t dim = data.condition_dims[c];
 
@@ -207,8 +236,8 @@ FlowStepStats FlowTrainer::step(int64_t step) {
   for (int64_t dir = 0; dir < dirs; ++dir)
     for (int64_t i = 0; i < B; ++i) {
       const int64_t r = dir * B + i;
-      const int32_t* src = data.source.tokens.data() + int64_t(rows_s_[i]) * L;
-      const int32_t* tgt = data.target.tokens.data() + int64_t(rows_t_[pi_[i]]) * L;
+      const int32_t* src = data.source.tokens.data() + int64_t(draw_.rows_s[i]) * L;
+      const int32_t* tgt = data.target.tokens.data() + int64_t(draw_.rows_t[draw_.pi[i]]) * L;
       const double q = data_rng.uniform_double();
       const bool dropped = c == 0 || data_rng.uniform_double() < o.p_mask;
       const double kq = kappa.kappa(q);
@@ -225,7 +254,7 @@ FlowStepStats FlowTrainer::step(int64_t step) {
       in.direction.data()[r] = static_cast<int32_t>(dir);
       // the condition is measured on the input side: source features forward, target reverse
       const Tensor& F = dir == 0 ? data.source.features[c] : data.target.features[c];
-      const int64_t fr = dir == 0 ? rows_s_[i] : rows_t_[pi_[i]];
+      const int64_t fr = dir == 0 ? draw_.rows_s[i] : draw_.rows_t[draw_.pi[i]];
       const float* phi = c == 0 ? nullptr : F.data() + fr * dim;
       model->condition_input(in.cond.data(), r, 1, c, phi, dim);
       if (c != 0) {
@@ -322,8 +351,8 @@ FlowStepStats FlowTrainer::step_sharded(int64_t step, FlowStepStats st, int64_t 
     for (int64_t dir = 0; dir < dirs; ++dir)
       for (int64_t j = 0; j < b; ++j) {
         const int64_t i = i0 + j, r = dir * B + i, rr = dir * b + j;
-        const int32_t* src = data.source.tokens.data() + int64_t(rows_s_[i]) * L;
-        const int32_t* tgt = data.target.tokens.data() + int64_t(rows_t_[pi_[i]]) * L;
+        const int32_t* src = data.source.tokens.data() + int64_t(draw_.rows_s[i]) * L;
+        const int32_t* tgt = data.target.tokens.data() + int64_t(draw_.rows_t[draw_.pi[i]]) * L;
         for (int64_t l = 0; l < L; ++l) {
           const bool take_x1 = take_[r * L + l];
           const int32_t s_id = src[l], t_id = static_cast<int32_t>(Vs + tgt[l]);
@@ -336,7 +365,7 @@ FlowStepStats FlowTrainer::step_sharded(int64_t step, FlowStepStats st, int64_t 
         keep.data()[rr] = dropped ? 0.0f : 1.0f;
         in.direction.data()[rr] = static_cast<int32_t>(dir);
         const Tensor& F = dir == 0 ? data.source.features[c] : data.target.features[c];
-        const int64_t fr = dir == 0 ? rows_s_[i] : rows_t_[pi_[i]];
+        const int64_t fr = dir == 0 ? draw_.rows_s[i] : draw_.rows_t[draw_.pi[i]];
         const float* phi = c == 0 ? nullptr : F.data() + fr * dim;
         model->condition_input(in.cond.data(), rr, 1, c, phi, dim);
         if (c != 0) {
@@ -399,24 +428,22 @@ nlohmann::json flow_checkpoint_config(const FlowConfig& cfg, const FlowArch& arc
           {"identity", identity}};
 }
 
-FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& opt) {
-  Communicator& comm = opt.comm ? *opt.comm : local_communicator();
+FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_config, const FlowRunOptions& opt,
+                              Communicator& comm, const FlowLoop& lp) {
   const bool root = comm.is_root();
   std::FILE* progress_out = root ? opt.progress_out : nullptr;
   RunDir run(opt.run_dir, root);
-  FlowTrainer tr(cfg, data);
-  tr.set_data_parallel(comm, opt.accumulate);
-  const bool sharded = tr.plan().shards() > 1;
-  const nlohmann::json ckpt_config = flow_checkpoint_config(cfg, tr.arch(), opt.identity);
+  const bool sharded = lp.sharded;
+  Module& model = *lp.model;
   int64_t step = 0;
   if (opt.resume) {
     if (auto path = run.find_resume_checkpoint()) {
       Checkpoint ck = load_checkpoint(*path);
       check_config(ck.config, ckpt_config, *path);
-      load_module_state(ck, *tr.model);
-      load_optimizer_state(ck, *tr.optimizer);
-      tr.optimizer->set_num_steps(ck.optimizer_steps);
-      tr.data_rng = ck.rng("data");
+      load_module_state(ck, model);
+      load_optimizer_state(ck, *lp.optimizer);
+      lp.optimizer->set_num_steps(ck.optimizer_steps);
+      *lp.data_rng = ck.rng("data");
       step = ck.step;
       if (progress_out)
         std::fprintf(progress_out, "train-flow: resuming from %s at step %lld\n", path->c_str(), (long long)step);
@@ -451,8 +478,8 @@ FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, con
   if (progress) progress->start(step);
   auto save = [&](int64_t s) {
     if (!root) return;
-    Checkpoint ck = make_checkpoint(*tr.model, tr.optimizer.get(), ckpt_config, s);
-    ck.add_rng("data", tr.data_rng);
+    Checkpoint ck = make_checkpoint(model, lp.optimizer, ckpt_config, s);
+    ck.add_rng("data", *lp.data_rng);
     save_checkpoint(run.checkpoint(s), ck);
     save_checkpoint(run.latest_checkpoint(), ck);
   };
@@ -463,7 +490,7 @@ FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, con
   const auto t0 = std::chrono::steady_clock::now();
   for (; step < end; ++step) {
     const int64_t s1 = step + 1;
-    res.last = tr.step(step);
+    res.last = lp.step(step);
     acc_fm += res.last.fm;
     ++acc_n;
     if (res.last.condition != 0) {
@@ -486,6 +513,21 @@ FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, con
   res.steps = step;
   save(step);
   if (sharded) comm.barrier();  // the last checkpoint is on disk before any rank returns
+  return res;
+}
+
+FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& opt) {
+  if (cfg.train.continuous()) return train_continuous_flow(cfg, data, opt);
+  Communicator& comm = opt.comm ? *opt.comm : local_communicator();
+  FlowTrainer tr(cfg, data);
+  tr.set_data_parallel(comm, opt.accumulate);
+  FlowLoop lp;
+  lp.model = tr.model.get();
+  lp.optimizer = tr.optimizer.get();
+  lp.data_rng = &tr.data_rng;
+  lp.step = [&tr](int64_t s) { return tr.step(s); };
+  lp.sharded = tr.plan().shards() > 1;
+  FlowTrainResult res = run_flow_loop(cfg, flow_checkpoint_config(cfg, tr.arch(), opt.identity), opt, comm, lp);
   res.model = tr.model;
   return res;
 }

@@ -27,6 +27,10 @@
 // L_feat. The gradient is (g_0 + ... + g_{S-1}) / S in shard order (GradientAccumulator):
 // R ranks and one process with --accumulate R give bit-identical checkpoints; S = 1 is the
 // plain step, unchanged. Only rank 0 writes config.json, log.csv, checkpoints and progress.
+// The pieces the continuous-latent trainer (flow/continuous_trainer.h) shares with this one are
+// declared below the class: the draw-and-couple of steps 1-2 (FlowPairDraw), the feature loss of
+// a latent, the optimizer set-up and the run-directory loop (run_flow_loop); train_flow
+// dispatches on train.latent.
 // Not here: reading datasets and tokenizers (flow/data.h builds FlowTrainData).
 #pragma once
 #include <cstdint>
@@ -53,6 +57,9 @@ struct FlowSide {
   IndexTensor tokens;            // [N, L] codes in [0, vocab)
   std::vector<Tensor> features;  // per condition c: [N, dim_c] raw Phi (undefined for c = 0, null)
   int64_t vocab = 0;
+  Tensor latents;                // [N, C_code, L] pre-quantisation encoder output (continuous variant only)
+  // N: the window count (tokens' rows, else latents' rows)
+  int64_t rows() const { return tokens.defined() ? tokens.size(0) : (latents.defined() ? latents.size(0) : 0); }
 };
 
 // Decodes an expected code embedding z [B, C_code, L] with a frozen decoder and returns
@@ -74,6 +81,27 @@ struct FlowStepStats {
 };
 
 // The training state: model, optimizer, schedule and the data stream; step() runs one update.
+class ContinuousFlowModel;
+
+// Steps 1-2 of both flow trainers (the draw order is the contract resume and the trainers'
+// equivalence rest on): c = below(C) from the stream; k source rows, then k target rows, each
+// below(N_side); for c != null, the coupling pi of the normalised features of c (model's
+// condition statistics), coupling_cost = mean over the first `batch` pairs of |f_s - f_t(pi)|^2;
+// for c = null, pi = identity (the independent coupling).
+class FlowPairDraw {
+ public:
+  FlowPairDraw(const FlowTrainOptions& o, int64_t cond_max_dim);
+  // Returns c; writes st.condition and st.coupling_cost.
+  int64_t draw(Rng& rng, const FlowTrainData& data, const FlowBackbone& model, FlowStepStats& st);
+  std::vector<int32_t> rows_s, rows_t, pi;  // [k] source rows, target rows, pair i <-> target rows_t[pi[i]]
+
+ private:
+  int64_t k_, batch_;
+  CouplingMethod coupling_;
+  CostMetric metric_;
+  std::vector<float> fs_, ft_;  // [k, dim] normalised features (scratch, sized once)
+};
+
 class FlowTrainer {
  public:
   // Completes cfg.arch from the data (vocabularies, sequence length, condition set) and sets
@@ -94,18 +122,13 @@ class FlowTrainer {
   std::unique_ptr<AdamW> optimizer;
   CosineWithWarmup schedule;
   Rng data_rng;
-  CouplingMethod coupling;
   KappaScheduler kappa;
 
  private:
-  // Steps 1-2 (condition, independent batches, coupling); returns the condition.
-  int64_t draw_and_couple(FlowStepStats& st);
   FlowStepStats step_sharded(int64_t step, FlowStepStats st, int64_t c);
 
   std::vector<NamedTensor> params_;
-  // scratch reused every step (sized once)
-  std::vector<int32_t> rows_s_, rows_t_, pi_;
-  std::vector<float> fs_, ft_;
+  FlowPairDraw draw_;  // steps 1-2 and their scratch (sized once)
   // data parallel
   Communicator* comm_ = nullptr;
   DataParallelPlan plan_;
@@ -131,12 +154,42 @@ struct FlowTrainResult {
   int64_t steps = 0;
   FlowStepStats last;
   double seconds = 0;
-  std::shared_ptr<FlowModel> model;
+  std::shared_ptr<FlowModel> model;                 // discrete runs
+  std::shared_ptr<ContinuousFlowModel> continuous;  // continuous-latent runs (model is then null)
 };
+
+// --- shared by FlowTrainer and ContinuousFlowTrainer ---
+// Throws std::invalid_argument when the condition set or the sides' features are inconsistent.
+void check_flow_conditions(const FlowTrainData& d);
+// Mean and std (population) of each condition's feature columns over both sides' rows.
+void flow_condition_stats(const FlowTrainData& d, std::vector<std::vector<double>>& mean,
+                          std::vector<std::vector<double>>& stdv);
+// AdamW over the model's parameters (no weight decay on vectors and norms) and the cosine schedule.
+std::unique_ptr<AdamW> make_flow_optimizer(Module& model, const FlowTrainOptions& o);
+CosineWithWarmup make_flow_schedule(const FlowTrainOptions& o);
+// Eq. 12 for one direction from a latent z [B, C_code, L] (differentiable): sum over kept rows of
+// |(Phi(D(z), c) - phi_in) / std_c|^2 / denominator (= max(1, kept) dim_c for the whole batch).
+Tensor feature_loss_of_latent(const Tensor& z, const FeatureDecoder& decode, int64_t c, const Tensor& phi_in,
+                              const Tensor& inv_std, const Tensor& keep, double denominator);
+
+// The run-directory loop of train_flow: resume (checks the checkpoint's config against
+// ckpt_config, restores model, optimizer and the "data" stream), config.json, log.csv, the
+// progress line, checkpoints every checkpoint_every steps and at the end (rank 0 only).
+struct FlowLoop {
+  Module* model = nullptr;
+  AdamW* optimizer = nullptr;
+  Rng* data_rng = nullptr;
+  std::function<FlowStepStats(int64_t step)> step;
+  bool sharded = false;  // every rank checks it resumes at rank 0's step
+};
+FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_config, const FlowRunOptions& options,
+                              Communicator& comm, const FlowLoop& loop);
 
 // {"kind": "flow", "config_name", "arch", "train", "identity"}
 nlohmann::json flow_checkpoint_config(const FlowConfig& cfg, const FlowArch& arch, const nlohmann::json& identity);
 
+// Trains the discrete flow, or the continuous-latent variant when cfg.train.latent is
+// "continuous" (train_continuous_flow, which refuses data parallel options).
 FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& options);
 
 }  // namespace mf::flow

@@ -120,6 +120,10 @@ inline nlohmann::json add_side(ModelFileWriter& w, const std::string& key, const
 // Writes `run` to `path` atomically. reverse: also the target encoder and source decoder.
 inline void export_flow_run(const flow::FlowRun& run, const std::string& path, bool reverse, const nlohmann::json& origin) {
   using namespace export_detail;
+  if (!run.model)
+    throw std::invalid_argument("export-model: " + run.path +
+                                " is a continuous-latent flow run (train.latent \"continuous\"); the model file format and the "
+                                "C inference library support only the discrete codebook flow");
   const flow::FlowModel& m = *run.model;
   ModelFileWriter w;
   nlohmann::json& meta = w.meta();

@@ -1,0 +1,213 @@
+// The continuous-latent variant's trainer (see continuous_trainer.h).
+#include "flow/continuous_trainer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "core/autograd.h"
+#include "core/ops/elementwise.h"
+#include "core/ops/loss.h"
+#include "nn/training_utils.h"
+
+namespace mf::flow {
+
+namespace {
+
+void check_continuous_data(const FlowTrainData& d) {
+  for (const FlowSide* side : {&d.source, &d.target}) {
+    const char* who = side == &d.source ? "source" : "target";
+    if (!side->latents.defined() || side->latents.ndim() != 3 || side->latents.size(0) < 1)
+      throw std::invalid_argument(std::string("FlowTrainData: the continuous variant needs ") + who +
+                                  " latents [N >= 1, C_code, L] (build_flow_train_data with train.latent \"continuous\")");
+    if (side->tokens.defined() && side->tokens.size(0) != side->latents.size(0))
+      throw std::invalid_argument(std::string("FlowTrainData: ") + who + " has " + std::to_string(side->tokens.size(0)) +
+                                  " token rows but " + std::to_string(side->latents.size(0)) + " latent rows");
+    if (count_non_finite(side->latents.data(), side->latents.numel()) > 0)
+      throw std::invalid_argument(std::string("FlowTrainData: ") + who + " latents have non-finite values");
+  }
+  check_flow_conditions(d);
+  if (d.source.latents.size(1) != d.target.latents.size(1))
+    throw std::invalid_argument("FlowTrainData: source latents have code_dim " + std::to_string(d.source.latents.size(1)) +
+                                ", target latents " + std::to_string(d.target.latents.size(1)) +
+                                ": the continuous variant needs equal code_dim");
+  if (d.source.latents.size(2) != d.target.latents.size(2))
+    throw std::invalid_argument("FlowTrainData: source and target latents have different lengths (" +
+                                std::to_string(d.source.latents.size(2)) + " and " +
+                                std::to_string(d.target.latents.size(2)) + ")");
+}
+
+// Per-channel mean and population std of z [N, C, L] over N and L.
+void latent_stats(const Tensor& z, std::vector<double>& mean, std::vector<double>& stdv) {
+  const int64_t N = z.size(0), C = z.size(1), L = z.size(2);
+  mean.assign(C, 0.0);
+  stdv.assign(C, 0.0);
+  for (int64_t c = 0; c < C; ++c) {
+    double s = 0, s2 = 0;
+    for (int64_t n = 0; n < N; ++n)
+      for (int64_t l = 0; l < L; ++l) {
+        const double v = z.data()[(n * C + c) * L + l];
+        s += v;
+        s2 += v * v;
+      }
+    const double cnt = double(N * L);
+    mean[c] = s / cnt;
+    stdv[c] = std::sqrt(std::max(0.0, s2 / cnt - mean[c] * mean[c]));
+  }
+}
+
+}  // namespace
+
+ContinuousFlowTrainer::ContinuousFlowTrainer(const FlowConfig& c, const FlowTrainData& d)
+    : cfg(c), data(d), data_rng(c.train.seed, 2), draw_(c.train, 0) {
+  check_continuous_data(d);
+  cfg.arch.seq_len = d.source.latents.size(2);
+  cfg.arch.code_dim = d.source.latents.size(1);
+  cfg.arch.source_vocab = std::max<int64_t>(1, d.source.vocab);  // informational: not used by the model
+  cfg.arch.target_vocab = std::max<int64_t>(1, d.target.vocab);
+  cfg.arch.num_conditions = static_cast<int64_t>(d.condition_names.size());
+  cfg.arch.cond_max_dim = *std::max_element(d.condition_dims.begin(), d.condition_dims.end());
+  cfg.arch.validate(cfg.name);
+  model = std::make_shared<ContinuousFlowModel>(cfg.arch, cfg.train.seed);
+  model->train();
+  std::vector<std::vector<double>> mean, stdv;
+  flow_condition_stats(d, mean, stdv);
+  model->set_condition_stats(mean, stdv);
+  std::vector<double> lm, ls;
+  latent_stats(d.source.latents.contiguous(), lm, ls);
+  model->set_latent_stats(false, lm, ls);
+  latent_stats(d.target.latents.contiguous(), lm, ls);
+  model->set_latent_stats(true, lm, ls);
+  xs_ = model->standardize(d.source.latents, false);
+  xt_ = model->standardize(d.target.latents, true);
+  optimizer = make_flow_optimizer(*model, cfg.train);
+  params_ = model->named_parameters();
+  schedule = make_flow_schedule(cfg.train);
+  draw_ = FlowPairDraw(cfg.train, cfg.arch.cond_max_dim);
+}
+
+FlowStepStats ContinuousFlowTrainer::step(int64_t step) {
+  const FlowTrainOptions& o = cfg.train;
+  const int64_t B = o.batch, L = cfg.arch.seq_len, C = cfg.arch.code_dim, LC = L * C;
+  const int64_t dirs = o.reverse ? 2 : 1, R = dirs * B;
+  FlowStepStats st;
+  st.lr = schedule.lr(step);
+  optimizer->set_lr(st.lr);
+  const int64_t c = draw_.draw(data_rng, data, *model, st);
+  const int64_t dim = data.condition_dims[c];
+
+  // 3. the path batch: rows [0, B) forward, [B, 2B) reverse
+  ContinuousFlowInput in;
+  in.x = Tensor::empty({R, L, C});
+  in.t.resize(static_cast<size_t>(R));
+  in.cond = Tensor::empty({R, model->cond_input_dim()});
+  in.null_mask = Tensor::empty({R, 1});
+  in.direction = IndexTensor::empty({R});
+  Tensor u = Tensor::empty({R, L, C});          // the conditional velocity x1 - x0
+  Tensor one_minus_t = Tensor::empty({R, 1, 1});
+  Tensor keep = Tensor::empty({R});
+  Tensor phi_fwd = Tensor::empty({B, std::max<int64_t>(dim, 1)}), phi_rev = Tensor::empty({B, std::max<int64_t>(dim, 1)});
+  double kept_fwd = 0, kept_rev = 0;
+  for (int64_t dir = 0; dir < dirs; ++dir)
+    for (int64_t i = 0; i < B; ++i) {
+      const int64_t r = dir * B + i;
+      const float* xs = xs_.data() + int64_t(draw_.rows_s[i]) * LC;
+      const float* xt = xt_.data() + int64_t(draw_.rows_t[draw_.pi[i]]) * LC;
+      // forward: x0 = source, x1 = target; reverse: x0 = target, x1 = source
+      const float* x0 = dir == 0 ? xs : xt;
+      const float* x1 = dir == 0 ? xt : xs;
+      const double t = data_rng.uniform_double();
+      const bool dropped = c == 0 || data_rng.uniform_double() < o.p_mask;
+      const float tf = static_cast<float>(t);
+      float* xr = in.x.data() + r * LC;
+      float* ur = u.data() + r * LC;
+      for (int64_t j = 0; j < LC; ++j) {
+        xr[j] = (1.0f - tf) * x0[j] + tf * x1[j];
+        ur[j] = x1[j] - x0[j];
+      }
+      in.t[r] = tf;
+      one_minus_t.data()[r] = 1.0f - tf;
+      in.null_mask.data()[r] = dropped ? 1.0f : 0.0f;
+      keep.data()[r] = dropped ? 0.0f : 1.0f;
+      in.direction.data()[r] = static_cast<int32_t>(dir);
+      // the condition is measured on the input side: source features forward, target reverse
+      const Tensor& F = dir == 0 ? data.source.features[c] : data.target.features[c];
+      const int64_t fr = dir == 0 ? draw_.rows_s[i] : draw_.rows_t[draw_.pi[i]];
+      const float* phi = c == 0 ? nullptr : F.data() + fr * dim;
+      model->condition_input(in.cond.data(), r, 1, c, phi, dim);
+      if (c != 0) {
+        std::copy(phi, phi + dim, (dir == 0 ? phi_fwd : phi_rev).data() + i * dim);
+        (dir == 0 ? kept_fwd : kept_rev) += dropped ? 0.0 : 1.0;
+      }
+    }
+
+  // 4. losses
+  Tensor hidden = model->encode(in);                                 // [R, L, d]
+  Tensor v_f = model->velocity_target(hidden.narrow0(0, B));         // [B, L, C]
+  Tensor loss = mse_loss(v_f, u.narrow0(0, B));
+  Tensor v_r;
+  if (o.reverse) {
+    v_r = model->velocity_source(hidden.narrow0(B, B));
+    loss = add(loss, mse_loss(v_r, u.narrow0(B, B)));
+  }
+  st.fm = loss.item();
+  if (c != 0 && o.alpha > 0 && (data.decode_target || data.decode_source)) {
+    const std::vector<float> sd = model->condition_std(c, dim);
+    Tensor inv_std = Tensor::empty({1, dim});
+    for (int64_t j = 0; j < dim; ++j) inv_std.data()[j] = 1.0f / sd[j];
+    // x1_hat = x_t + (1 - t) v_pred, de-standardised with the output side's statistics
+    auto x1_hat = [&](const Tensor& v, int64_t first) {
+      return add(in.x.narrow0(first, B), mul(v, one_minus_t.narrow0(first, B)));
+    };
+    Tensor feat;
+    if (data.decode_target && kept_fwd > 0)
+      feat = feature_loss_of_latent(model->destandardize(x1_hat(v_f, 0), true), data.decode_target, c, phi_fwd, inv_std,
+                                    keep.narrow0(0, B), std::max(1.0, kept_fwd) * double(phi_fwd.size(1)));
+    if (o.reverse && data.decode_source && kept_rev > 0) {
+      Tensor fr = feature_loss_of_latent(model->destandardize(x1_hat(v_r, B), false), data.decode_source, c, phi_rev,
+                                         inv_std, keep.narrow0(B, B), std::max(1.0, kept_rev) * double(phi_rev.size(1)));
+      feat = feat.defined() ? add(feat, fr) : fr;
+    }
+    if (feat.defined()) {
+      st.feat = feat.item();
+      loss = add(loss, mul_scalar(feat, static_cast<float>(o.alpha)));
+    }
+  }
+  st.loss = loss.item();
+  check_finite(st.loss, "loss", step + 1);
+
+  // 5. update
+  optimizer->zero_grad();
+  backward(loss);
+  check_finite_gradients(params_, step + 1);
+  st.grad_norm = o.grad_clip > 0 ? clip_grad_norm(params_, o.grad_clip) : grad_norm(model->parameters());
+  optimizer->step();
+  return st;
+}
+
+void check_continuous_single_process(const FlowConfig& cfg, int64_t ranks, int64_t accumulate) {
+  if (!cfg.train.continuous() || (ranks <= 1 && accumulate <= 1)) return;
+  throw std::invalid_argument(
+      "train_flow: the continuous-latent variant (train.latent \"continuous\") does not support data parallel training "
+      "(got " + std::to_string(ranks) + " rank(s), --accumulate " + std::to_string(accumulate) +
+      "); run it as one process without --accumulate");
+}
+
+FlowTrainResult train_continuous_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& opt) {
+  Communicator& comm = opt.comm ? *opt.comm : local_communicator();
+  FlowConfig c = cfg;  // the run records latent "continuous" even when called directly with another value
+  c.train.latent = "continuous";
+  check_continuous_single_process(c, comm.size(), opt.accumulate);
+  ContinuousFlowTrainer tr(c, data);
+  FlowLoop lp;
+  lp.model = tr.model.get();
+  lp.optimizer = tr.optimizer.get();
+  lp.data_rng = &tr.data_rng;
+  lp.step = [&tr](int64_t s) { return tr.step(s); };
+  FlowTrainResult res = run_flow_loop(c, flow_checkpoint_config(c, tr.arch(), opt.identity), opt, comm, lp);
+  res.continuous = tr.model;
+  return res;
+}
+
+}  // namespace mf::flow

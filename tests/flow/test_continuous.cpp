@@ -1,0 +1,504 @@
+// The continuous-latent variant (issue #8's ablation, no quantisation; flow/continuous_*.h):
+// config validation, the Euler ODE, guidance, a toy pair whose coupled targets are a known
+// affine map of the source latents (the trained flow must transport the source latents onto
+// them), resume and thread-count bit-identity, the code_dim check, and the whole pipeline on
+// random tokenizers written as run directories: train_flow -> load_flow_run -> retarget_motion.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <unistd.h>
+#include <vector>
+
+#include "core/parallel.h"
+#include "flow/continuous_sampler.h"
+#include "flow/continuous_trainer.h"
+#include "flow/data.h"
+#include "flow/retarget.h"
+#include "kinematics/conditions.h"
+#include "kinematics/motion_features.h"
+#include "nn/checkpoint.h"
+#include "nn/training_utils.h"
+#include "core/autograd.h"
+#include "tests/support/check.h"
+#include "tests/support/fixture.h"
+#include "tests/support/random_flow_run.h"
+#include "vq/trainer.h"
+
+using namespace mf;
+using namespace mf::flow;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int64_t kC = 4, kLen = 8, kPatterns = 16, kPool = 256;
+
+// The toy pair: kPatterns source latents z_p [C, L] (each row of the pool is one of them); the
+// target pool holds the mapped copies y = A z + b, channel by channel (y[c] = a_c z[perm c] + b_c),
+// shuffled (unpaired). The condition "pattern" is z[0, :] on both sides (so coupling finds the
+// exact partner whenever the target batch holds it).
+struct ContinuousToy {
+  std::vector<int32_t> perm{2, 0, 3, 1};
+  std::vector<float> a{1.5f, -0.8f, 2.0f, 0.6f}, b{0.5f, -1.0f, 0.2f, 3.0f};
+  Tensor patterns;  // [P, C, L]
+  FlowTrainData data;
+  void map(const float* z, float* y) const {  // z, y [C, L]
+    for (int64_t c = 0; c < kC; ++c)
+      for (int64_t l = 0; l < kLen; ++l) y[c * kLen + l] = a[c] * z[perm[c] * kLen + l] + b[c];
+  }
+};
+
+ContinuousToy make_continuous_toy(uint64_t seed) {
+  ContinuousToy t;
+  Rng rng(seed);
+  t.patterns = Tensor::empty({kPatterns, kC, kLen});
+  for (int64_t i = 0; i < t.patterns.numel(); ++i) t.patterns.data()[i] = static_cast<float>(rng.uniform(-2, 2));
+  t.data.condition_names = {"null", "pattern"};
+  t.data.condition_dims = {0, kLen};
+  for (FlowSide* side : {&t.data.source, &t.data.target}) {
+    side->latents = Tensor::empty({kPool, kC, kLen});
+    side->features.resize(2);
+    side->features[1] = Tensor::empty({kPool, kLen});
+  }
+  for (int64_t i = 0; i < kPool; ++i) {
+    const int64_t ps = static_cast<int64_t>(rng.below(kPatterns)), pt = static_cast<int64_t>(rng.below(kPatterns));
+    const float* zs = t.patterns.data() + ps * kC * kLen;
+    const float* zt = t.patterns.data() + pt * kC * kLen;
+    std::copy(zs, zs + kC * kLen, t.data.source.latents.data() + i * kC * kLen);
+    t.map(zt, t.data.target.latents.data() + i * kC * kLen);
+    std::copy(zs, zs + kLen, t.data.source.features[1].data() + i * kLen);
+    std::copy(zt, zt + kLen, t.data.target.features[1].data() + i * kLen);
+  }
+  return t;
+}
+
+FlowConfig continuous_toy_config(int64_t iterations) {
+  FlowConfig c;
+  c.name = "toy-continuous";
+  c.arch.d_model = 32;
+  c.arch.layers = 2;
+  c.arch.heads = 2;
+  c.arch.d_ff = 64;
+  c.arch.dropout = 0.0;
+  c.train.latent = "continuous";
+  c.train.iterations = iterations;
+  c.train.batch = 64;
+  c.train.coupling = "nn";
+  c.train.coupling_k = 64;
+  c.train.lr = 3e-3;
+  c.train.warmup = std::min<int64_t>(20, iterations / 4);
+  c.train.min_lr = 2e-4;
+  c.train.p_mask = 0.1;
+  c.train.seed = 7;
+  c.train.log_every = 50;
+  c.train.checkpoint_every = 1000;
+  return c;
+}
+
+std::string temp_dir(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("mf_cflow_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p.string();
+}
+
+std::vector<float> params_of(const Module& m) {
+  std::vector<float> v;
+  for (const Tensor& p : m.parameters()) v.insert(v.end(), p.data(), p.data() + p.numel());
+  return v;
+}
+
+// A random (untrained) continuous model with set statistics: 2 conditions, 8 features.
+std::shared_ptr<ContinuousFlowModel> random_continuous_model() {
+  FlowArch a;
+  a.d_model = 32;
+  a.layers = 1;
+  a.heads = 4;
+  a.d_ff = 64;
+  a.dropout = 0.0;
+  a.seq_len = kLen;
+  a.code_dim = kC;
+  a.num_conditions = 2;
+  a.cond_max_dim = kLen;
+  auto m = std::make_shared<ContinuousFlowModel>(a, 5);
+  m->set_latent_stats(false, {0.1, -0.2, 0.3, 0.0}, {1.0, 2.0, 0.5, 1.5});
+  m->set_latent_stats(true, {1.0, 0.0, -1.0, 2.0}, {0.5, 1.0, 2.0, 1.0});
+  m->eval();
+  m->prepare_inference();
+  return m;
+}
+
+Tensor uniform_tensor(const Shape& s, uint64_t seed, float lo = -1, float hi = 1) {
+  Tensor t = Tensor::empty(s);
+  Rng r(seed);
+  for (int64_t i = 0; i < t.numel(); ++i) t.data()[i] = static_cast<float>(r.uniform(lo, hi));
+  return t;
+}
+
+// Writes a random tokenizer as a train-vq run directory (what load_tokenizer reads).
+std::string write_tokenizer_run(const vq::LoadedTokenizer& tok, const kin::LoadedCharacter& lc,
+                                const kin::FeatureStats& stats, const std::string& name) {
+  vq::VqConfig cfg;
+  cfg.name = "random";
+  cfg.arch = tok.model->arch;
+  cfg.train.window = 32;
+  const nlohmann::json identity = {{"character", lc.character->name()}, {"stats", stats.to_json()}, {"fps", 30.0}};
+  const std::string dir = temp_dir(name);
+  RunDir run(dir);
+  save_checkpoint(run.latest_checkpoint(), make_checkpoint(*tok.model, nullptr, vq::vq_checkpoint_config(cfg, identity), 1));
+  return dir;
+}
+
+kin::FeatureStats unit_stats(const kin::LoadedCharacter& lc) {
+  kin::FeatureStats st;
+  const int64_t D = kin::make_feature_layout(*lc.character).dim;
+  st.mean.assign(D, 0.0);
+  st.std.assign(D, 0.5);
+  return st;
+}
+
+kin::Motion walk(const kin::Character& c, int frames) {
+  kin::Motion m;
+  m.fps = 30;
+  for (int f = 0; f < frames; ++f) {
+    kin::Pose p = c.rest_pose();
+    p.root_position.x() += 1.2 * f / 30.0;
+    p.root_position.y() += 0.5;
+    m.frames.push_back(p);
+  }
+  return m;
+}
+
+}  // namespace
+
+TEST_CASE("continuous flow config: latent defaults to discrete and bad values name the field") {
+  CHECK(load_flow_config("cpu").train.latent == "discrete");
+  CHECK_FALSE(load_flow_config("paper").train.continuous());
+  const FlowConfig cc = load_flow_config("cpu-continuous");
+  CHECK(cc.train.continuous());
+  // the same recipe as cpu otherwise
+  const FlowConfig cpu = load_flow_config("cpu");
+  CHECK(cc.arch.to_json() == cpu.arch.to_json());
+  nlohmann::json a = cc.train.to_json(), b = cpu.train.to_json();
+  CHECK(a.at("latent") == "continuous");
+  a.erase("latent");
+  CHECK(a == b);
+  // discrete configs (and so discrete checkpoints' configs) carry neither field
+  CHECK_FALSE(b.contains("latent"));
+  CHECK_FALSE(cpu.arch.to_json().contains("code_dim"));
+  nlohmann::json j = {{"train", {{"latent", "quantised"}}}};
+  CHECK_THROWS_WITH_AS(parse_flow_config(j, "x.json"), doctest::Contains("'latent'"), std::invalid_argument);
+  j = {{"train", {{"latent", 3}}}};
+  CHECK_THROWS_WITH_AS(parse_flow_config(j, "x.json"), doctest::Contains("latent"), std::invalid_argument);
+  FlowArch arch;
+  arch.code_dim = 16;
+  CHECK(flow_arch_from_json(arch.to_json(), "t").code_dim == 16);
+}
+
+TEST_CASE("euler_integrate: constant velocity lands exactly and v = -x gives (1 - h)^steps") {
+  const Tensor x0 = uniform_tensor({3, kLen, kC}, 1);
+  const Tensor shift = uniform_tensor({3, kLen, kC}, 2);
+  const Tensor x1 = euler_integrate([&](const Tensor&, double) { return shift; }, x0, 4);
+  for (int64_t i = 0; i < x0.numel(); ++i) CHECK(x1.data()[i] == doctest::Approx(x0.data()[i] + shift.data()[i]).epsilon(1e-6));
+  const Tensor xd = euler_integrate(
+      [](const Tensor& x, double) {
+        Tensor v = x.clone();
+        for (int64_t i = 0; i < v.numel(); ++i) v.data()[i] = -v.data()[i];
+        return v;
+      },
+      x0, 8);
+  for (int64_t i = 0; i < x0.numel(); ++i) CHECK(xd.data()[i] == doctest::Approx(x0.data()[i] * std::pow(1.0 - 1.0 / 8, 8)).epsilon(1e-5));
+  CHECK_THROWS_AS(euler_integrate([&](const Tensor&, double) { return shift; }, x0, 0), std::invalid_argument);
+  CHECK_THROWS_AS(euler_integrate([&](const Tensor&, double) { return Tensor::zeros({1, 2}); }, x0, 2), ShapeError);
+}
+
+TEST_CASE("continuous sampler: guidance 0 ignores the condition and guidance 1 does not") {
+  auto m = random_continuous_model();
+  const Tensor z = uniform_tensor({5, kC, kLen}, 3);
+  const Tensor phi_a = uniform_tensor({5, kLen}, 4, -2, 2), phi_b = uniform_tensor({5, kLen}, 5, -2, 2);
+  const Tensor null_out = transport_latents(*m, z, 0, Tensor(), false, 1.0, 6);
+  CHECK(null_out.shape() == Shape{5, kC, kLen});
+  const Tensor g0a = transport_latents(*m, z, 1, phi_a, false, 0.0, 6);
+  const Tensor g0b = transport_latents(*m, z, 1, phi_b, false, 0.0, 6);
+  CHECK_ALLCLOSE(g0a, null_out, 0.0, 0.0);
+  CHECK_ALLCLOSE(g0b, null_out, 0.0, 0.0);
+  const Tensor g1a = transport_latents(*m, z, 1, phi_a, false, 1.0, 6);
+  const Tensor g1b = transport_latents(*m, z, 1, phi_b, false, 1.0, 6);
+  double diff = 0, diff_g = 0;
+  const Tensor g2a = transport_latents(*m, z, 1, phi_a, false, 2.0, 6);
+  for (int64_t i = 0; i < g1a.numel(); ++i) {
+    diff += std::fabs(g1a.data()[i] - g1b.data()[i]);
+    diff_g += std::fabs(g2a.data()[i] - g1a.data()[i]);
+  }
+  CHECK(diff > 1e-3);
+  CHECK(diff_g > 1e-3);
+  // deterministic: the same call gives the same latents
+  CHECK_ALLCLOSE(transport_latents(*m, z, 1, phi_a, false, 2.0, 6), g2a, 0.0, 0.0);
+  // one step with v = v(null) + 2 (v(c) - v(null)) equals the two one-step results mixed
+  const Tensor s_null = transport_latents(*m, z, 0, Tensor(), true, 1.0, 1);
+  const Tensor s_c = transport_latents(*m, z, 1, phi_a, true, 1.0, 1);
+  const Tensor s_g = transport_latents(*m, z, 1, phi_a, true, 2.0, 1);
+  for (int64_t i = 0; i < s_g.numel(); ++i)
+    CHECK(s_g.data()[i] == doctest::Approx(s_null.data()[i] + 2.0 * (s_c.data()[i] - s_null.data()[i])).epsilon(1e-4));
+}
+
+TEST_CASE("continuous toy pair: the trained flow transports source latents onto their coupled targets") {
+  ContinuousToy toy = make_continuous_toy(21);
+  FlowConfig cfg = continuous_toy_config(800);
+  ContinuousFlowTrainer tr(cfg, toy.data);
+  CHECK(tr.arch().code_dim == kC);
+  CHECK(tr.arch().seq_len == kLen);
+  double first_fm = 0, last_fm = 0;
+  for (int64_t s = 0; s < cfg.train.iterations; ++s) {
+    const FlowStepStats st = tr.step(s);
+    if (s < 20) first_fm += st.fm / 20;
+    if (s >= cfg.train.iterations - 20) last_fm += st.fm / 20;
+  }
+  MESSAGE("continuous toy: L_FM " << first_fm << " -> " << last_fm);
+  CHECK(last_fm < 0.5 * first_fm);
+  ContinuousFlowModel& m = *tr.model;
+  m.eval();
+  m.prepare_inference();
+  // every pattern, conditioned on its own feature: forward must land on A z + b
+  const Tensor& z = toy.patterns;
+  Tensor phi = Tensor::empty({kPatterns, kLen});
+  for (int64_t p = 0; p < kPatterns; ++p)
+    std::copy(z.data() + p * kC * kLen, z.data() + p * kC * kLen + kLen, phi.data() + p * kLen);
+  const Tensor out = transport_latents(m, z, 1, phi, false, 1.0, 16);
+  Tensor want = Tensor::empty({kPatterns, kC, kLen});
+  for (int64_t p = 0; p < kPatterns; ++p) toy.map(z.data() + p * kC * kLen, want.data() + p * kC * kLen);
+  // error relative to the targets' spread, per channel
+  double err = 0, spread = 0;
+  for (int64_t c = 0; c < kC; ++c) {
+    double mean = 0;
+    for (int64_t p = 0; p < kPatterns; ++p)
+      for (int64_t l = 0; l < kLen; ++l) mean += want.data()[(p * kC + c) * kLen + l] / double(kPatterns * kLen);
+    for (int64_t p = 0; p < kPatterns; ++p)
+      for (int64_t l = 0; l < kLen; ++l) {
+        const int64_t i = (p * kC + c) * kLen + l;
+        err += std::pow(out.data()[i] - want.data()[i], 2);
+        spread += std::pow(want.data()[i] - mean, 2);
+      }
+  }
+  const double rel = err / spread;
+  MESSAGE("continuous toy: forward relative squared error " << rel);
+  CHECK(rel < 0.1);
+  // reverse of forward returns near the input
+  const Tensor back = transport_latents(m, out, 1, phi, true, 1.0, 16);
+  double err_b = 0, spread_b = 0;
+  for (int64_t i = 0; i < z.numel(); ++i) {
+    err_b += std::pow(back.data()[i] - z.data()[i], 2);
+    spread_b += std::pow(z.data()[i], 2);
+  }
+  MESSAGE("continuous toy: reverse-of-forward relative squared error " << err_b / spread_b);
+  CHECK(err_b / spread_b < 0.15);
+}
+
+TEST_CASE("continuous train_flow resumed at step k ends bit-identical and 1 and 2 threads agree") {
+  ContinuousToy toy = make_continuous_toy(3);
+  FlowConfig cfg = continuous_toy_config(8);
+  cfg.train.warmup = 2;
+  cfg.arch.dropout = 0.1;  // the dropout streams are restored too
+  std::vector<float> ref;
+  for (int threads : {1, 2}) {
+    set_num_threads(threads);
+    const std::string a = temp_dir("full"), b = temp_dir("resumed");
+    FlowRunOptions o;
+    o.progress_out = nullptr;
+    o.run_dir = a;
+    FlowTrainResult full = train_flow(cfg, toy.data, o);
+    REQUIRE(full.continuous);
+    CHECK_FALSE(full.model);
+    o.run_dir = b;
+    o.stop_after = 4;
+    train_flow(cfg, toy.data, o);
+    o.stop_after = -1;
+    o.resume = true;
+    FlowTrainResult resumed = train_flow(cfg, toy.data, o);
+    CHECK(resumed.steps == 8);
+    const std::vector<float> pf = params_of(*full.continuous), pr = params_of(*resumed.continuous);
+    REQUIRE(pf.size() == pr.size());
+    CHECK(std::memcmp(pf.data(), pr.data(), pf.size() * sizeof(float)) == 0);
+    if (ref.empty()) ref = pf;
+    else CHECK(std::memcmp(ref.data(), pf.data(), pf.size() * sizeof(float)) == 0);
+    CHECK(fs::exists(fs::path(b) / "log.csv"));
+    const Checkpoint ck = load_checkpoint(RunDir(b, false).latest_checkpoint());
+    CHECK(ck.config.at("train").at("latent") == "continuous");
+    CHECK(ck.config.at("arch").at("code_dim") == kC);
+    fs::remove_all(a);
+    fs::remove_all(b);
+  }
+  set_num_threads(2);
+}
+
+TEST_CASE("continuous trainer stops on a non-finite loss naming the step") {
+  ContinuousToy toy = make_continuous_toy(5);
+  FlowConfig cfg = continuous_toy_config(6);
+  cfg.train.warmup = 0;
+  cfg.train.lr = 1e30;  // the first update blows the weights up
+  cfg.train.grad_clip = 0;
+  ContinuousFlowTrainer tr(cfg, toy.data);
+  tr.step(0);
+  CHECK_THROWS_WITH_AS(
+      [&] {
+        for (int64_t s = 1; s < 6; ++s) tr.step(s);
+      }(),
+      doctest::Contains("non-finite values in"), std::runtime_error);
+}
+
+TEST_CASE("continuous trainer refuses data parallel, missing latents and unequal code_dim") {
+  ContinuousToy toy = make_continuous_toy(4);
+  FlowConfig cfg = continuous_toy_config(4);
+  FlowRunOptions o;
+  o.progress_out = nullptr;
+  o.run_dir = temp_dir("dp");
+  o.accumulate = 2;
+  CHECK_THROWS_WITH_AS(train_flow(cfg, toy.data, o), doctest::Contains("does not support data parallel"),
+                       std::invalid_argument);
+  CHECK_THROWS_AS(check_continuous_single_process(cfg, 2, 1), std::invalid_argument);
+  FlowConfig discrete = cfg;
+  discrete.train.latent = "discrete";
+  check_continuous_single_process(discrete, 2, 4);  // the discrete flow runs data parallel
+  fs::remove_all(o.run_dir);
+  FlowTrainData no_latents = toy.data;
+  no_latents.target.latents = Tensor();
+  CHECK_THROWS_WITH_AS(ContinuousFlowTrainer(cfg, no_latents), doctest::Contains("needs target latents"),
+                       std::invalid_argument);
+  FlowTrainData wide = toy.data;
+  wide.target.latents = Tensor::zeros({kPool, kC + 1, kLen});
+  CHECK_THROWS_WITH_AS(ContinuousFlowTrainer(cfg, wide), doctest::Contains("code_dim"), std::invalid_argument);
+  // the tokenizer pair's check names both tokenizers and their widths
+  FlowPair pair;
+  pair.source_lc = kin::load_character_by_name("human");
+  pair.target_lc = kin::load_character_by_name("half-human");
+  pair.source_tok = test::random_tokenizer(pair.source_lc, 1);
+  vq::VqArch narrow = pair.source_tok.model->arch;
+  narrow.input_dim = kin::make_feature_layout(*pair.target_lc.character).dim;
+  narrow.code_dim = 8;
+  pair.target_tok.model = std::make_shared<vq::VqVae>(narrow, 2);
+  pair.target_tok.path = "narrow-tokenizer";
+  CHECK_THROWS_WITH_AS(continuous_code_dim(pair),
+                       doctest::Contains("random-human has code_dim 16 but the target tokenizer narrow-tokenizer has code_dim 8"),
+                       std::invalid_argument);
+}
+
+TEST_CASE("continuous run end to end: train_flow, load_flow_run and retarget_motion give the target's motion") {
+  // random tokenizers (code_dim 16) written as train-vq run directories
+  const kin::LoadedCharacter human = kin::load_character_by_name("human"), half = kin::load_character_by_name("half-human");
+  const std::string src_dir = write_tokenizer_run(test::random_tokenizer(human, 1), human, unit_stats(human), "tok_src");
+  const std::string tgt_dir = write_tokenizer_run(test::random_tokenizer(half, 2), half, unit_stats(half), "tok_tgt");
+  const std::vector<std::string> names{"null", "root-vel"};
+  FlowPair pair = load_flow_pair(src_dir, tgt_dir, names);
+  REQUIRE(continuous_code_dim(pair) == 16);
+  // training data straight from random normalised windows (what build_flow_train_data makes from datasets)
+  const int64_t Ds = pair.source_tok.model->arch.input_dim, Dt = pair.target_tok.model->arch.input_dim;
+  FlowTrainData data;
+  data.source = make_flow_side(pair, false, uniform_tensor({24, Ds, 32}, 6, -0.2f, 0.2f), true);
+  data.target = make_flow_side(pair, true, uniform_tensor({24, Dt, 32}, 7, -0.2f, 0.2f), true);
+  REQUIRE(data.source.latents.shape() == Shape{24, 16, 8});
+  for (const kin::PairCondition& pc : pair.conditions) {
+    data.condition_names.push_back(pc.name);
+    data.condition_dims.push_back(pc.source.dim());
+  }
+  data.decode_target = make_feature_decoder(pair, true);
+  data.decode_source = make_feature_decoder(pair, false);
+  FlowConfig cfg = continuous_toy_config(6);
+  cfg.train.batch = 8;
+  cfg.train.coupling_k = 8;
+  cfg.train.warmup = 1;
+  cfg.train.p_mask = 0.0;
+  // the feature loss (Eq. 12 through the frozen decoder) runs on condition steps
+  {
+    ContinuousFlowTrainer tr(cfg, data);
+    bool saw_feat = false;
+    for (int64_t s = 0; s < 6; ++s) {
+      const FlowStepStats st = tr.step(s);
+      if (st.condition == 1) {
+        saw_feat = true;
+        CHECK(st.feat > 0);
+        CHECK(st.loss == doctest::Approx(st.fm + cfg.train.alpha * st.feat).epsilon(1e-5));
+      }
+    }
+    CHECK(saw_feat);
+    for (const Tensor& p : pair.target_tok.model->parameters()) CHECK_FALSE(p.grad().defined());
+  }
+  FlowRunOptions o;
+  o.progress_out = nullptr;
+  o.run_dir = temp_dir("run");
+  o.identity = {{"source_tokenizer", src_dir}, {"target_tokenizer", tgt_dir}, {"source_character", "human"},
+                {"target_character", "half-human"}, {"conditions", names}};
+  train_flow(cfg, data, o);
+  FlowRun run = load_flow_run(o.run_dir);
+  REQUIRE(run.is_continuous());
+  CHECK_FALSE(run.model);
+  CHECK(run.continuous->code_dim() == 16);
+  RetargetOptions ro;
+  ro.condition = "root-vel";
+  ro.guidance = 2.0;
+  ro.steps = 4;
+  for (int frames : {20, 75}) {
+    INFO("frames " << frames);
+    const kin::Motion in = walk(*human.character, frames);
+    const kin::Motion out = retarget_motion(run, in, ro);
+    REQUIRE(out.frames.size() == in.frames.size());
+    // a motion of the target character: its pose has the target's joint count
+    CHECK(out.frames[0].joint_values.size() == half.character->rest_pose().joint_values.size());
+    const kin::TrajectoryStart a = kin::trajectory_start(*human.character, in);
+    const kin::TrajectoryStart b = kin::trajectory_start(*half.character, out);
+    CHECK(b.x == doctest::Approx(a.x).epsilon(1e-6));
+  }
+  const WindowResult wr = retarget_windows(run, uniform_tensor({2, Ds, 32}, 8, -0.2f, 0.2f), ro);
+  CHECK(wr.output.shape() == Shape{2, Dt, 32});
+  CHECK_FALSE(wr.output_codes.defined());
+  ro.reverse = true;
+  CHECK(retarget_motion(run, walk(*half.character, 40), ro).frames.size() == 40);
+  CHECK_THROWS_WITH_AS(retarget_tokens(run, IndexTensor::zeros({1, 8}), Tensor(), ro), doctest::Contains("continuous"),
+                       std::invalid_argument);
+  fs::remove_all(o.run_dir);
+  fs::remove_all(src_dir);
+  fs::remove_all(tgt_dir);
+}
+
+TEST_CASE("continuous flow model forward matches the PyTorch reference (flow_continuous.mfx)") {
+  // tests/fixtures/gen_flow_continuous.py: d 16, 2 layers, 4 heads, d_ff 32, C 4, L 8, 3 conditions, maxdim 2
+  test::Fixture fx("flow_continuous.mfx");
+  FlowArch a;
+  a.d_model = 16;
+  a.layers = 2;
+  a.heads = 4;
+  a.d_ff = 32;
+  a.dropout = 0.0;
+  a.seq_len = 8;
+  a.code_dim = 4;
+  a.num_conditions = 3;
+  a.cond_max_dim = 2;
+  ContinuousFlowModel m(a, 1);
+  int copied = 0;
+  for (const NamedTensor& p : m.named_parameters()) {
+    INFO(p.name);
+    REQUIRE(p.tensor.shape() == fx[p.name].shape);
+    Tensor dst = p.tensor;
+    dst.copy_from_(fx[p.name].as_float());
+    ++copied;
+  }
+  CHECK(copied == 40);  // every PyTorch parameter has its C++ namesake
+  m.eval();
+  ContinuousFlowInput in;
+  in.x = fx["x"].as_float();
+  const Tensor t = fx["t"].as_float();
+  in.t.assign(t.data(), t.data() + t.numel());
+  in.cond = fx["cond"].as_float();
+  in.null_mask = fx["null_mask"].as_float();
+  const Tensor dir = fx["direction"].as_float();
+  in.direction = IndexTensor::empty({dir.numel()});
+  for (int64_t i = 0; i < dir.numel(); ++i) in.direction.data()[i] = static_cast<int32_t>(dir.data()[i]);
+  for (bool prepared : {false, true}) {
+    INFO("prepare_inference " << prepared);
+    if (prepared) m.prepare_inference();
+    NoGradGuard ng;
+    const Tensor h = m.encode(in);
+    CHECK_ALLCLOSE(h, fx["hidden"].as_float(), 1e-5, 1e-4);
+    CHECK_ALLCLOSE(m.velocity_target(h), fx["v_target"].as_float(), 1e-5, 1e-4);
+    CHECK_ALLCLOSE(m.velocity_source(h), fx["v_source"].as_float(), 1e-5, 1e-4);
+  }
+}
