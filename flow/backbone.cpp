@@ -88,13 +88,13 @@ std::vector<float> FlowBackbone::condition_std(int64_t c, int64_t dim) const {
 
 void FlowBackbone::condition_input(float* out, int64_t first, int64_t rows, int64_t c, const float* phi,
                                    int64_t dim) const {
-  const std::string who = type_name() + "::condition_input";
+  // the error names are built only when throwing: this runs once per row in the trainers' loops
   if (c < 0 || c >= arch.num_conditions)
-    throw std::invalid_argument(who + ": condition index " + std::to_string(c) + " outside [0, " +
-                                std::to_string(arch.num_conditions) + ")");
+    throw std::invalid_argument(type_name() + "::condition_input: condition index " + std::to_string(c) +
+                                " outside [0, " + std::to_string(arch.num_conditions) + ")");
   if (dim > arch.cond_max_dim)
-    throw std::invalid_argument(who + ": " + std::to_string(dim) + " features, the model takes at most " +
-                                std::to_string(arch.cond_max_dim));
+    throw std::invalid_argument(type_name() + "::condition_input: " + std::to_string(dim) +
+                                " features, the model takes at most " + std::to_string(arch.cond_max_dim));
   const int64_t w = cond_input_dim();
   for (int64_t r = 0; r < rows; ++r) {
     float* row = out + (first + r) * w;

@@ -117,7 +117,14 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
   FlowConfig c;
   c.document = j;
   c.name = j.value("name", origin);
-  if (j.contains("arch")) c.arch = flow_arch_from_json(j.at("arch"), origin);
+  if (j.contains("arch")) {
+    // code_dim is derived from the tokenizers (train.latent "continuous") and only read back from
+    // checkpoints; in a config file it would mark a discrete run's checkpoint as continuous.
+    if (j.at("arch").is_object() && j.at("arch").contains("code_dim"))
+      throw std::invalid_argument(origin + ": arch field 'code_dim' is not a config field (the continuous variant "
+                                  "takes it from the tokenizers; set train.latent \"continuous\" instead)");
+    c.arch = flow_arch_from_json(j.at("arch"), origin);
+  }
   if (j.contains("train")) {
     const nlohmann::json& t = j.at("train");
     const std::string where = origin + ": train";

@@ -10,7 +10,9 @@
 // so discrete checkpoints and their resume checks are unchanged.
 //
 // Vocabulary sizes, sequence length and the condition set come from the tokenizers and the
-// character pair at training time, not from the file. Unknown fields throw (a typo is not
+// character pair at training time, not from the file (a file may state them; the trainers
+// overwrite them), except arch.code_dim, which a config file may not hold (it would mark the run
+// continuous; flow_arch_from_json reads it back from checkpoints). Unknown fields throw (a typo is not
 // silently ignored). Not here: the model (flow/model.h) or the loop (flow/trainer.h).
 #pragma once
 #include <cstdint>

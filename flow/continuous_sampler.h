@@ -22,8 +22,13 @@ using VelocityFn = std::function<Tensor(const Tensor& x, double t)>;
 Tensor euler_integrate(const VelocityFn& velocity, const Tensor& x0, int steps);
 
 // The guided velocity of the model in direction `reverse` (the source head when true) for
-// condition c with raw input-side features phi [N, dim] (undefined for null).
-VelocityFn model_velocity(ContinuousFlowModel& model, bool reverse, int64_t c, const Tensor& phi, double guidance);
+// condition c with raw input-side features phi [N, dim_c] (undefined for null), for states of
+// N = rows windows. The condition input, null mask and direction are built here, once; each call
+// fills only x and t of that one input buffer (so one VelocityFn is not for concurrent calls). Throws std::invalid_argument when c != null and phi is missing or not
+// [rows, dim_c] with 1 <= dim_c <= arch.cond_max_dim (the model does not know each condition's
+// width), and, from the returned function, for a state that is not [rows, L, C].
+VelocityFn model_velocity(ContinuousFlowModel& model, bool reverse, int64_t c, const Tensor& phi, double guidance,
+                          int64_t rows);
 
 // Raw latents z [N, C, L] of the direction's input character -> raw latents [N, C, L] of its
 // output character: standardise (input side), integrate, de-standardise (output side).

@@ -60,14 +60,14 @@ void latent_stats(const Tensor& z, std::vector<double>& mean, std::vector<double
 }  // namespace
 
 ContinuousFlowTrainer::ContinuousFlowTrainer(const FlowConfig& c, const FlowTrainData& d)
-    : cfg(c), data(d), data_rng(c.train.seed, 2), draw_(c.train, 0) {
+    : cfg(c), data(d), data_rng(c.train.seed, 2), draw_(c.train, flow_cond_max_dim(d)) {
   check_continuous_data(d);
   cfg.arch.seq_len = d.source.latents.size(2);
   cfg.arch.code_dim = d.source.latents.size(1);
   cfg.arch.source_vocab = std::max<int64_t>(1, d.source.vocab);  // informational: not used by the model
   cfg.arch.target_vocab = std::max<int64_t>(1, d.target.vocab);
   cfg.arch.num_conditions = static_cast<int64_t>(d.condition_names.size());
-  cfg.arch.cond_max_dim = *std::max_element(d.condition_dims.begin(), d.condition_dims.end());
+  cfg.arch.cond_max_dim = flow_cond_max_dim(d);
   cfg.arch.validate(cfg.name);
   model = std::make_shared<ContinuousFlowModel>(cfg.arch, cfg.train.seed);
   model->train();
@@ -79,12 +79,21 @@ ContinuousFlowTrainer::ContinuousFlowTrainer(const FlowConfig& c, const FlowTrai
   model->set_latent_stats(false, lm, ls);
   latent_stats(d.target.latents.contiguous(), lm, ls);
   model->set_latent_stats(true, lm, ls);
-  xs_ = model->standardize(d.source.latents, false);
-  xt_ = model->standardize(d.target.latents, true);
+  standardize_latents();
   optimizer = make_flow_optimizer(*model, cfg.train);
   params_ = model->named_parameters();
   schedule = make_flow_schedule(cfg.train);
-  draw_ = FlowPairDraw(cfg.train, cfg.arch.cond_max_dim);
+}
+
+void ContinuousFlowTrainer::standardize_latents() {
+  xs_ = model->standardize(data.source.latents, false);
+  xt_ = model->standardize(data.target.latents, true);
+}
+
+Tensor continuous_x1_hat(const ContinuousFlowModel& model, const Tensor& x_t, const Tensor& v,
+                         const Tensor& one_minus_t, int64_t dir) {
+  // x1_hat = x_t + (1 - t) v, in the output side's units: target forward (dir 0), source reverse
+  return model.destandardize(add(x_t, mul(v, one_minus_t)), /*target_side=*/dir == 0);
 }
 
 FlowStepStats ContinuousFlowTrainer::step(int64_t step) {
@@ -157,15 +166,15 @@ FlowStepStats ContinuousFlowTrainer::step(int64_t step) {
     Tensor inv_std = Tensor::empty({1, dim});
     for (int64_t j = 0; j < dim; ++j) inv_std.data()[j] = 1.0f / sd[j];
     // x1_hat = x_t + (1 - t) v_pred, de-standardised with the output side's statistics
-    auto x1_hat = [&](const Tensor& v, int64_t first) {
-      return add(in.x.narrow0(first, B), mul(v, one_minus_t.narrow0(first, B)));
+    auto x1_hat = [&](const Tensor& v, int64_t dir) {
+      return continuous_x1_hat(*model, in.x.narrow0(dir * B, B), v, one_minus_t.narrow0(dir * B, B), dir);
     };
     Tensor feat;
     if (data.decode_target && kept_fwd > 0)
-      feat = feature_loss_of_latent(model->destandardize(x1_hat(v_f, 0), true), data.decode_target, c, phi_fwd, inv_std,
+      feat = feature_loss_of_latent(x1_hat(v_f, 0), data.decode_target, c, phi_fwd, inv_std,
                                     keep.narrow0(0, B), std::max(1.0, kept_fwd) * double(phi_fwd.size(1)));
     if (o.reverse && data.decode_source && kept_rev > 0) {
-      Tensor fr = feature_loss_of_latent(model->destandardize(x1_hat(v_r, B), false), data.decode_source, c, phi_rev,
+      Tensor fr = feature_loss_of_latent(x1_hat(v_r, 1), data.decode_source, c, phi_rev,
                                          inv_std, keep.narrow0(B, B), std::max(1.0, kept_rev) * double(phi_rev.size(1)));
       feat = feat.defined() ? add(feat, fr) : fr;
     }
@@ -205,6 +214,12 @@ FlowTrainResult train_continuous_flow(const FlowConfig& cfg, const FlowTrainData
   lp.optimizer = tr.optimizer.get();
   lp.data_rng = &tr.data_rng;
   lp.step = [&tr](int64_t s) { return tr.step(s); };
+  // The constructor standardised the latents with statistics recomputed from `data`; resume then
+  // loads the checkpoint's latent statistics buffers into the model. Re-standardising from the
+  // loaded ones keeps x_t and the model's destandardize on one set of statistics (as the discrete
+  // trainer, whose condition statistics also come from the checkpoint). With the run's own data
+  // the two sets are bit-equal (the same sums in the same order), so resume stays bit-identical.
+  lp.after_resume = [&tr] { tr.standardize_latents(); };
   FlowTrainResult res = run_flow_loop(c, flow_checkpoint_config(c, tr.arch(), opt.identity), opt, comm, lp);
   res.continuous = tr.model;
   return res;

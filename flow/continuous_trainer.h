@@ -36,6 +36,9 @@ class ContinuousFlowTrainer {
   // One update at 0-based `step`.
   FlowStepStats step(int64_t step);
   FlowArch arch() const { return model->arch; }
+  // x = (z - mean_side) / std_side of both sides' training latents with the model's current
+  // latent statistics (the constructor's, or a resumed checkpoint's: train_continuous_flow).
+  void standardize_latents();
 
   FlowConfig cfg;
   const FlowTrainData& data;
@@ -49,6 +52,13 @@ class ContinuousFlowTrainer {
   FlowPairDraw draw_;
   Tensor xs_, xt_;  // [N_s, L, C], [N_t, L, C] standardised latents of the two sides
 };
+
+// The feature loss's endpoint estimate of direction `dir` (0 forward, 1 reverse):
+// z1_hat = destandardize_out(x_t + (1 - t) v), x_t and v [B, L, C], one_minus_t [B, 1, 1], in the
+// output side's raw latent units (target forward, source reverse) -> [B, C, L]; differentiable.
+// With v = x1 - x0 it returns the raw latent of the output side.
+Tensor continuous_x1_hat(const ContinuousFlowModel& model, const Tensor& x_t, const Tensor& v,
+                         const Tensor& one_minus_t, int64_t dir);
 
 // Throws std::invalid_argument when a continuous-latent config is asked to run data parallel
 // (ranks > 1 or accumulate > 1); a no-op for discrete configs. Commands call it before loading data.

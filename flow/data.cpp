@@ -90,11 +90,13 @@ FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& wi
   for (int64_t s = 0; s < N; s += chunk) {
     const int64_t n = std::min(chunk, N - s);
     Tensor x = windows.narrow0(s, n).contiguous();
-    IndexTensor codes = tok.model->encode(x);
+    // one encoder pass: the tokens are the latent's nearest codes (exactly VqVae::encode)
+    const Tensor z = tok.model->encode_latent(x);  // [n, C_code, L]
+    IndexTensor codes = tok.model->quantize_latent(z);
     std::copy(codes.data(), codes.data() + n * L, side.tokens.data() + s * L);
     if (with_latents) {
-      const Tensor z = tok.model->encoder->forward(x).contiguous();  // [n, C_code, L]
-      std::copy(z.data(), z.data() + z.numel(), side.latents.data() + s * z.size(1) * L);
+      const Tensor zc = z.contiguous();
+      std::copy(zc.data(), zc.data() + zc.numel(), side.latents.data() + s * zc.size(1) * L);
     }
     Tensor xw = x.transpose_last2().contiguous();  // [n, W, D]
     for (size_t c = 1; c < pair.conditions.size(); ++c) {

@@ -34,7 +34,8 @@ FlowRun load_flow_run(const std::string& path) {
   r.pair = load_flow_pair(id.at("source_tokenizer").get<std::string>(), id.at("target_tokenizer").get<std::string>(),
                           id.at("conditions").get<std::vector<std::string>>());
   const FlowArch arch = flow_arch_from_json(ck.config.at("arch"), file);
-  const bool continuous = arch.code_dim > 0 || ck.config.at("train").value("latent", std::string("discrete")) == "continuous";
+  // train.latent alone decides (a discrete checkpoint may carry a stray arch.code_dim)
+  const bool continuous = ck.config.at("train").value("latent", std::string("discrete")) == "continuous";
   if (continuous) {
     const int64_t C = continuous_code_dim(r.pair);
     if (C != arch.code_dim)
@@ -137,7 +138,7 @@ WindowResult retarget_windows(FlowRun& run, const Tensor& windows, const Retarge
   }
   if (run.continuous) {
     // z_in -> Euler ODE -> z_out -> the output decoder (no quantisation on either side)
-    const Tensor z = in_tok.model->encoder->forward(windows);  // [N, C_code, L]
+    const Tensor z = in_tok.model->encode_latent(windows);  // [N, C_code, L] (input checked)
     const Tensor z_out = transport_latents(*run.continuous, z, c, phi, o.reverse, o.guidance, o.steps);
     r.output = out_tok.model->decoder->forward(z_out);
     return r;

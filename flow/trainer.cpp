@@ -144,11 +144,14 @@ int64_t FlowPairDraw::draw(Rng& rng, const FlowTrainData& data, const FlowBackbo
 namespace {
 
 void check_data(const FlowTrainData& d) {
+  // tokens first: a side without tokens (continuous-only data) reports that, not its features
+  for (const FlowSide* side : {&d.source, &d.target})
+    if (!side->tokens.defined() || side->tokens.ndim() != 2 || side->tokens.size(0) < 1)
+      throw std::invalid_argument(std::string("FlowTrainData: ") + (side == &d.source ? "source" : "target") +
+                                  " tokens must be [N >= 1, L]");
   check_flow_conditions(d);
   for (const FlowSide* side : {&d.source, &d.target}) {
     const char* who = side == &d.source ? "source" : "target";
-    if (side->tokens.ndim() != 2 || side->tokens.size(0) < 1)
-      throw std::invalid_argument(std::string("FlowTrainData: ") + who + " tokens must be [N >= 1, L]");
     for (int64_t i = 0; i < side->tokens.numel(); ++i)
       if (side->tokens.data()[i] < 0 || side->tokens.data()[i] >= side->vocab)
         throw std::invalid_argument(std::string("FlowTrainData: ") + who + " token " + std::to_string(side->tokens.data()[i]) +
@@ -171,15 +174,19 @@ Tensor feature_loss(const Tensor& logits, const Tensor& codebook, const FeatureD
 
 }  // namespace
 
+int64_t flow_cond_max_dim(const FlowTrainData& d) {
+  return d.condition_dims.empty() ? 0 : *std::max_element(d.condition_dims.begin(), d.condition_dims.end());
+}
+
 FlowTrainer::FlowTrainer(const FlowConfig& c, const FlowTrainData& d)
-    : cfg(c), data(d), data_rng(c.train.seed, 2),
-      draw_(c.train, 0) {
+    : cfg(c), data(d), data_rng(c.train.seed, 2), draw_(c.train, flow_cond_max_dim(d)) {
   check_data(d);
+  cfg.arch.code_dim = 0;  // discrete: no latent width (a stale value would mark the checkpoint continuous)
   cfg.arch.seq_len = d.source.tokens.size(1);
   cfg.arch.source_vocab = d.source.vocab;
   cfg.arch.target_vocab = d.target.vocab;
   cfg.arch.num_conditions = static_cast<int64_t>(d.condition_names.size());
-  cfg.arch.cond_max_dim = *std::max_element(d.condition_dims.begin(), d.condition_dims.end());
+  cfg.arch.cond_max_dim = flow_cond_max_dim(d);
   cfg.arch.validate(cfg.name);
   kappa.exponent = cfg.train.kappa_exponent;
   model = std::make_shared<FlowModel>(cfg.arch, cfg.train.seed);
@@ -190,7 +197,6 @@ FlowTrainer::FlowTrainer(const FlowConfig& c, const FlowTrainData& d)
   optimizer = make_flow_optimizer(*model, cfg.train);
   params_ = model->named_parameters();
   schedule = make_flow_schedule(cfg.train);
-  draw_ = FlowPairDraw(cfg.train, cfg.arch.cond_max_dim);
 }
 
 void FlowTrainer::set_data_parallel(Communicator& comm, int64_t accumulate) {
@@ -445,6 +451,7 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
       lp.optimizer->set_num_steps(ck.optimizer_steps);
       *lp.data_rng = ck.rng("data");
       step = ck.step;
+      if (lp.after_resume) lp.after_resume();
       if (progress_out)
         std::fprintf(progress_out, "train-flow: resuming from %s at step %lld\n", path->c_str(), (long long)step);
     } else if (progress_out) {

@@ -161,6 +161,8 @@ struct FlowTrainResult {
 // --- shared by FlowTrainer and ContinuousFlowTrainer ---
 // Throws std::invalid_argument when the condition set or the sides' features are inconsistent.
 void check_flow_conditions(const FlowTrainData& d);
+// The widest condition feature vector (max of condition_dims; 0 for an empty set).
+int64_t flow_cond_max_dim(const FlowTrainData& d);
 // Mean and std (population) of each condition's feature columns over both sides' rows.
 void flow_condition_stats(const FlowTrainData& d, std::vector<std::vector<double>>& mean,
                           std::vector<std::vector<double>>& stdv);
@@ -180,6 +182,7 @@ struct FlowLoop {
   AdamW* optimizer = nullptr;
   Rng* data_rng = nullptr;
   std::function<FlowStepStats(int64_t step)> step;
+  std::function<void()> after_resume;  // optional: runs after a checkpoint's state is loaded
   bool sharded = false;  // every rank checks it resumes at rank 0's step
 };
 FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_config, const FlowRunOptions& options,

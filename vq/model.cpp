@@ -282,7 +282,19 @@ VqForward VqVae::forward_vq(const Tensor& x) {
 IndexTensor VqVae::encode(const Tensor& x) {
   check_input(x, arch, "VqVae::encode");
   NoGradGuard ng;
-  Tensor z = encoder->forward(x);
+  return quantize_latent(encoder->forward(x));
+}
+
+Tensor VqVae::encode_latent(const Tensor& x) {
+  check_input(x, arch, "VqVae::encode_latent");
+  NoGradGuard ng;
+  return encoder->forward(x);
+}
+
+IndexTensor VqVae::quantize_latent(const Tensor& z) {
+  if (z.ndim() != 3 || z.size(1) != arch.code_dim)
+    throw_shape_error("VqVae::quantize_latent", "z [N, " + std::to_string(arch.code_dim) + ", T']", z.shape());
+  NoGradGuard ng;
   const int64_t N = z.size(0), Tq = z.size(2), rows = N * Tq, K = arch.nb_code, C = arch.code_dim;
   Tensor rowsx = z.transpose_last2().contiguous();
   IndexTensor codes = IndexTensor::empty({N, Tq});

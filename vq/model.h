@@ -151,6 +151,11 @@ class VqVae : public Module {
   Tensor forward(const Tensor& x) override { return forward_vq(x).reconstruction; }
   // Tokens of x [N, D, T] (eval semantics, no grad): [N, T / downsample_factor].
   IndexTensor encode(const Tensor& x);
+  // The pre-quantisation latent z = encoder(x) of x [N, D, T] (input checked, no grad): [N, C_code, T / f].
+  Tensor encode_latent(const Tensor& x);
+  // Tokens of a latent z [N, C_code, T'] (nearest codes, no grad): [N, T']. encode(x) is
+  // quantize_latent(encode_latent(x)).
+  IndexTensor quantize_latent(const Tensor& z);
   // Motion windows [N, D, T' * f] from tokens [N, T'] (no grad).
   Tensor decode(const IndexTensor& codes);
 

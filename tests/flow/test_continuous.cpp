@@ -1,7 +1,8 @@
 // The continuous-latent variant (issue #8's ablation, no quantisation; flow/continuous_*.h):
 // config validation, the Euler ODE, guidance, a toy pair whose coupled targets are a known
 // affine map of the source latents (the trained flow must transport the source latents onto
-// them), resume and thread-count bit-identity, the code_dim check, and the whole pipeline on
+// them), resume and thread-count bit-identity (feature loss on), x1_hat, the sampler's checks, the
+// code_dim checks (config, discrete checkpoints), encode_latent, and the whole pipeline on
 // random tokenizers written as run directories: train_flow -> load_flow_run -> retarget_motion.
 #include <doctest/doctest.h>
 
@@ -11,7 +12,9 @@
 #include <unistd.h>
 #include <vector>
 
+#include "core/ops/reduce.h"
 #include "core/parallel.h"
+#include "flow/trainer.h"
 #include "flow/continuous_sampler.h"
 #include "flow/continuous_trainer.h"
 #include "flow/data.h"
@@ -192,7 +195,11 @@ TEST_CASE("continuous flow config: latent defaults to discrete and bad values na
   CHECK_THROWS_WITH_AS(parse_flow_config(j, "x.json"), doctest::Contains("latent"), std::invalid_argument);
   FlowArch arch;
   arch.code_dim = 16;
-  CHECK(flow_arch_from_json(arch.to_json(), "t").code_dim == 16);
+  CHECK(flow_arch_from_json(arch.to_json(), "t").code_dim == 16);  // checkpoints read it back
+  // ...but a config file may not set it (it is derived from the tokenizers)
+  j = {{"arch", {{"d_model", 64}, {"code_dim", 16}}}};
+  CHECK_THROWS_WITH_AS(parse_flow_config(j, "x.json"), doctest::Contains("x.json: arch field 'code_dim'"),
+                       std::invalid_argument);
 }
 
 TEST_CASE("euler_integrate: constant velocity lands exactly and v = -x gives (1 - h)^steps") {
@@ -234,12 +241,68 @@ TEST_CASE("continuous sampler: guidance 0 ignores the condition and guidance 1 d
   CHECK(diff_g > 1e-3);
   // deterministic: the same call gives the same latents
   CHECK_ALLCLOSE(transport_latents(*m, z, 1, phi_a, false, 2.0, 6), g2a, 0.0, 0.0);
-  // one step with v = v(null) + 2 (v(c) - v(null)) equals the two one-step results mixed
+  // The guidance-0 checks above cover the shortcut (only the null copy is evaluated); the mixing
+  // v = v(null) + g (v(c) - v(null)) is checked here: one Euler step is affine in v and so is
+  // destandardize, so the guided one-step result is the two one-step results mixed. g = 0.5 and
+  // g = 2 catch swapped or sign-flipped mixing (they differ unless v(c) = v(null), checked first).
   const Tensor s_null = transport_latents(*m, z, 0, Tensor(), true, 1.0, 1);
   const Tensor s_c = transport_latents(*m, z, 1, phi_a, true, 1.0, 1);
-  const Tensor s_g = transport_latents(*m, z, 1, phi_a, true, 2.0, 1);
-  for (int64_t i = 0; i < s_g.numel(); ++i)
-    CHECK(s_g.data()[i] == doctest::Approx(s_null.data()[i] + 2.0 * (s_c.data()[i] - s_null.data()[i])).epsilon(1e-4));
+  double gap = 0;
+  for (int64_t i = 0; i < s_c.numel(); ++i) gap = std::max(gap, double(std::fabs(s_c.data()[i] - s_null.data()[i])));
+  REQUIRE(gap > 1e-3);
+  for (double g : {0.5, 2.0}) {
+    INFO("guidance " << g);
+    const Tensor s_g = transport_latents(*m, z, 1, phi_a, true, g, 1);
+    Tensor want = Tensor::empty(s_g.shape());
+    for (int64_t i = 0; i < s_g.numel(); ++i)
+      want.data()[i] = static_cast<float>(s_null.data()[i] + g * (s_c.data()[i] - s_null.data()[i]));
+    CHECK_ALLCLOSE(s_g, want, 1e-5, 1e-4);
+  }
+}
+
+TEST_CASE("model_velocity refuses missing or misshapen features and states naming the function") {
+  auto m = random_continuous_model();
+  const Tensor phi = uniform_tensor({5, kLen}, 4);
+  CHECK_THROWS_WITH_AS(model_velocity(*m, false, 1, Tensor(), 2.0, 5), doctest::Contains("model_velocity: condition 1"),
+                       std::invalid_argument);
+  CHECK_THROWS_WITH_AS(model_velocity(*m, false, 1, phi, 2.0, 4), doctest::Contains("phi must be [N = 4"),
+                       std::invalid_argument);
+  CHECK_THROWS_WITH_AS(model_velocity(*m, false, 1, uniform_tensor({5, kLen + 1}, 4), 1.0, 5),
+                       doctest::Contains("dim_c <= 8"), std::invalid_argument);
+  CHECK_THROWS_AS(model_velocity(*m, false, 1, uniform_tensor({5 * kLen}, 4), 1.0, 5), std::invalid_argument);
+  const VelocityFn v = model_velocity(*m, false, 1, phi, 2.0, 5);
+  CHECK(v(uniform_tensor({5, kLen, kC}, 6), 0.5).shape() == Shape{5, kLen, kC});
+  CHECK_THROWS_WITH_AS(v(uniform_tensor({3, kLen, kC}, 6), 0.5), doctest::Contains("state must be [N = 5"),
+                       std::invalid_argument);
+  model_velocity(*m, false, 0, Tensor(), 1.0, 5);  // null needs no features
+}
+
+TEST_CASE("continuous x1_hat with v = u is the raw coupled latent of the output side in both directions") {
+  auto m = random_continuous_model();  // the two sides' latent statistics differ
+  const int64_t N = 6;
+  const Tensor z_src = uniform_tensor({N, kC, kLen}, 11, -3, 3), z_tgt = uniform_tensor({N, kC, kLen}, 12, -3, 3);
+  const Tensor x_src = m->standardize(z_src, false), x_tgt = m->standardize(z_tgt, true);  // [N, L, C]
+  Rng r(13);
+  for (int64_t dir : {0, 1}) {
+    INFO("direction " << dir);
+    // the trainer's path: x0 = input side, x1 = output side, x_t = (1 - t) x0 + t x1, u = x1 - x0
+    const Tensor& x0 = dir == 0 ? x_src : x_tgt;
+    const Tensor& x1 = dir == 0 ? x_tgt : x_src;
+    Tensor xt = Tensor::empty(x0.shape()), u = Tensor::empty(x0.shape()), omt = Tensor::empty({N, 1, 1});
+    const int64_t LC = kLen * kC;
+    for (int64_t n = 0; n < N; ++n) {
+      const float t = static_cast<float>(r.uniform(0, 1));
+      omt.data()[n] = 1.0f - t;
+      for (int64_t j = 0; j < LC; ++j) {
+        const int64_t i = n * LC + j;
+        xt.data()[i] = (1.0f - t) * x0.data()[i] + t * x1.data()[i];
+        u.data()[i] = x1.data()[i] - x0.data()[i];
+      }
+    }
+    const Tensor z1_hat = continuous_x1_hat(*m, xt, u, omt, dir);
+    // float rounding of the path and the standardisation only; latents up to |3|, std down to 0.5
+    CHECK_ALLCLOSE(z1_hat, dir == 0 ? z_tgt : z_src, 1e-5, 1e-5);
+  }
 }
 
 TEST_CASE("continuous toy pair: the trained flow transports source latents onto their coupled targets") {
@@ -296,9 +359,20 @@ TEST_CASE("continuous toy pair: the trained flow transports source latents onto 
 
 TEST_CASE("continuous train_flow resumed at step k ends bit-identical and 1 and 2 threads agree") {
   ContinuousToy toy = make_continuous_toy(3);
+  // the feature loss on: a linear "decoder" Phi [B, L] = sum over channels of z [B, C, L]
+  // (as tests/flow/test_flow_accumulate.cpp's toy), differentiable in z
+  toy.data.decode_target = [](const Tensor& z, int64_t) { return sum(z, 1); };
+  toy.data.decode_source = toy.data.decode_target;
   FlowConfig cfg = continuous_toy_config(8);
   cfg.train.warmup = 2;
+  cfg.train.alpha = 0.5;
   cfg.arch.dropout = 0.1;  // the dropout streams are restored too
+  {
+    ContinuousFlowTrainer tr(cfg, toy.data);
+    int feat_steps = 0;
+    for (int64_t s = 0; s < cfg.train.iterations; ++s) feat_steps += tr.step(s).feat > 0;
+    REQUIRE(feat_steps > 0);  // the run below trains through the feature loss
+  }
   std::vector<float> ref;
   for (int threads : {1, 2}) {
     set_num_threads(threads);
@@ -331,19 +405,14 @@ TEST_CASE("continuous train_flow resumed at step k ends bit-identical and 1 and 
   set_num_threads(2);
 }
 
-TEST_CASE("continuous trainer stops on a non-finite loss naming the step") {
+TEST_CASE("continuous trainer stops on a non-finite loss naming the step and the tensor") {
   ContinuousToy toy = make_continuous_toy(5);
   FlowConfig cfg = continuous_toy_config(6);
-  cfg.train.warmup = 0;
-  cfg.train.lr = 1e30;  // the first update blows the weights up
-  cfg.train.grad_clip = 0;
   ContinuousFlowTrainer tr(cfg, toy.data);
   tr.step(0);
-  CHECK_THROWS_WITH_AS(
-      [&] {
-        for (int64_t s = 1; s < 6; ++s) tr.step(s);
-      }(),
-      doctest::Contains("non-finite values in"), std::runtime_error);
+  // a NaN in the forward head makes every forward velocity, so the loss of step 2 (1-based), NaN
+  tr.model->head_velocity_target->weight.data()[0] = std::nanf("");
+  CHECK_THROWS_WITH_AS(tr.step(1), doctest::Contains("step 2: non-finite values in loss"), std::runtime_error);
 }
 
 TEST_CASE("continuous trainer refuses data parallel, missing latents and unequal code_dim") {
@@ -380,6 +449,80 @@ TEST_CASE("continuous trainer refuses data parallel, missing latents and unequal
   CHECK_THROWS_WITH_AS(continuous_code_dim(pair),
                        doctest::Contains("random-human has code_dim 16 but the target tokenizer narrow-tokenizer has code_dim 8"),
                        std::invalid_argument);
+}
+
+TEST_CASE("discrete runs record no code_dim and load_flow_run decides the variant from train.latent alone") {
+  // the discrete trainer clears a stray arch.code_dim (as from a checkpoint's arch)
+  ContinuousToy toy = make_continuous_toy(6);
+  FlowTrainData d = toy.data;
+  for (FlowSide* side : {&d.source, &d.target}) {
+    side->tokens = IndexTensor::empty({kPool, kLen});
+    for (int64_t i = 0; i < side->tokens.numel(); ++i) side->tokens.data()[i] = static_cast<int32_t>(i % 5);
+    side->vocab = 5;
+    side->latents = Tensor();
+  }
+  FlowConfig cfg = continuous_toy_config(4);
+  cfg.train.latent = "discrete";
+  cfg.arch.code_dim = 16;
+  FlowTrainer tr(cfg, d);
+  CHECK(tr.arch().code_dim == 0);
+  CHECK_FALSE(flow_checkpoint_config(tr.cfg, tr.arch(), {}).at("arch").contains("code_dim"));
+  // discrete data without tokens reports the tokens first (not its features' row count)
+  FlowTrainData no_tokens = toy.data;
+  no_tokens.source.latents = Tensor();
+  no_tokens.target.latents = Tensor();
+  CHECK_THROWS_WITH_AS(FlowTrainer(cfg, no_tokens), doctest::Contains("source tokens must be [N >= 1, L]"),
+                       std::invalid_argument);
+
+  // a discrete checkpoint that carries code_dim (written by d56085e's trainer) still loads as discrete
+  const kin::LoadedCharacter human = kin::load_character_by_name("human"), half = kin::load_character_by_name("half-human");
+  const std::string src_dir =
+      write_tokenizer_run(test::random_tokenizer(human, 1), human, unit_stats(human), "dtok_src");
+  const std::string tgt_dir = write_tokenizer_run(test::random_tokenizer(half, 2), half, unit_stats(half), "dtok_tgt");
+  const std::vector<std::string> names{"null", "root-vel"};
+  const FlowPair pair = load_flow_pair(src_dir, tgt_dir, names);
+  FlowArch a;
+  a.d_model = 16;
+  a.layers = 1;
+  a.heads = 2;
+  a.d_ff = 32;
+  a.seq_len = 8;
+  a.source_vocab = a.target_vocab = 64;
+  a.num_conditions = static_cast<int64_t>(pair.conditions.size());
+  for (const kin::PairCondition& pc : pair.conditions)
+    a.cond_max_dim = std::max<int64_t>(a.cond_max_dim, pc.source.dim());
+  FlowModel discrete(a, 3);
+  FlowArch stray = a;
+  stray.code_dim = 16;
+  const nlohmann::json identity = {{"source_tokenizer", src_dir}, {"target_tokenizer", tgt_dir}, {"conditions", names}};
+  const std::string run_dir = temp_dir("stray_code_dim");
+  {
+    RunDir run(run_dir);
+    save_checkpoint(run.latest_checkpoint(),
+                    make_checkpoint(discrete, nullptr, flow_checkpoint_config(cfg, stray, identity), 1));
+  }
+  const FlowRun run = load_flow_run(run_dir);
+  CHECK_FALSE(run.is_continuous());
+  CHECK(run.model);
+  fs::remove_all(run_dir);
+  fs::remove_all(src_dir);
+  fs::remove_all(tgt_dir);
+}
+
+TEST_CASE("VqVae encode_latent checks its input and its quantised latent is encode bit for bit") {
+  const kin::LoadedCharacter human = kin::load_character_by_name("human");
+  vq::LoadedTokenizer tok = test::random_tokenizer(human, 1);
+  const int64_t D = tok.model->arch.input_dim;
+  const Tensor x = uniform_tensor({3, D, 32}, 9, -0.5f, 0.5f);
+  const Tensor z = tok.model->encode_latent(x);
+  CHECK(z.shape() == Shape{3, tok.model->arch.code_dim, 8});
+  const IndexTensor a = tok.model->encode(x), b = tok.model->quantize_latent(z);
+  REQUIRE(a.shape() == b.shape());
+  CHECK(std::memcmp(a.data(), b.data(), a.numel() * sizeof(int32_t)) == 0);
+  CHECK_THROWS_WITH_AS(tok.model->encode_latent(uniform_tensor({3, D + 1, 32}, 9)),
+                       doctest::Contains("VqVae::encode_latent"), ShapeError);
+  CHECK_THROWS_WITH_AS(tok.model->quantize_latent(uniform_tensor({3, 5, 8}, 9)),
+                       doctest::Contains("VqVae::quantize_latent"), ShapeError);
 }
 
 TEST_CASE("continuous run end to end: train_flow, load_flow_run and retarget_motion give the target's motion") {
