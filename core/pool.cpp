@@ -40,12 +40,19 @@ BufferPool& BufferPool::instance() {
   return *pool;
 }
 
-BufferPool::Impl* BufferPool::impl() {
-  if (!impl_) impl_ = new Impl();
-  return impl_;
-}
+// The Impl is built in the constructor, before instance() returns the pool to any thread (C++11
+// guarantees a function-local static is initialised exactly once, even under concurrent first
+// calls), so every thread sees the same free lists and mutex. It was once created lazily on first
+// acquire() without synchronisation: two OpenMP threads allocating first each built one (a leak,
+// and for a moment two free lists under two mutexes).
+BufferPool::BufferPool() : impl_(new Impl()) {}
 
-BufferPool::~BufferPool() { trim(); }
+BufferPool::Impl* BufferPool::impl() const { return impl_; }
+
+BufferPool::~BufferPool() {
+  trim();
+  delete impl_;
+}
 
 void* BufferPool::acquire(size_t bytes) {
   Impl* im = impl();
@@ -79,7 +86,6 @@ void BufferPool::release(void* p, size_t bytes) {
 }
 
 PoolStats BufferPool::stats() const {
-  if (!impl_) return {};
   std::lock_guard<std::mutex> lock(impl_->mutex);
   return impl_->stats;
 }

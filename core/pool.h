@@ -24,7 +24,13 @@ struct PoolStats {
 
 class BufferPool {
  public:
+  // The process-wide pool every tensor uses.
   static BufferPool& instance();
+  // A separate pool (tests; an isolated arena). Fully built here, so any number of threads may
+  // call acquire() on it at once from its first use on.
+  BufferPool();
+  BufferPool(const BufferPool&) = delete;
+  BufferPool& operator=(const BufferPool&) = delete;
   void* acquire(size_t bytes);
   void release(void* p, size_t bytes);
   PoolStats stats() const;
@@ -33,10 +39,9 @@ class BufferPool {
   ~BufferPool();
 
  private:
-  BufferPool() = default;
   struct Impl;
-  Impl* impl();
-  Impl* impl_ = nullptr;
+  Impl* impl() const;
+  Impl* const impl_;  // built by the constructor, never replaced
 };
 
 // std-style allocator over the pool, for allocate_shared of tensor metadata and graph nodes.
