@@ -124,6 +124,8 @@ void add_eval(CLI::App& app) {
     table.meta["source_dataset"] = a.source_data;
     std::printf("condition %s, guidance %g, %d held-out clips of %s\n\n%s", a.condition.c_str(), a.guidance,
                 table.meta.value("source_clips", 0), a.source_data.c_str(), eval::table_markdown(table).c_str());
+    std::printf("\nlargest body jerk per frame (m/s^3; distal = end effectors and feet), NAT jerk threshold %g\n\n%s",
+                o.nat.jerk, eval::jerk_markdown(table).c_str());
     eval::write_table_json(table, a.out);
     std::fprintf(stderr, "eval: wrote %s\n", a.out.c_str());
   });

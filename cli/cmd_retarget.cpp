@@ -57,7 +57,7 @@ kin::Pose parse_frame(const kin::LoadedCharacter& lc, const std::string& line, i
   double x;
   while (is >> x) v.push_back(x);
   if (const auto* sc = dynamic_cast<const kin::SkeletonCharacter*>(lc.character.get())) {
-    kin::Bvh b = sc->skeleton();
+    kin::Bvh b = sc->file_skeleton();  // rows as motion_to_bvh writes them (true size)
     if (int(v.size()) != b.num_channels)
       throw std::runtime_error("stdin line " + std::to_string(lineno) + ": " + std::to_string(v.size()) +
                                " values, expected " + std::to_string(b.num_channels) + " BVH channels");

@@ -158,6 +158,11 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
         m.nat = nat.natural_percent();
         m.frames = nat.frames;
         m.slide = nat.slide, m.penetration = nat.penetration, m.jerk = nat.jerk, m.joint_limit = nat.joint_limit;
+        m.jerk_p50 = percentile(nat.jerk_per_frame, 50), m.jerk_p99 = percentile(nat.jerk_per_frame, 99);
+        m.jerk_p50_distal = percentile(nat.jerk_per_frame_distal, 50);
+        m.jerk_p99_distal = percentile(nat.jerk_per_frame_distal, 99);
+        m.jerk_p50_proximal = percentile(nat.jerk_per_frame_proximal, 50);
+        m.jerk_p99_proximal = percentile(nat.jerk_per_frame_proximal, 99);
         row.metrics[cat] = m;
       }
       table.rows.push_back(std::move(row));

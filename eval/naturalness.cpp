@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -10,12 +11,56 @@ namespace mf::eval {
 
 void NaturalnessReport::add(const NaturalnessReport& o) {
   flags.insert(flags.end(), o.flags.begin(), o.flags.end());
+  jerk_per_frame.insert(jerk_per_frame.end(), o.jerk_per_frame.begin(), o.jerk_per_frame.end());
+  jerk_per_frame_distal.insert(jerk_per_frame_distal.end(), o.jerk_per_frame_distal.begin(), o.jerk_per_frame_distal.end());
+  jerk_per_frame_proximal.insert(jerk_per_frame_proximal.end(), o.jerk_per_frame_proximal.begin(),
+                                 o.jerk_per_frame_proximal.end());
   frames += o.frames;
   unnatural += o.unnatural;
   slide += o.slide;
   penetration += o.penetration;
   jerk += o.jerk;
   joint_limit += o.joint_limit;
+}
+
+std::vector<double> largest_body_jerk(const std::vector<Eigen::Vector3d>& x, int T, int B, double fps,
+                                      const std::vector<uint8_t>& include) {
+  if (x.size() != static_cast<size_t>(T) * B)
+    throw std::invalid_argument("largest_body_jerk: " + std::to_string(x.size()) + " positions for " +
+                                std::to_string(T) + " frames x " + std::to_string(B) + " bodies");
+  if (!include.empty() && int(include.size()) != B)
+    throw std::invalid_argument("largest_body_jerk: body mask of " + std::to_string(include.size()) + " for " +
+                                std::to_string(B) + " bodies");
+  std::vector<double> out(static_cast<size_t>(T), std::numeric_limits<double>::quiet_NaN());
+  auto at = [&](int t, int b) -> const Eigen::Vector3d& { return x[size_t(t) * B + b]; };
+  const double fps3 = fps * fps * fps;
+  for (int t = 1; t + 2 < T; ++t) {
+    double largest = 0;
+    for (int b = 0; b < B; ++b) {
+      if (!include.empty() && !include[b]) continue;
+      const Eigen::Vector3d d3 = at(t + 2, b) - 3.0 * at(t + 1, b) + 3.0 * at(t, b) - at(t - 1, b);
+      largest = std::max(largest, d3.norm() * fps3);
+    }
+    out[t] = largest;
+  }
+  return out;
+}
+
+std::vector<uint8_t> distal_bodies(const kin::Character& character) {
+  std::vector<uint8_t> d(static_cast<size_t>(character.num_bodies()), 0);
+  for (const kin::EndEffector& e : character.end_effectors())
+    if (e.body >= 0 && e.body < character.num_bodies()) d[e.body] = 1;
+  for (int f : character.foot_bodies()) d[f] = 1;
+  return d;
+}
+
+double percentile(std::vector<double> v, double q) {
+  v.erase(std::remove_if(v.begin(), v.end(), [](double a) { return !std::isfinite(a); }), v.end());
+  if (v.empty() || !(q > 0 && q <= 100)) return std::numeric_limits<double>::quiet_NaN();
+  const size_t rank = static_cast<size_t>(std::ceil(q / 100.0 * double(v.size())));  // 1-based
+  const size_t k = std::min(v.size(), std::max<size_t>(rank, 1)) - 1;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
 }
 
 std::vector<double> ground_clearances(const kin::Character& character, const kin::Pose& standing) {
@@ -70,15 +115,13 @@ NaturalnessReport naturalness(const kin::Character& character, const kin::Motion
         break;
       }
   // jerk: third difference over t-1 .. t+2
-  const double fps3 = fps * fps * fps;
-  for (int t = 1; t + 2 < T; ++t)
-    for (int b = 0; b < B; ++b) {
-      const Eigen::Vector3d d3 = at(t + 2, b) - 3.0 * at(t + 1, b) + 3.0 * at(t, b) - at(t - 1, b);
-      if (d3.norm() * fps3 > th.jerk) {
-        r.flags[t] |= kJerk;
-        break;
-      }
-    }
+  r.jerk_per_frame = largest_body_jerk(x, T, B, fps);
+  std::vector<uint8_t> distal = distal_bodies(character), proximal(distal.size());
+  for (size_t b = 0; b < distal.size(); ++b) proximal[b] = !distal[b];
+  r.jerk_per_frame_distal = largest_body_jerk(x, T, B, fps, distal);
+  r.jerk_per_frame_proximal = largest_body_jerk(x, T, B, fps, proximal);
+  for (int t = 0; t < T; ++t)
+    if (r.jerk_per_frame[t] > th.jerk) r.flags[t] |= kJerk;
   // joint limits
   const auto& joints = character.joints();
   for (int t = 0; t < T; ++t) {

@@ -39,11 +39,28 @@ enum NaturalnessFlag : uint8_t { kFootSlide = 1, kPenetration = 2, kJerk = 4, kJ
 
 struct NaturalnessReport {
   std::vector<uint8_t> flags;  // [frames] OR of NaturalnessFlag
+  // [frames] largest_body_jerk (m/s^3; NaN without a stencil) over all, distal, proximal bodies
+  std::vector<double> jerk_per_frame, jerk_per_frame_distal, jerk_per_frame_proximal;
   int64_t frames = 0, unnatural = 0;
   int64_t slide = 0, penetration = 0, jerk = 0, joint_limit = 0;  // frames with each flag
   double natural_percent() const { return frames ? 100.0 * double(frames - unnatural) / double(frames) : 0.0; }
-  void add(const NaturalnessReport& other);  // totals (flags concatenated)
+  void add(const NaturalnessReport& other);  // totals (flags and jerks concatenated)
 };
+
+// The largest body jerk of each frame, |x_{t+2} - 3 x_{t+1} + 3 x_t - x_{t-1}| fps^3 maximised over
+// the bodies b with include[b] != 0 (all bodies when `include` is empty), from world positions
+// `x` [T * B] (frame-major); [T], NaN at the frames lacking the stencil (the first, the last two).
+// What the jerk test of naturalness() thresholds; callable on positions from anywhere (e.g.
+// forward kinematics of a written file).
+std::vector<double> largest_body_jerk(const std::vector<Eigen::Vector3d>& x, int frames, int bodies, double fps,
+                                      const std::vector<uint8_t>& include = {});
+
+// The jerk report's body groups: distal[b] = 1 for the end-effector and foot bodies (hands, feet:
+// the ends of the chains, where decoded motion jitters most), 0 for the rest (root, spine, limbs).
+std::vector<uint8_t> distal_bodies(const kin::Character& character);
+
+// The q-th percentile (0 < q <= 100, nearest rank) of the finite values of v; NaN if none.
+double percentile(std::vector<double> v, double q);
 
 // Ground clearances c_b [num_bodies] from a standing pose (see the header comment).
 std::vector<double> ground_clearances(const kin::Character& character, const kin::Pose& standing);

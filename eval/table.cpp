@@ -48,6 +48,10 @@ nlohmann::json table_to_json(const EvalTable& t) {
       nlohmann::json fe = nlohmann::json::array();
       for (double v : c.ali_feature_error) fe.push_back(number(v));
       m[cat]["ali_feature_error"] = fe;
+      m[cat]["jerk_p50"] = number(c.jerk_p50), m[cat]["jerk_p99"] = number(c.jerk_p99);
+      m[cat]["jerk_p50_distal"] = number(c.jerk_p50_distal), m[cat]["jerk_p99_distal"] = number(c.jerk_p99_distal);
+      m[cat]["jerk_p50_proximal"] = number(c.jerk_p50_proximal);
+      m[cat]["jerk_p99_proximal"] = number(c.jerk_p99_proximal);
     }
     rows.push_back({{"method", r.method}, {"target", r.target}, {"metrics", m}});
   }
@@ -94,6 +98,14 @@ EvalTable table_from_json(const nlohmann::json& j, const std::string& origin) {
       c.penetration = read_count(m, "penetration", w);
       c.jerk = read_count(m, "jerk", w);
       c.joint_limit = read_count(m, "joint_limit", w);
+      // optional (tables written before the jerk percentiles): absent -> NaN
+      auto optional_number = [&](const char* key) {
+        return m.contains(key) ? read_number(m, key, w) : std::numeric_limits<double>::quiet_NaN();
+      };
+      c.jerk_p50 = optional_number("jerk_p50"), c.jerk_p99 = optional_number("jerk_p99");
+      c.jerk_p50_distal = optional_number("jerk_p50_distal"), c.jerk_p99_distal = optional_number("jerk_p99_distal");
+      c.jerk_p50_proximal = optional_number("jerk_p50_proximal");
+      c.jerk_p99_proximal = optional_number("jerk_p99_proximal");
       if (m.contains("ali_feature_error")) {
         if (!m.at("ali_feature_error").is_array()) throw std::runtime_error(w + ": field 'ali_feature_error': expected an array");
         for (const auto& v : m.at("ali_feature_error"))
@@ -154,6 +166,35 @@ std::string table_markdown(const EvalTable& t) {
       }
       const CategoryMetrics& m = it->second;
       s += " " + cell(m.fid, 3) + " | " + cell(m.div, 3) + " | " + cell(m.ali, 3) + " | " + cell(m.nat, 1) + " |";
+    }
+    s += "\n";
+  }
+  return s;
+}
+
+std::string jerk_markdown(const EvalTable& t) {
+  std::string s = "| Method | Target |";
+  std::string rule = "|---|---|";
+  for (const std::string& c : t.categories) {
+    const std::string l = category_label(c);
+    s += " " + l + " jerk p50 / p99 | " + l + " distal p50 / p99 | " + l + " proximal p50 / p99 | " + l +
+         " frames > threshold |";
+    rule += "--:|--:|--:|--:|";
+  }
+  s += "\n" + rule + "\n";
+  auto pair = [](double a, double b) { return cell(a, 0) + " / " + cell(b, 0); };
+  for (const TableRow& r : t.rows) {
+    s += "| " + r.method + " | " + r.target + " |";
+    for (const std::string& c : t.categories) {
+      auto it = r.metrics.find(c);
+      if (it == r.metrics.end()) {
+        s += " — | — | — | — |";
+        continue;
+      }
+      const CategoryMetrics& m = it->second;
+      const double share = m.frames ? 100.0 * double(m.jerk) / double(m.frames) : std::numeric_limits<double>::quiet_NaN();
+      s += " " + pair(m.jerk_p50, m.jerk_p99) + " | " + pair(m.jerk_p50_distal, m.jerk_p99_distal) + " | " +
+           pair(m.jerk_p50_proximal, m.jerk_p99_proximal) + " | " + cell(share, 1) + " % |";
     }
     s += "\n";
   }

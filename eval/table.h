@@ -7,8 +7,10 @@
 //        "categories": [...], "meta": {...},
 //        "rows": [{"method", "target", "metrics": {"<category>": {"fid", "div", "ali", "nat",
 //                  "clips", "windows", "frames", "slide", "penetration", "jerk", "joint_limit",
-//                  "ali_feature_error": [...]}}}]}
+//                  "ali_feature_error": [...], "jerk_p50", "jerk_p99", "jerk_p50_distal",
+//                  "jerk_p99_distal", "jerk_p50_proximal", "jerk_p99_proximal"}}}]}
 #pragma once
+#include <cmath>
 #include <cstdint>
 #include <map>
 #include <string>
@@ -23,6 +25,11 @@ struct CategoryMetrics {
   int64_t clips = 0, windows = 0, frames = 0;
   int64_t slide = 0, penetration = 0, jerk = 0, joint_limit = 0;  // frames with each NAT flag
   std::vector<double> ali_feature_error;  // [d] ALI's E per condition feature (E = their mean)
+  // The largest body jerk per frame (m/s^3, naturalness.h), p50 and p99 over the category's
+  // frames: all bodies, the distal ones (end effectors, feet) and the proximal rest. NaN when
+  // absent (tables written before these fields).
+  double jerk_p50 = NAN, jerk_p99 = NAN;
+  double jerk_p50_distal = NAN, jerk_p99_distal = NAN, jerk_p50_proximal = NAN, jerk_p99_proximal = NAN;
 };
 
 struct TableRow {
@@ -50,5 +57,8 @@ EvalTable read_table_json(const std::string& path);
 std::string category_label(const std::string& category);
 // | Method | Target | Loco. FID | Loco. DIV | Loco. ALI | Loco. NAT | Upper. FID | ... |
 std::string table_markdown(const EvalTable& table);
+// | Method | Target | Loco. jerk p50 / p99 | Loco. distal p50 / p99 | Loco. proximal p50 / p99 | Loco. frames > threshold | ...
+// (m/s^3, 0 decimals; the share of frames the NAT jerk test flags, in percent).
+std::string jerk_markdown(const EvalTable& table);
 
 }  // namespace mf::eval

@@ -573,7 +573,7 @@ Dataset build_skeleton_dataset(const LoadedCharacter& lc, const std::vector<std:
         if (opt.fps > 0) m.fps = opt.fps;
         e.fps = m.fps;
         e.features = encode_motion(*sc, m, lc.contact);
-        if (opt.keep_raw) e.raw = sc->motion_to_bvh(m).values;
+        if (opt.keep_raw) e.raw = sc->motion_to_skeleton_channels(m);
       } catch (...) {
         e.error = std::current_exception();
       }

@@ -135,13 +135,13 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
         p.fps = m.fps;
         if (route == PrepareRoute::Same) {
           p.features = encode_motion(src, m, target.contact);
-          if (opt.keep_raw) p.raw = src.motion_to_bvh(m).values;
+          if (opt.keep_raw) p.raw = src.motion_to_skeleton_channels(m);
         } else {
           IkRetargeter& r = *retargeters[static_cast<size_t>(omp_get_thread_num())];
           IkResult res = r.retarget(m);
           res.motion.fps = m.fps;
           p.features = encode_motion(*target.character, res.motion, target.contact);
-          if (opt.keep_raw) p.raw = tgt_skel ? tgt_skel->motion_to_bvh(res.motion).values : std::move(res.qpos);
+          if (opt.keep_raw) p.raw = tgt_skel ? tgt_skel->motion_to_skeleton_channels(res.motion) : std::move(res.qpos);
           p.ik = std::move(res.report);
         }
       } catch (...) {

@@ -29,7 +29,13 @@ SkeletonCharacter::SkeletonCharacter(const Bvh& skeleton, const SkeletonOptions&
   if (!(opt.scale > 0)) fail(skeleton, "scale must be positive, got " + std::to_string(opt.scale));
   if (opt.metres_per_unit < 0) fail(skeleton, "metres_per_unit must be positive or 0 (infer)");
   metres_per_unit_ = opt.metres_per_unit > 0 ? opt.metres_per_unit : infer_bvh_metres_per_unit(skeleton);
+  scale_ = opt.scale;
   length_scale_ = metres_per_unit_ * opt.scale;
+  file_skeleton_ = skeleton_;
+  for (BvhJoint& j : file_skeleton_.joints) {
+    j.offset *= opt.scale;
+    for (Eigen::Vector3d& e : j.end_sites) e *= opt.scale;
+  }
 
   if (opt.up_axis == "y" || opt.up_axis == "Y") {
     axis_map_ << 0, 0, 1,  //
@@ -142,6 +148,17 @@ Motion SkeletonCharacter::motion_from_bvh(const Bvh& clip) const {
                                   "character '" + name_ + "' (" + skeleton_.source + "): the clip comes from a skeleton " +
                                   "with other joint rest frames");
   }
+  // The clip's size: summed bone length against the skeleton file's (see the header).
+  double clip_bones = 0, skeleton_bones = 0;
+  for (int b = 1; b < num_bodies(); ++b) {
+    clip_bones += clip.joints[body_bvh_joint_[b]].offset.norm();
+    skeleton_bones += skeleton_.joints[body_bvh_joint_[b]].offset.norm();
+  }
+  const double size = skeleton_bones > 0 ? clip_bones / skeleton_bones : 1.0;
+  const double midpoint = std::sqrt(scale_);
+  const bool true_size = scale_ != 1.0 && (scale_ < 1.0 ? size < midpoint : size > midpoint);
+  const double metres_per_clip_unit = true_size ? metres_per_unit_ : length_scale_;
+
   Motion m;
   m.fps = clip.fps();
   m.frames.resize(clip.num_frames);
@@ -161,7 +178,7 @@ Motion SkeletonCharacter::motion_from_bvh(const Bvh& clip) const {
       rot = rot * r;
     }
     Pose& pose = m.frames[f];
-    pose.root_position = length_scale_ * (axis_map_ * pos);
+    pose.root_position = metres_per_clip_unit * (axis_map_ * pos);
     pose.root_rotation = (Pq * rot * Pinv).normalized();
     pose.joint_values.resize(static_cast<size_t>(num_joint_values()));
     for (int b = 1; b < num_bodies(); ++b) {
@@ -208,14 +225,24 @@ void write_position_channels(const BvhJoint& joint, const Eigen::Vector3d& t, do
 }  // namespace
 
 Bvh SkeletonCharacter::motion_to_bvh(const Motion& motion) const {
-  Bvh out = skeleton_;
+  return encode_bvh(motion, file_skeleton_, metres_per_unit_);
+}
+
+std::vector<double> SkeletonCharacter::motion_to_skeleton_channels(const Motion& motion) const {
+  return encode_bvh(motion, skeleton_, length_scale_).values;
+}
+
+// Channel rows for `header` (skeleton_ or file_skeleton_), whose lengths are in units of
+// `metres_per_header_unit`: root position = P^T p_root / units - (offsets above the root).
+Bvh SkeletonCharacter::encode_bvh(const Motion& motion, const Bvh& header, double metres_per_header_unit) const {
+  Bvh out = header;
   out.frame_time = 1.0 / motion.fps;
   out.num_frames = static_cast<int>(motion.frames.size());
   out.values.assign(static_cast<size_t>(out.num_frames) * out.num_channels, 0.0);
   const int root = body_bvh_joint_[0];
   // Ancestors of the root: identity rotation, position channels = offset; their translation sum.
   Eigen::Vector3d above = Eigen::Vector3d::Zero();
-  for (int p = skeleton_.joints[root].parent; p >= 0; p = skeleton_.joints[p].parent) above += skeleton_.joints[p].offset;
+  for (int p = header.joints[root].parent; p >= 0; p = header.joints[p].parent) above += header.joints[p].offset;
   const Eigen::Quaterniond Pq = axis_map_q_, Pinv = axis_map_q_.conjugate();
   const Eigen::Matrix3d Pt = axis_map_.transpose();
   for (int f = 0; f < out.num_frames; ++f) {
@@ -225,15 +252,15 @@ Bvh SkeletonCharacter::motion_to_bvh(const Motion& motion) const {
                                   " has " + std::to_string(pose.joint_values.size()) + " joint values, expected " +
                                   std::to_string(num_joint_values()));
     double* row = out.frame(f);
-    for (int j = 0; j < static_cast<int>(skeleton_.joints.size()); ++j) {
-      const BvhJoint& jt = skeleton_.joints[j];
+    for (int j = 0; j < static_cast<int>(header.joints.size()); ++j) {
+      const BvhJoint& jt = header.joints[j];
       const int b = bvh_joint_body_[j];
       if (b < 0) {  // above the root (or unused): rest values
         write_position_channels(jt, jt.offset, row);
         continue;
       }
       if (b == 0) {
-        const Eigen::Vector3d pos_file = Pt * pose.root_position / length_scale_ - above;
+        const Eigen::Vector3d pos_file = Pt * pose.root_position / metres_per_header_unit - above;
         write_position_channels(jt, pos_file, row);
         write_rotation_channels(jt, (Pinv * pose.root_rotation.normalized() * Pq).normalized(), row);
       } else {

@@ -62,13 +62,25 @@ class SkeletonCharacter final : public Character {
 
   // A clip on this skeleton (same joint names and parents, bones along the same directions; its
   // offset lengths are not used) as poses. Joints above the root body fold into the root's
-  // transform. Throws naming the clip file.
+  // transform. The root translation is read at the clip's own size: a clip whose bones are
+  // about `scale` times the skeleton file's (a file motion_to_bvh wrote, e.g. a half-human
+  // clip) is in metres_per_unit; one at the skeleton file's size (a full-size human clip, a
+  // dataset's raw track) is scaled like the bones, by length_scale. The two are told apart by
+  // the summed bone length, at the geometric midpoint sqrt(scale). Throws naming the clip file.
   Motion motion_from_bvh(const Bvh& clip) const;
-  // Poses back to a BVH in the skeleton file's units, axes and channel layout (joints above the
-  // root get identity rotations and their offsets). Inverse of motion_from_bvh up to rounding.
+  // Poses back to a BVH file at the character's true size: the skeleton file's units, axes and
+  // channel layout, with OFFSETs and End Sites times `scale` (file_skeleton()) and the root
+  // translation in metres_per_unit, so any BVH reader sees the character as it is (a half-human
+  // is 0.85 m tall). Joints above the root get identity rotations and their offsets. Inverse of
+  // motion_from_bvh up to rounding.
   Bvh motion_to_bvh(const Motion& motion) const;
+  // The channel rows [frames * channels] in the skeleton file's own size (lengths before
+  // `scale`): the raw-track encoding of datasets, read back with skeleton() as the header.
+  std::vector<double> motion_to_skeleton_channels(const Motion& motion) const;
 
   const Bvh& skeleton() const { return skeleton_; }
+  // The hierarchy motion_to_bvh writes: skeleton() with every OFFSET and End Site times `scale`.
+  const Bvh& file_skeleton() const { return file_skeleton_; }
   double metres_per_unit() const { return metres_per_unit_; }  // file units, before `scale`
   double length_scale() const { return length_scale_; }        // metres_per_unit * scale
   int body_bvh_joint(int body) const { return body_bvh_joint_[body]; }
@@ -79,7 +91,11 @@ class SkeletonCharacter final : public Character {
   const Eigen::Matrix3d& axis_map() const { return axis_map_; }
 
  private:
-  Bvh skeleton_;  // hierarchy only (values cleared)
+  Bvh encode_bvh(const Motion& motion, const Bvh& header, double metres_per_header_unit) const;
+
+  Bvh skeleton_;       // hierarchy only (values cleared)
+  Bvh file_skeleton_;  // skeleton_ at the character's size (offsets times `scale`)
+  double scale_ = 1;
   std::string name_;
   double metres_per_unit_ = 1, length_scale_ = 1;
   Eigen::Matrix3d axis_map_;

@@ -5,12 +5,18 @@
 // jerk threshold; the jerk spike goes up, so no foot is in contact while it moves).
 #include <doctest/doctest.h>
 
+#include <unistd.h>
+
 #include <cmath>
+#include <filesystem>
 #include <set>
 
 #include "eval/naturalness.h"
 #include "kinematics/ik.h"
+#include "kinematics/bvh.h"
+#include "kinematics/skeleton_character.h"
 #include "kinematics/spec.h"
+#include "vq/motion_io.h"
 
 using namespace mf;
 using namespace mf::eval;
@@ -147,4 +153,84 @@ TEST_CASE("nat: bad input is named") {
   CHECK(a.frames == 4);
   CHECK(a.flags.size() == 4);
   CHECK(a.natural_percent() == doctest::Approx(50.0));
+}
+
+// What eval measures is what a user gets: a half-human motion (the jerkiest kind of output, a
+// decoded flow result; here a swinging arm with a spike) written by write_character_motion and
+// measured from the file by plain BVH forward kinematics in its centimetres has the per-frame
+// jerk and the NAT flags eval computes in memory. (The half-human file used to hold the
+// full-size skeleton: every position, and so every jerk, twice what eval measured.)
+TEST_CASE("nat: the jerk of a written half-human BVH read back equals eval's in-memory jerk") {
+  const kin::LoadedCharacter lc = kin::load_character_by_name("half-human");
+  const auto& sc = dynamic_cast<const kin::SkeletonCharacter&>(*lc.character);
+  kin::Motion m;
+  m.fps = 30;
+  const kin::Pose rest = sc.rest_pose();
+  for (int t = 0; t < kFrames; ++t) {
+    kin::Pose p = rest;
+    p.root_position.x() += 0.6 * t / 30.0;
+    for (int j = 0; j + 1 < sc.num_bodies(); j += 3) {  // every third ball joint swings
+      const double a = 0.4 * std::sin(0.3 * t + j) + (t == 31 ? 0.3 : 0.0);
+      const Eigen::Quaterniond q(Eigen::AngleAxisd(a, Eigen::Vector3d::UnitY()));
+      double* v = p.joint_values.data() + 4 * j;
+      v[0] = q.w(), v[1] = q.x(), v[2] = q.y(), v[3] = q.z();
+    }
+    m.frames.push_back(p);
+  }
+  const std::vector<double> clearance = ground_clearances(sc, rest);
+  const NaturalnessReport in_memory = naturalness(sc, m, clearance);
+  REQUIRE(in_memory.jerk > 0);  // the spike is over the threshold: the comparison is not vacuous
+
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("mf_nat_half_human_" + std::to_string(::getpid()) + ".bvh")).string();
+  vq::write_character_motion(lc, m, path);
+  const kin::Bvh file = kin::read_bvh(path);
+  const kin::Motion back = vq::read_character_motion(lc, path, 30.0);  // through the character
+  std::filesystem::remove(path);
+  const NaturalnessReport read_back = naturalness(sc, back, clearance);
+  CHECK(read_back.flags == in_memory.flags);
+  const int T = file.num_frames;
+  REQUIRE(T == kFrames);
+  std::vector<Eigen::Vector3d> x, joint_pos;
+  std::vector<Eigen::Quaterniond> joint_rot;
+  for (int t = 0; t < T; ++t) {
+    kin::bvh_forward_kinematics(file, file.frame(t), joint_pos, joint_rot);
+    for (int b = 0; b < sc.num_bodies(); ++b) x.push_back(0.01 * (sc.axis_map() * joint_pos[sc.body_bvh_joint(b)]));
+  }
+  const std::vector<double> from_file = largest_body_jerk(x, T, sc.num_bodies(), 1.0 / file.frame_time);
+  REQUIRE(from_file.size() == in_memory.jerk_per_frame.size());
+  for (int t = 0; t < T; ++t)  // the file's text rounding only: 1e-4 relative, 0.5 m/s^3 absolute
+    if (std::isnan(in_memory.jerk_per_frame[t]))  // no stencil: the first and the last two frames
+      CHECK(std::isnan(from_file[t]));
+    else
+      CHECK(std::fabs(from_file[t] - in_memory.jerk_per_frame[t]) <= 0.5 + 1e-4 * in_memory.jerk_per_frame[t]);
+}
+
+TEST_CASE("nat: jerk percentiles by nearest rank, per body group") {
+  CHECK(percentile({4, 1, 3, 2}, 50) == 2);
+  CHECK(percentile({4, 1, 3, 2}, 99) == 4);
+  CHECK(percentile({4, 1, 3, 2}, 25) == 1);
+  CHECK(std::isnan(percentile({std::nan(""), std::nan("")}, 50)));
+  CHECK(percentile({std::nan(""), 7.0}, 50) == 7);
+  // A spike on one foot shows in the distal group only.
+  Clean c = clean_motion();
+  const int k = 30;
+  const kin::Character& ch = *c.lc.character;
+  const std::vector<uint8_t> distal = distal_bodies(ch);
+  const int foot = ch.foot_bodies().at(0);
+  CHECK(distal[foot] == 1);
+  CHECK(distal[0] == 0);  // the root
+  std::vector<Eigen::Vector3d> x;
+  kin::BodyFrames f;
+  for (int t = 0; t < kFrames; ++t) {
+    ch.forward_kinematics(c.motion.frames[t], f);
+    for (int b = 0; b < ch.num_bodies(); ++b) x.push_back(f.position[b] + (t == k && b == foot ? Eigen::Vector3d(0, 0, 0.1) : Eigen::Vector3d::Zero()));
+  }
+  std::vector<uint8_t> proximal(distal.size());
+  for (size_t b = 0; b < distal.size(); ++b) proximal[b] = !distal[b];
+  const std::vector<double> jd = largest_body_jerk(x, kFrames, ch.num_bodies(), 30, distal);
+  const std::vector<double> jp = largest_body_jerk(x, kFrames, ch.num_bodies(), 30, proximal);
+  CHECK(jd[k] == doctest::Approx(0.3 * 27000));  // the stencil's weight 3 on the spiked frame
+  CHECK(jp[k] < 1e-6);
+  CHECK(std::isnan(jd[0]));
 }

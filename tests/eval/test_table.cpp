@@ -72,6 +72,24 @@ TEST_CASE("table: Markdown has one row per method and target") {
   CHECK(md.find("| flow | t1 | 1.250 | 3.500 | 0.812 | 97.5 | — | — | — | — |") != std::string::npos);
 }
 
+TEST_CASE("table: the jerk percentiles round-trip through JSON and print as their own table") {
+  EvalTable t = sample_table();
+  CategoryMetrics& m = t.rows[0].metrics.at("locomotion");
+  m.jerk_p50 = 415.4, m.jerk_p99 = 2047.0, m.jerk_p50_distal = 500.0, m.jerk_p99_distal = 2500.0;
+  m.jerk_p50_proximal = 300.0, m.jerk_p99_proximal = 1500.0;
+  m.frames = 200, m.jerk = 3;
+  const EvalTable u = table_from_json(table_to_json(t), "t.json");
+  CHECK(u.rows[0].metrics.at("locomotion").jerk_p99_distal == 2500.0);
+  CHECK(std::isnan(u.rows[0].metrics.at("upper-body").jerk_p50));
+  const std::string md = jerk_markdown(t);
+  CHECK(md.find("| Method | Target | Loco. jerk p50 / p99 | Loco. distal p50 / p99 |") == 0);
+  CHECK(md.find("| 415 / 2047 | 500 / 2500 | 300 / 1500 | 1.5 % |") != std::string::npos);
+  // a table written before the fields existed still reads (NaN)
+  nlohmann::json j = table_to_json(sample_table());
+  j["rows"][0]["metrics"]["locomotion"].erase("jerk_p50");
+  CHECK(std::isnan(table_from_json(j, "old.json").rows[0].metrics.at("locomotion").jerk_p50));
+}
+
 TEST_CASE("table: malformed documents name the field") {
   nlohmann::json j = table_to_json(sample_table());
   j["rows"][0]["metrics"]["locomotion"].erase("nat");

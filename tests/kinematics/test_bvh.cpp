@@ -362,8 +362,32 @@ TEST_CASE("skeleton character: scale 0.5 halves every body position and the root
   }
   CHECK(ch.standing_root_height() == doctest::Approx(0.5 * cf.standing_root_height()));
   // Writing the half-size motion and reading it back with the half character is the identity.
-  const Motion again = ch.motion_from_bvh(ch.motion_to_bvh(mh));
+  const Bvh written = ch.motion_to_bvh(mh);
+  const Motion again = ch.motion_from_bvh(written);
   for (int t = 0; t < 3; ++t) CHECK((again.frames[t].root_position - mh.frames[t].root_position).norm() < 1e-12);
+  // The file is at the character's true size: any BVH reader (plain BVH forward kinematics in
+  // the file's centimetres) sees the half-size body positions the character's FK gives. This is
+  // what a user plays and what an outside jerk or foot-contact check measures; it used to be the
+  // full-size skeleton, twice every position.
+  std::vector<Eigen::Vector3d> pf;
+  std::vector<Eigen::Quaterniond> qf;
+  for (int t = 0; t < 3; ++t) {
+    bvh_forward_kinematics(written, written.frame(t), pf, qf);
+    ch.forward_kinematics(mh.frames[t], fh);
+    for (int body = 0; body < ch.num_bodies(); ++body) {
+      const Eigen::Vector3d file_world = 0.01 * (ch.axis_map() * pf[ch.body_bvh_joint(body)]);
+      CHECK((file_world - fh.position[body]).norm() < 1e-12);
+    }
+  }
+  for (size_t j = 0; j < b.joints.size(); ++j) CHECK((written.joints[j].offset - 0.5 * b.joints[j].offset).norm() < 1e-15);
+  // A full-size clip (the source of a rotation copy) still reads with its translation halved, and
+  // the raw-track encoding of datasets (skeleton-size channels) reads back with skeleton().
+  Bvh raw = ch.skeleton();
+  raw.num_frames = static_cast<int>(mh.frames.size());
+  raw.frame_time = b.frame_time;
+  raw.values = ch.motion_to_skeleton_channels(mh);
+  const Motion from_raw = ch.motion_from_bvh(raw);
+  for (int t = 0; t < 3; ++t) CHECK((from_raw.frames[t].root_position - mh.frames[t].root_position).norm() < 1e-12);
 }
 
 TEST_CASE("resample: 30 -> 60 fps keeps the input frames and slerps between and 120 -> 30 picks every 4th") {
