@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <stdexcept>
 
 #include "core/autograd.h"
@@ -137,8 +138,26 @@ int64_t FlowPairDraw::draw(Rng& rng, const FlowTrainData& data, const FlowBackbo
         cost += dd * dd;
       }
     st.coupling_cost = cost / double(B);
+    if (data.condition_names[c].rfind("root-vel", 0) == 0) pair_speed_stats(Fs, Ft, dim, B, st);
   }
   return c;
+}
+
+// Mean source / target vx (column 0, raw m/s) of the first B pairs and their correlation.
+void FlowPairDraw::pair_speed_stats(const float* Fs, const float* Ft, int64_t dim, int64_t B, FlowStepStats& st) const {
+  double ms = 0, mt = 0;
+  for (int64_t i = 0; i < B; ++i) {
+    ms += Fs[int64_t(rows_s[i]) * dim];
+    mt += Ft[int64_t(rows_t[pi[i]]) * dim];
+  }
+  ms /= double(B), mt /= double(B);
+  double sst = 0, sss = 0, stt = 0;
+  for (int64_t i = 0; i < B; ++i) {
+    const double a = Fs[int64_t(rows_s[i]) * dim] - ms, b = Ft[int64_t(rows_t[pi[i]]) * dim] - mt;
+    sst += a * b, sss += a * a, stt += b * b;
+  }
+  st.pair_vx_source = ms, st.pair_vx_target = mt;
+  st.pair_vx_corr = sss > 0 && stt > 0 ? sst / std::sqrt(sss * stt) : std::numeric_limits<double>::quiet_NaN();
 }
 
 namespace {
@@ -476,7 +495,8 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
   if (root)
     log = std::make_unique<CsvLog>(
         run.log_csv(),
-        std::vector<std::string>{"step", "lr", "loss", "l_fm", "l_feat", "coupling_cost", "condition", "grad_norm"},
+        std::vector<std::string>{"step", "lr", "loss", "l_fm", "l_feat", "coupling_cost", "condition", "grad_norm",
+                                 "pair_vx_source", "pair_vx_target", "pair_vx_corr"},
         opt.resume ? step : -1);
   ProgressOptions po;
   po.print_every = cfg.train.log_every;
@@ -492,8 +512,8 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
   };
   FlowTrainResult res;
   // running means of the logged values between log rows
-  double acc_fm = 0, acc_feat = 0, acc_cost = 0;
-  int64_t acc_n = 0, acc_feat_n = 0, acc_cost_n = 0;
+  double acc_fm = 0, acc_feat = 0, acc_cost = 0, acc_vs = 0, acc_vt = 0, acc_vc = 0;
+  int64_t acc_n = 0, acc_feat_n = 0, acc_cost_n = 0, acc_v_n = 0, acc_vc_n = 0;
   const auto t0 = std::chrono::steady_clock::now();
   for (; step < end; ++step) {
     const int64_t s1 = step + 1;
@@ -504,13 +524,19 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
       acc_feat += res.last.feat, ++acc_feat_n;
       acc_cost += res.last.coupling_cost, ++acc_cost_n;
     }
+    if (std::isfinite(res.last.pair_vx_source)) {
+      acc_vs += res.last.pair_vx_source, acc_vt += res.last.pair_vx_target, ++acc_v_n;
+      if (std::isfinite(res.last.pair_vx_corr)) acc_vc += res.last.pair_vx_corr, ++acc_vc_n;
+    }
     const double m_fm = acc_fm / acc_n, m_feat = acc_feat_n ? acc_feat / acc_feat_n : 0.0,
                  m_cost = acc_cost_n ? acc_cost / acc_cost_n : 0.0;
     if (s1 % cfg.train.log_every == 0 || s1 == end) {
+      const double nan = std::numeric_limits<double>::quiet_NaN();
       if (log) log->write_row({double(s1), res.last.lr, res.last.loss, m_fm, m_feat, m_cost, double(res.last.condition),
-                     res.last.grad_norm});
-      acc_fm = acc_feat = acc_cost = 0;
-      acc_n = acc_feat_n = acc_cost_n = 0;
+                     res.last.grad_norm, acc_v_n ? acc_vs / acc_v_n : nan, acc_v_n ? acc_vt / acc_v_n : nan,
+                     acc_vc_n ? acc_vc / acc_vc_n : nan});
+      acc_fm = acc_feat = acc_cost = acc_vs = acc_vt = acc_vc = 0;
+      acc_n = acc_feat_n = acc_cost_n = acc_v_n = acc_vc_n = 0;
     }
     if (progress) progress->update(s1, {{"L_FM", m_fm}, {"L_feat", m_feat}, {"cost", m_cost}});
     if (s1 % cfg.train.checkpoint_every == 0 && s1 != end) save(s1);

@@ -33,6 +33,7 @@
 // dispatches on train.latent.
 // Not here: reading datasets and tokenizers (flow/data.h builds FlowTrainData).
 #pragma once
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <functional>
@@ -78,6 +79,11 @@ struct FlowTrainData {
 struct FlowStepStats {
   double loss = 0, fm = 0, feat = 0, coupling_cost = 0, grad_norm = 0, lr = 0;
   int64_t condition = 0;
+  // Pair quality on forward speed (conditions whose first column is vx: root-vel,
+  // root-vel-planar; NaN otherwise): over the batch's coupled pairs, the mean source and target
+  // vx (m/s, heading frame) and their Pearson correlation. The coupling alone decides these:
+  // what the flow is taught to map a source speed to.
+  double pair_vx_source = NAN, pair_vx_target = NAN, pair_vx_corr = NAN;
 };
 
 // The training state: model, optimizer, schedule and the data stream; step() runs one update.
@@ -87,7 +93,7 @@ class ContinuousFlowModel;
 // equivalence rest on): c = below(C) from the stream; k source rows, then k target rows, each
 // below(N_side); for c != null, the coupling pi of the normalised features of c (model's
 // condition statistics), coupling_cost = mean over the first `batch` pairs of |f_s - f_t(pi)|^2;
-// for c = null, pi = identity (the independent coupling).
+// for c = null, pi = identity (the independent coupling). Also the pair_vx_* statistics.
 class FlowPairDraw {
  public:
   FlowPairDraw(const FlowTrainOptions& o, int64_t cond_max_dim);
@@ -100,6 +106,7 @@ class FlowPairDraw {
   CouplingMethod coupling_;
   CostMetric metric_;
   std::vector<float> fs_, ft_;  // [k, dim] normalised features (scratch, sized once)
+  void pair_speed_stats(const float* Fs, const float* Ft, int64_t dim, int64_t B, FlowStepStats& st) const;
 };
 
 class FlowTrainer {

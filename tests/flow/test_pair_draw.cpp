@@ -1,0 +1,92 @@
+// Pair quality on forward speed (flow/trainer.h, FlowPairDraw's pair_vx_* statistics): the
+// batch means are the drawn rows' own vx, nearest-neighbour coupling on a root-vel condition
+// pairs speeds that correlate, random pairing does not, and other conditions report NaN.
+#include <doctest/doctest.h>
+
+#include <cmath>
+
+#include "core/rng.h"
+#include "flow/trainer.h"
+
+using namespace mf;
+using namespace mf::flow;
+
+namespace {
+
+constexpr int64_t kPool = 256, kLen = 8, kDim = 6;
+
+// Windows with vx spread over 0..2.5 m/s; the other five columns follow vx (times 0.1, plus
+// noise), so every standardised column carries the speed. (With five pure-noise columns the
+// coupling's standardisation weights them like vx and NN pairs only reach a correlation of about
+// 0.8: each feature counts equally, whatever it says about speed.)
+FlowTrainData speed_data() {
+  FlowTrainData d;
+  d.condition_names = {"null", "root-vel", "other"};
+  d.condition_dims = {0, kDim, kDim};
+  Rng rng(11);
+  for (FlowSide* side : {&d.source, &d.target}) {
+    side->vocab = 16;
+    side->tokens = IndexTensor::empty({kPool, kLen});
+    for (int64_t i = 0; i < side->tokens.numel(); ++i) side->tokens.data()[i] = static_cast<int32_t>(rng.below(16));
+    side->features.resize(3);
+    for (int c : {1, 2}) {
+      side->features[c] = Tensor::empty({kPool, kDim});
+      for (int64_t i = 0; i < kPool; ++i)
+        for (int64_t j = 0; j < kDim; ++j)
+          side->features[c].data()[i * kDim + j] = static_cast<float>(j == 0 ? rng.uniform(0, 2.5) : 0.0);
+      for (int64_t i = 0; i < kPool; ++i)
+        for (int64_t j = 1; j < kDim; ++j)
+          side->features[c].data()[i * kDim + j] =
+              static_cast<float>(0.1 * side->features[c].data()[i * kDim] + rng.uniform(-0.02, 0.02));
+    }
+  }
+  return d;
+}
+
+FlowConfig speed_config(const char* coupling) {
+  FlowConfig c;
+  c.name = "pair-draw";
+  c.arch.d_model = 16, c.arch.layers = 1, c.arch.heads = 2, c.arch.d_ff = 32;
+  c.train.batch = 64, c.train.coupling_k = 128, c.train.coupling = coupling;
+  return c;
+}
+
+// Draws until the stream picks condition `want`; returns that step's stats.
+FlowStepStats draw_condition(const FlowConfig& cfg, const FlowTrainData& d, int64_t want, FlowPairDraw& draw) {
+  FlowTrainer tr(cfg, d);
+  Rng rng(5);
+  FlowStepStats st;
+  for (int tries = 0; tries < 200; ++tries) {
+    st = FlowStepStats{};
+    if (draw.draw(rng, d, *tr.model, st) == want) return st;
+  }
+  FAIL("condition never drawn");
+  return st;
+}
+
+}  // namespace
+
+TEST_CASE("flow pair draw: forward-speed pair statistics follow the coupling") {
+  const FlowTrainData d = speed_data();
+  const FlowConfig nn = speed_config("nn");
+  FlowPairDraw draw(nn.train, kDim);
+  const FlowStepStats st = draw_condition(nn, d, 1, draw);
+  double ms = 0, mt = 0;
+  for (int64_t i = 0; i < nn.train.batch; ++i) {
+    ms += d.source.features[1].data()[int64_t(draw.rows_s[i]) * kDim];
+    mt += d.target.features[1].data()[int64_t(draw.rows_t[draw.pi[i]]) * kDim];
+  }
+  CHECK(st.pair_vx_source == doctest::Approx(ms / nn.train.batch).epsilon(1e-12));
+  CHECK(st.pair_vx_target == doctest::Approx(mt / nn.train.batch).epsilon(1e-12));
+  CHECK(st.pair_vx_corr > 0.95);  // the features say speed: nearest neighbours keep it
+
+  const FlowConfig rnd = speed_config("random");
+  FlowPairDraw random_draw(rnd.train, kDim);
+  const FlowStepStats sr = draw_condition(rnd, d, 1, random_draw);
+  CHECK(std::fabs(sr.pair_vx_corr) < 0.4);  // 64 independent pairs
+
+  FlowPairDraw other_draw(nn.train, kDim);
+  CHECK(std::isnan(draw_condition(nn, d, 2, other_draw).pair_vx_corr));  // not a root-vel condition
+  FlowPairDraw null_draw(nn.train, kDim);
+  CHECK(std::isnan(draw_condition(nn, d, 0, null_draw).pair_vx_source));
+}
