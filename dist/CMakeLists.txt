@@ -13,7 +13,7 @@ target_link_libraries(mf_dist PUBLIC mf_nn MPI::MPI_C)
 target_compile_definitions(mf_dist INTERFACE MF_HAVE_MPI=1 MF_MPIEXEC="${MPIEXEC_EXECUTABLE}")
 
 # End-to-end checks with `mpirun -np 2` on the built moreflow binary (tests/dist/run_mpi_checks.sh).
-if(MF_BUILD_TESTS)
+if(MF_BUILD_TESTS AND MF_BUILD_CLI)
   enable_testing()
   set(MF_DIST_CHECKS ${PROJECT_SOURCE_DIR}/tests/dist/run_mpi_checks.sh)
   foreach(check vq-bit-identity flow-bit-identity resume-2-to-1 dead-rank-hang dead-rank-exit)

@@ -21,6 +21,10 @@ double read_number(const nlohmann::json& j, const char* key, const std::string& 
   return v.get<double>();
 }
 
+double read_optional_number(const nlohmann::json& j, const char* key, const std::string& where) {
+  return j.contains(key) ? read_number(j, key, where) : std::numeric_limits<double>::quiet_NaN();
+}
+
 int64_t read_count(const nlohmann::json& j, const char* key, const std::string& where) {
   if (!j.contains(key) || !j.at(key).is_number_integer())
     throw std::runtime_error(where + ": field '" + key + "': expected an integer");
@@ -99,13 +103,11 @@ EvalTable table_from_json(const nlohmann::json& j, const std::string& origin) {
       c.jerk = read_count(m, "jerk", w);
       c.joint_limit = read_count(m, "joint_limit", w);
       // optional (tables written before the jerk percentiles): absent -> NaN
-      auto optional_number = [&](const char* key) {
-        return m.contains(key) ? read_number(m, key, w) : std::numeric_limits<double>::quiet_NaN();
-      };
-      c.jerk_p50 = optional_number("jerk_p50"), c.jerk_p99 = optional_number("jerk_p99");
-      c.jerk_p50_distal = optional_number("jerk_p50_distal"), c.jerk_p99_distal = optional_number("jerk_p99_distal");
-      c.jerk_p50_proximal = optional_number("jerk_p50_proximal");
-      c.jerk_p99_proximal = optional_number("jerk_p99_proximal");
+      c.jerk_p50 = read_optional_number(m, "jerk_p50", w), c.jerk_p99 = read_optional_number(m, "jerk_p99", w);
+      c.jerk_p50_distal = read_optional_number(m, "jerk_p50_distal", w);
+      c.jerk_p99_distal = read_optional_number(m, "jerk_p99_distal", w);
+      c.jerk_p50_proximal = read_optional_number(m, "jerk_p50_proximal", w);
+      c.jerk_p99_proximal = read_optional_number(m, "jerk_p99_proximal", w);
       if (m.contains("ali_feature_error")) {
         if (!m.at("ali_feature_error").is_array()) throw std::runtime_error(w + ": field 'ali_feature_error': expected an array");
         for (const auto& v : m.at("ali_feature_error"))

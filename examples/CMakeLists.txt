@@ -18,4 +18,9 @@ elseif(TARGET mf_infer_shared)
   target_include_directories(moreflow-embed-example PRIVATE ${PROJECT_SOURCE_DIR}/infer)
   target_link_libraries(moreflow-embed-example PRIVATE mf_infer_shared)
   set_target_properties(moreflow-embed-example PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+  if(MF_SANITIZE)
+    # The sanitized library carries clang's C++ UBSan checks (vptr, function type), whose runtime
+    # only the C++ driver links.
+    set_target_properties(moreflow-embed-example PROPERTIES LINKER_LANGUAGE CXX)
+  endif()
 endif()

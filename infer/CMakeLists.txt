@@ -55,7 +55,7 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/moreflow.pc DESTINATION ${CMAKE_INSTAL
 if(MF_BUILD_TESTS)
   enable_testing()  # before the top level's (infer/ is added first), as dist/ does
 endif()
-if(MF_BUILD_TESTS AND NOT MF_SANITIZE)
+if(MF_BUILD_TESTS AND MF_BUILD_CLI AND NOT MF_SANITIZE AND NOT MF_SANITIZE_THREAD)
   add_test(NAME "infer: install and run examples/embed.c against the package"
     COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
             -DMOREFLOW=$<TARGET_FILE:moreflow> -DWORK=${CMAKE_CURRENT_BINARY_DIR}/install-check
@@ -63,7 +63,7 @@ if(MF_BUILD_TESTS AND NOT MF_SANITIZE)
   set_tests_properties("infer: install and run examples/embed.c against the package" PROPERTIES
     ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE" TIMEOUT 300)
 endif()
-if(MF_BUILD_TESTS)
+if(MF_BUILD_TESTS AND MF_BUILD_CLI)
   add_test(NAME "infer: export-model --verify matches the flow retarget path"
     COMMAND $<TARGET_FILE:moreflow> export-model --random tiny --source human --target small-humanoid
             --out ${CMAKE_CURRENT_BINARY_DIR}/verify-tiny.mfm --verify 6)

@@ -14,6 +14,11 @@ target_compile_definitions(mf_test_main PUBLIC
 # mf_add_test_suite(<module> <libs>...): builds tests/<module>/*.cpp into mf_tests_<module>.
 function(mf_add_test_suite module)
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/*.cpp)
+  if(MF_SANITIZE_THREAD)
+    # The allocation-counting tests replace operator new/delete, which TSan's static runtime
+    # defines as well (the link fails); they test no threading and run in the other two builds.
+    list(FILTER srcs EXCLUDE REGEX "/(test_pool|test_no_alloc)\\.cpp$")
+  endif()
   if(NOT srcs)
     return()
   endif()

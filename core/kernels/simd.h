@@ -126,7 +126,9 @@ inline vf vgt_mask(vf a, vf b) { return a > b ? 1.0f : 0.0f; }
 inline float vreduce_add(vf v) { return v; }
 inline float vreduce_max(vf v) { return v; }
 inline vf vround_nearest(vf a) { return std::nearbyint(a); }
-inline vf vscale_pow2(vf a, vf n) { return std::ldexp(a, static_cast<int>(n)); }
+// A NaN lane stays NaN without the cast (converting NaN to int is undefined behaviour; clang's
+// UBSan flags it). Finite n are integral and within [-126, 128] here (vexp clamps x).
+inline vf vscale_pow2(vf a, vf n) { return n == n ? std::ldexp(a, static_cast<int>(n)) : a + n; }
 #endif
 
 // exp(x) for float lanes: range reduction x = n ln2 + r, |r| <= ln2/2, then a degree-6

@@ -199,7 +199,9 @@ TEST_CASE("elementwise: operators and scalar ops, values and gradients") {
       {"rdiv_scalar", [](const TensorD& x) { return rdiv_scalar(-1.25, x); }},
       {"neg", [](const TensorD& x) { return neg(x); }},
   };
-  for (const auto& [name, f] : scalar_ops) {
+  for (const auto& entry : scalar_ops) {
+    const auto& name = entry.first;
+    const auto& f = entry.second;
     INFO("name: " << std::string(name));
     CHECK_GRADCHECK([&](const std::vector<TensorD>& in) { return f(in[0]); }, std::vector<TensorD>{a});
   }
@@ -554,7 +556,9 @@ TEST_CASE("kernels: an element's result does not depend on where its range start
   for (Isa isa : available_isas()) {
     INFO("isa_name(isa): " << std::string(isa_name(isa)));
     set_isa_for_testing(isa);
-    for (const auto& [name, f] : fwds) {
+    for (const auto& entry : fwds) {
+      const auto& name = entry.first;
+      const auto& f = entry.second;
       INFO("name: " << std::string(name));
       std::vector<float> whole(n), part(n);
       f(whole.data(), x.data(), n);
@@ -563,7 +567,9 @@ TEST_CASE("kernels: an element's result does not depend on where its range start
         CHECK(std::memcmp(part.data() + begin, whole.data() + begin, sizeof(float) * len) == 0);
       }
     }
-    for (const auto& [name, f] : bwds) {
+    for (const auto& entry : bwds) {
+      const auto& name = entry.first;
+      const auto& f = entry.second;
       INFO("name: " << std::string(name));
       std::vector<float> whole(n, 0.0f), part(n, 0.0f);
       f(whole.data(), dy.data(), x.data(), n);
@@ -624,7 +630,9 @@ TEST_CASE("elementwise: shape errors name the op and both shapes") {
       {"mul", [&] { return a * b; }},
       {"div", [&] { return div(b, a); }},
   };
-  for (const auto& [op, call] : calls) {
+  for (const auto& entry : calls) {
+    const auto& op = entry.first;
+    const auto& call = entry.second;
     INFO("op: " << std::string(op));
     try {
       call();

@@ -199,7 +199,9 @@ TEST_CASE("loss: smooth_l1 and mse match PyTorch (fixture, float32 and float64)"
     CHECK_ALLCLOSE(target.grad(), fx[tag + ".dtarget"].as_double(), atol, rtol);
   };
   // float32: a mean of 132 terms below 4 (1e-6 relative + 1e-7 absolute); float64: 1e-13.
-  for (const auto& [tag, beta] : betas) {
+  for (const auto& entry : betas) {  // (clang 14 cannot capture a structured binding in INFO)
+    const auto& tag = entry.first;
+    const auto& beta = entry.second;
     INFO("tag: " << std::string(tag));
     const double b = beta;
     run(0.0f, std::string("smooth_l1.beta") + tag, [b](const Tensor& p, const Tensor& t) {

@@ -47,7 +47,14 @@ void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::f
 
 // The C allocation functions, counted too where no sanitizer owns them (ASan and friends
 // interpose malloc themselves; there the operator new hook and the pool counter remain).
-#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+// (GCC defines __SANITIZE_*__; clang answers __has_feature.)
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define MF_ALLOCATION_COUNTER_SANITIZED 1
+#endif
+#endif
+#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__) && \
+    !defined(MF_ALLOCATION_COUNTER_SANITIZED)
 #define MF_COUNT_MALLOC 1
 extern "C" {
 void* __libc_malloc(std::size_t);
