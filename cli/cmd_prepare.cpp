@@ -63,6 +63,8 @@ nlohmann::json clip_json(const PrepareClipReport& c) {
           {"limit_violations", c.ik.limit_violations},
           {"frames_with_penetration", c.ik.frames_with_penetration},
           {"max_stance_gap_m", c.ik.max_stance_gap},
+          {"jerk_p99_m_s3", c.jerk_p99},
+          {"jerk_frames_over", c.jerk_frames_over},
           {"jitter_ratio", c.ik.jitter_ratio},
           {"ik_fps_per_core", c.ik.frames_per_second()}};
 }
@@ -102,7 +104,7 @@ void run_prepare(const PrepareArgs& a) {
         std::printf("  ee %.4f / %.4f m  hits %lld/%lld  %6.0f fps", c.ik.ee_error_mean, c.ik.ee_error_p95,
                     static_cast<long long>(c.ik.limit_hits), static_cast<long long>(c.ik.joint_frames),
                     c.ik.frames_per_second());
-      std::printf("\n");
+      std::printf("  jerk p99 %5.0f, %d fr > %g\n", c.jerk_p99, c.jerk_frames_over, opt.jerk_threshold);
       std::fflush(stdout);
     }
     if (tty) draw_bar(done, total, c.name);
@@ -138,6 +140,10 @@ void run_prepare(const PrepareArgs& a) {
     std::printf("retargeting: %.0f frames per second per core (%.1f s CPU)\n", rep.ik_frames_per_second(),
                 rep.ik_cpu_seconds);
   }
+  std::printf("jerk (largest body jerk per frame, every body): %.1f %% of %lld frames over %g m/s^3, p50 / p99 "
+              "%.0f / %.0f m/s^3 (real capture at 30 fps: p50 about 220, p99 about 2,000)\n",
+              rep.jerk_frames ? 100.0 * double(rep.jerk_frames_over) / double(rep.jerk_frames) : 0.0,
+              static_cast<long long>(rep.jerk_frames), opt.jerk_threshold, rep.jerk_p50, rep.jerk_p99);
   std::printf("wrote %s in %.1f s\n", a.out.c_str(), rep.wall_seconds);
 
   if (!a.report_json.empty()) {
@@ -160,6 +166,11 @@ void run_prepare(const PrepareArgs& a) {
                         {"max_stance_gap_m", rep.max_stance_gap},
                         {"ik_cpu_seconds", rep.ik_cpu_seconds},
                         {"ik_fps_per_core", rep.ik_frames_per_second()},
+                        {"jerk_threshold_m_s3", opt.jerk_threshold},
+                        {"jerk_frames", rep.jerk_frames},
+                        {"jerk_frames_over", rep.jerk_frames_over},
+                        {"jerk_p50_m_s3", rep.jerk_p50},
+                        {"jerk_p99_m_s3", rep.jerk_p99},
                         {"wall_seconds", rep.wall_seconds},
                         {"threads", a.threads}};
     nlohmann::json per = nlohmann::json::array();

@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "kinematics/character.h"
+#include "kinematics/motion_jerk.h"
 
 namespace mf::eval {
 
@@ -47,20 +48,14 @@ struct NaturalnessReport {
   void add(const NaturalnessReport& other);  // totals (flags and jerks concatenated)
 };
 
-// The largest body jerk of each frame, |x_{t+2} - 3 x_{t+1} + 3 x_t - x_{t-1}| fps^3 maximised over
-// the bodies b with include[b] != 0 (all bodies when `include` is empty), from world positions
-// `x` [T * B] (frame-major); [T], NaN at the frames lacking the stencil (the first, the last two).
-// What the jerk test of naturalness() thresholds; callable on positions from anywhere (e.g.
-// forward kinematics of a written file).
-std::vector<double> largest_body_jerk(const std::vector<Eigen::Vector3d>& x, int frames, int bodies, double fps,
-                                      const std::vector<uint8_t>& include = {});
+// The per-frame largest body jerk and its percentiles: kinematics/motion_jerk.h.
+using kin::largest_body_jerk;
+using kin::percentile;
 
 // The jerk report's body groups: distal[b] = 1 for the end-effector and foot bodies (hands, feet:
 // the ends of the chains, where decoded motion jitters most), 0 for the rest (root, spine, limbs).
 std::vector<uint8_t> distal_bodies(const kin::Character& character);
 
-// The q-th percentile (0 < q <= 100, nearest rank) of the finite values of v; NaN if none.
-double percentile(std::vector<double> v, double q);
 
 // Ground clearances c_b [num_bodies] from a standing pose (see the header comment).
 std::vector<double> ground_clearances(const kin::Character& character, const kin::Pose& standing);

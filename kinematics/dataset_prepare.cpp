@@ -1,5 +1,6 @@
 // prepare_dataset: human BVH clips -> one character's dataset (dataset_prepare.h has the routes,
 // the split rule and the threading rule).
+#include "kinematics/motion_jerk.h"
 #include "kinematics/dataset_prepare.h"
 
 #include <omp.h>
@@ -78,6 +79,7 @@ struct Prepared {
   Tensor features;
   std::vector<double> raw;
   IkReport ik;
+  std::vector<double> jerk;  // [frames] the target motion's largest body jerk (NaN without a stencil)
   std::exception_ptr error;
 };
 
@@ -119,7 +121,7 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
   const int64_t total = static_cast<int64_t>(kept.size());
   const int64_t chunk = 8 * nthreads;
   std::vector<Prepared> out(static_cast<size_t>(chunk));
-  std::vector<double> all_errors;
+  std::vector<double> all_errors, all_jerks;
   for (int64_t begin = 0; begin < total; begin += chunk) {
     const int64_t end = std::min(total, begin + chunk);
 #pragma omp parallel for schedule(dynamic, 1) num_threads(nthreads)
@@ -136,11 +138,14 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
         if (route == PrepareRoute::Same) {
           p.features = encode_motion(src, m, target.contact);
           if (opt.keep_raw) p.raw = src.motion_to_skeleton_channels(m);
+          p.jerk = largest_body_jerk(body_positions(src, m), int(m.frames.size()), src.num_bodies(), m.fps);
         } else {
           IkRetargeter& r = *retargeters[static_cast<size_t>(omp_get_thread_num())];
           IkResult res = r.retarget(m);
           res.motion.fps = m.fps;
           p.features = encode_motion(*target.character, res.motion, target.contact);
+          const Character& tc = *target.character;
+          p.jerk = largest_body_jerk(body_positions(tc, res.motion), int(res.motion.frames.size()), tc.num_bodies(), m.fps);
           if (opt.keep_raw) p.raw = tgt_skel ? tgt_skel->motion_to_skeleton_channels(res.motion) : std::move(res.qpos);
           p.ik = std::move(res.report);
         }
@@ -171,6 +176,14 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
       p.ik.ee_errors.clear();
       p.ik.ee_errors.shrink_to_fit();
       c.ik = p.ik;
+      c.jerk_p99 = percentile(p.jerk, 99);
+      for (double j : p.jerk) {
+        if (!std::isfinite(j)) continue;
+        ++rep.jerk_frames;
+        if (j > opt.jerk_threshold) ++c.jerk_frames_over;
+      }
+      rep.jerk_frames_over += c.jerk_frames_over;
+      all_jerks.insert(all_jerks.end(), p.jerk.begin(), p.jerk.end());
       rep.frames += c.frames;
       rep.seconds += c.seconds;
       rep.limit_hits += c.ik.limit_hits;
@@ -190,6 +203,8 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
   rep.ee_error_mean = all_errors.empty() ? 0 : sum / static_cast<double>(all_errors.size());
   rep.ee_error_p95 = quantile_sorted(all_errors, 0.95);
   rep.ee_error_max = all_errors.empty() ? 0 : all_errors.back();
+  rep.jerk_p50 = percentile(all_jerks, 50);
+  rep.jerk_p99 = percentile(all_jerks, 99);
 
   builder.set_split(split);
   nlohmann::json keep = nlohmann::json::array();

@@ -42,6 +42,8 @@ struct PrepareClipReport {
   int frames = 0;                  // at the dataset's fps
   double seconds = 0;              // frames / fps
   IkReport ik;                     // Skeleton and Ik routes (ee errors, limit hits, timing)
+  double jerk_p99 = 0;             // the clip's per-frame largest body jerk, p99 (m/s^3)
+  int jerk_frames_over = 0;        // frames above PrepareOptions::jerk_threshold
 };
 
 // Totals over the kept clips.
@@ -57,6 +59,11 @@ struct PrepareReport {
   int64_t limit_hits = 0, joint_frames = 0, limit_violations = 0;
   int frames_with_penetration = 0;
   double max_stance_gap = 0;             // m, worst clip
+  // The target motion's per-frame largest body jerk (kinematics/motion_jerk.h; every body, at
+  // the dataset's fps) over every kept clip: frames with the stencil, those above
+  // PrepareOptions::jerk_threshold, and the p50 / p99 (m/s^3).
+  int64_t jerk_frames = 0, jerk_frames_over = 0;
+  double jerk_p50 = 0, jerk_p99 = 0;
   double ik_cpu_seconds = 0;             // summed per-clip retarget() thread CPU time
   double wall_seconds = 0;               // whole build
   // IK frames per second per core: frames / ik_cpu_seconds (0 for the Same route).
@@ -74,6 +81,7 @@ struct PrepareOptions {
   SplitPart stats_from = SplitPart::Train;
   bool keep_raw = true;
   int threads = 1;
+  double jerk_threshold = 2000.0;     // m/s^3, the report's jerk count (eval's NAT threshold)
   // Called after each kept clip, from the calling thread, in dataset order.
   std::function<void(int done, int total, const PrepareClipReport& clip)> progress;
 };

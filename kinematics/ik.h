@@ -111,9 +111,15 @@ struct IkOptions {
   int iterations = 4;                 // Gauss-Newton steps per frame (warm-started)
   int first_frame_iterations = 40;    // from the rest pose
   double step_tolerance = 1e-5;       // stop a frame's steps when max |dq| falls below
-  double damping = 1e-4;              // lambda (Levenberg-Marquardt)
+  // Regularisation (raised from 1e-4 / 2e-3, issue #22: with 1e-4 a joint at a limit or a
+  // straight knee acted as a singularity and the converged frame-to-frame solution spiked).
+  double damping = 1e-2;              // lambda (Levenberg-Marquardt)
   double posture_weight = 2e-3;       // toward the rest posture, per joint dof
-  double smoothness_weight = 2e-3;    // toward the previous frame, per joint dof
+  double smoothness_weight = 1e-2;    // toward the previous frame, per joint dof
+  // A Ground task's orientation weight times this while its source foot is in swing: the target
+  // ankle's range cannot follow a human toe-off's pitch, and at full weight the rest of it went
+  // into the knee (issue #22). 1: no change.
+  double swing_orientation_factor = 0.3;
   double velocity_limit = 20.0;       // rad/s (m/s for slides) per joint dof; <= 0: none
   bool self_collision = true;
   double collision_margin = 0.005;    // m: penetrating contacts are pushed apart to this distance
@@ -159,6 +165,17 @@ struct IkTargets {
 };
 // Throws std::invalid_argument for an empty motion or poses of the wrong size.
 IkTargets make_ik_targets(const Character& source, const IkConfig& config, const Motion& motion);
+
+// The yaw [T] that turns Ground point task i's rest offset (the target foot's offset from the
+// source foot) at each frame: on stance frames the source foot's own heading foot_yaw[t * P + i];
+// in swing the root's heading root_yaw[t] plus the foot-root difference interpolated (the short
+// way round) between the stance frames before and after, held before the first and after the
+// last stance frame (the root's heading when the foot is never in stance). A foot's heading is
+// ill-conditioned as its forward axis turns vertical at toe-off (and flips by 180 degrees when
+// a runner's heel kicks up): it swung the offset by up to 80 degrees within 4 frames, the main
+// source of the IK result's jerk (issue #22).
+std::vector<double> ground_offset_yaws(const std::vector<double>& foot_yaw, const std::vector<double>& root_yaw,
+                                       const std::vector<uint8_t>& stance, int point, int num_points);
 
 // What retargeting one clip measured.
 struct IkReport {

@@ -489,7 +489,10 @@ void IkRetargeter::Impl::build_tasks(const IkTargets& tg, int t, int ncontacts) 
     if (k.orientation_weight > 0) {
       const Eigen::Vector3d er =
           so3_log(Eigen::Matrix3d(tg.point_rotation[ti].toRotationMatrix() * point_rotation(point_ref[i]).transpose()));
-      for (int r = 0; r < 3; ++r) e[3 + r] = er[r], w[3 + r] = k.orientation_weight;
+      const double ow = k.frame == IkPointFrame::Ground && !tg.stance[ti]
+                            ? k.orientation_weight * cfg.options.swing_orientation_factor  // a swinging foot
+                            : k.orientation_weight;
+      for (int r = 0; r < 3; ++r) e[3 + r] = er[r], w[3 + r] = ow;
       rows = 6;
     }
     accumulate_rows(nv, cols.data(), n, J.data(), rows, e.data(), w.data(), H.data(), g.data());

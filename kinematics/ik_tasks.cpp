@@ -170,7 +170,8 @@ void read_options(const IkSpecReader& r, const json& j, IkOptions& o) {
   r.check_keys(f, j,
                {"iterations", "first_frame_iterations", "step_tolerance", "damping", "posture_weight", "smoothness_weight",
                 "velocity_limit", "self_collision", "collision_margin", "collision_weight", "collision_rounds", "ground",
-                "ground_weight", "flight_shift_decay", "source_ground_from_clip", "source_contact_smoothing"});
+                "ground_weight", "flight_shift_decay", "source_ground_from_clip", "source_contact_smoothing",
+                "swing_orientation_factor"});
   auto num = [&](const char* k, double& x, double lo) {
     if (j.contains(k)) x = r.number(f + "." + k, j[k], lo);
   };
@@ -189,6 +190,7 @@ void read_options(const IkSpecReader& r, const json& j, IkOptions& o) {
   num("damping", o.damping, 0);
   num("posture_weight", o.posture_weight, 0);
   num("smoothness_weight", o.smoothness_weight, 0);
+  num("swing_orientation_factor", o.swing_orientation_factor, 0);
   num("velocity_limit", o.velocity_limit, -std::numeric_limits<double>::infinity());
   flag("self_collision", o.self_collision);
   num("collision_margin", o.collision_margin, 0);
@@ -454,6 +456,30 @@ IkConfig make_ik_config(const LoadedCharacter& source, const LoadedCharacter& ta
   return cfg;
 }
 
+std::vector<double> ground_offset_yaws(const std::vector<double>& foot_yaw, const std::vector<double>& root_yaw,
+                                       const std::vector<uint8_t>& stance, int i, int P) {
+  const int T = static_cast<int>(root_yaw.size());
+  auto wrap = [](double a) { return std::atan2(std::sin(a), std::cos(a)); };
+  std::vector<int> planted;
+  for (int t = 0; t < T; ++t)
+    if (stance[static_cast<size_t>(t) * P + i]) planted.push_back(t);
+  std::vector<double> d(static_cast<size_t>(T), 0.0);  // foot yaw - root yaw
+  for (int t : planted) d[t] = wrap(foot_yaw[static_cast<size_t>(t) * P + i] - root_yaw[t]);
+  if (!planted.empty()) {
+    for (int t = 0; t < planted.front(); ++t) d[t] = d[planted.front()];
+    for (int t = planted.back() + 1; t < T; ++t) d[t] = d[planted.back()];
+    for (size_t j = 0; j + 1 < planted.size(); ++j) {
+      const int a = planted[j], b = planted[j + 1];
+      const double da = d[a], db = da + wrap(d[b] - da);
+      for (int t = a + 1; t < b; ++t) d[t] = da + (db - da) * (t - a) / double(b - a);
+    }
+  }
+  std::vector<double> yaw(static_cast<size_t>(T));
+  for (int t = 0; t < T; ++t)
+    yaw[t] = stance[static_cast<size_t>(t) * P + i] ? foot_yaw[static_cast<size_t>(t) * P + i] : root_yaw[t] + d[t];
+  return yaw;
+}
+
 IkTargets make_ik_targets(const Character& source, const IkConfig& cfg, const Motion& motion) {
   if (motion.frames.empty()) throw std::invalid_argument("make_ik_targets: the source motion has no frames");
   if (!(motion.fps > 0)) throw std::invalid_argument("make_ik_targets: fps must be positive, found " + std::to_string(motion.fps));
@@ -497,6 +523,7 @@ IkTargets make_ik_targets(const Character& source, const IkConfig& cfg, const Mo
   out.orientation.resize(static_cast<size_t>(T) * O);
   out.stance.assign(static_cast<size_t>(T) * P, 0);
   const IkRootTask& root = cfg.root;
+  std::vector<double> foot_yaw(static_cast<size_t>(T) * P, 0.0), root_yaw(static_cast<size_t>(T), 0.0);
   for (int t = 0; t < T; ++t) {
     const BodyFrames& f = fr[t];
     const Eigen::Vector3d pr = f.position[root.position_source];
@@ -504,6 +531,7 @@ IkTargets make_ik_targets(const Character& source, const IkConfig& cfg, const Mo
                                            root.target_rest_height + root.scale * (pr.z() - g - root.source_rest_height));
     Eigen::Quaterniond ref = (f.rotation[root.orientation_source] * root.source_map).normalized();
     const double yaw_root = heading_yaw((f.rotation[0] * source.root_reference()).normalized());
+    root_yaw[t] = yaw_root;
     if (root.upright) ref = yaw_rotation(heading_yaw(ref));
     out.root_rotation[t] = (ref * root.target_map).normalized();
     for (int i = 0; i < P; ++i) {
@@ -511,10 +539,9 @@ IkTargets make_ik_targets(const Character& source, const IkConfig& cfg, const Mo
       const size_t ti = static_cast<size_t>(t) * P + i;
       const Eigen::Vector3d p = f.position[k.source_body];
       if (k.frame == IkPointFrame::Ground) {
-        const double yaw = heading_yaw((f.rotation[k.source_body] * k.source_heading_map).normalized());
-        const Eigen::Vector2d off = Eigen::Rotation2Dd(yaw) * k.rest_offset_xy;
-        out.point[ti] = Eigen::Vector3d(k.scale * p.x() + off.x(), k.scale * p.y() + off.y(),
-                                        k.target_rest_z + k.scale * (p.z() - g - k.source_rest_z));
+        // the rest offset is added below, once the stance flags are known (ground_offset_yaws)
+        foot_yaw[ti] = heading_yaw((f.rotation[k.source_body] * k.source_heading_map).normalized());
+        out.point[ti] = Eigen::Vector3d(k.scale * p.x(), k.scale * p.y(), k.target_rest_z + k.scale * (p.z() - g - k.source_rest_z));
         for (int foot : k.source_feet) out.stance[ti] |= contact[static_cast<size_t>(t) * B + foot];
       } else {
         const Eigen::Vector3d rel = yaw_rotation(-yaw_root) * (p - f.position[k.source_anchor]);
@@ -536,6 +563,15 @@ IkTargets make_ik_targets(const Character& source, const IkConfig& cfg, const Mo
         for (int u = std::max(0, t - k); u <= std::min(T - 1, t + k); ++u, ++n) on += raw[static_cast<size_t>(u) * P + i];
         out.stance[static_cast<size_t>(t) * P + i] = 2 * on > n;
       }
+  }
+  for (int i = 0; i < P; ++i) {
+    const IkPointTask& kp = cfg.points[i];
+    if (kp.frame != IkPointFrame::Ground) continue;
+    const std::vector<double> yaw = ground_offset_yaws(foot_yaw, root_yaw, out.stance, i, P);
+    for (int t = 0; t < T; ++t) {
+      const Eigen::Vector2d off = Eigen::Rotation2Dd(yaw[t]) * kp.rest_offset_xy;
+      out.point[static_cast<size_t>(t) * P + i] += Eigen::Vector3d(off.x(), off.y(), 0.0);
+    }
   }
   return out;
 }

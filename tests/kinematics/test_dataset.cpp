@@ -27,6 +27,7 @@
 #include "kinematics/dataset.h"
 #include "kinematics/dataset_prepare.h"
 #include "kinematics/mjcf_character.h"
+#include "kinematics/motion_jerk.h"
 #include "kinematics/npz.h"
 #include "kinematics/resample.h"
 #include "kinematics/rotation.h"
@@ -868,6 +869,28 @@ TEST_CASE("prepare: routes, kept split parts, categories and IK reports") {
   // The stored qpos track decodes to the motion whose features were stored.
   const auto& mc = dynamic_cast<const MjcfCharacter&>(*robot.character);
   const Motion back = motion_from_raw_track(mc, rd, 0);
+  // The jerk report is the IK result's own: frames with the stencil, the count over the
+  // threshold and each clip's p99 agree with kinematics/motion_jerk.h on the stored motions.
+  {
+    int64_t stencil_frames = 0, over = 0;
+    std::vector<double> all;
+    for (size_t i = 0; i < rd.clips().size(); ++i) {
+      const Motion mi = motion_from_raw_track(mc, rd, static_cast<int>(i));
+      const std::vector<double> j = largest_body_jerk(body_positions(mc, mi), int(mi.frames.size()), mc.num_bodies(), mi.fps);
+      int clip_over = 0;
+      for (double v : j)
+        if (std::isfinite(v)) ++stencil_frames, clip_over += v > opt.jerk_threshold;
+      over += clip_over;
+      CHECK(rr.clips[i].jerk_frames_over == clip_over);
+      CHECK(rr.clips[i].jerk_p99 == doctest::Approx(percentile(j, 99)).epsilon(1e-6));
+      all.insert(all.end(), j.begin(), j.end());
+    }
+    CHECK(rr.jerk_frames == stencil_frames);
+    CHECK(rr.jerk_frames_over == over);
+    CHECK(rr.jerk_p99 == doctest::Approx(percentile(all, 99)).epsilon(1e-6));
+    CHECK(rr.jerk_p50 > 0);
+    CHECK(rr.jerk_p99 >= rr.jerk_p50);
+  }
   const Tensor again = encode_motion(mc, back, robot.contact);
   CHECK(std::memcmp(again.data(), rd.clips()[0].features.data(), again.numel() * sizeof(float)) == 0);
   // Half-human by scaling: root height channel is half the human's for the same clip.

@@ -453,3 +453,32 @@ TEST_CASE("ik: a real Bandai walk and bow to t1 (shared data)") {
     if (rep.stance_frames > 0) CHECK(rep.max_stance_gap < 0.01);
   }
 }
+
+// The Ground tasks' offset yaw (issue #22): the foot's own heading only where it is planted; in
+// swing the root's heading plus the foot-root difference interpolated the short way round.
+TEST_CASE("ik: ground offset yaw follows the planted foot and interpolates through the swing") {
+  const double pi = 3.14159265358979323846, deg = pi / 180;
+  // one point task (P = 1), 7 frames: stance at 0-1 and 5-6, swing at 2-4 where the foot's own
+  // heading is garbage (a toe-off: the forward axis near vertical)
+  const std::vector<uint8_t> stance = {1, 1, 0, 0, 0, 1, 1};
+  const std::vector<double> root = {0, 0, 0.1, 0.2, 0.3, 0.4, 0.4};
+  const std::vector<double> foot = {170 * deg, 170 * deg, 1.0, -2.0, 3.0, 0.4 - 170 * deg, 0.4 - 170 * deg};
+  const std::vector<double> y = ground_offset_yaws(foot, root, stance, 0, 1);
+  REQUIRE(y.size() == 7);
+  CHECK(y[0] == foot[0]);
+  CHECK(y[6] == foot[6]);
+  // d goes from +170 deg (frame 1) to -170 deg (frame 5) through 180 deg, not through 0:
+  // +175, +180, +185 deg at frames 2, 3, 4
+  for (int t = 2; t <= 4; ++t) {
+    const double d = (170 + 5.0 * (t - 1)) * deg;
+    CHECK(std::fabs(std::remainder(y[t] - (root[t] + d), 2 * pi)) < 1e-12);
+  }
+  // held before the first and after the last stance frame; the root's heading with no stance
+  const std::vector<uint8_t> late = {0, 0, 1, 0};
+  const std::vector<double> r4 = {0.5, 0.6, 0.7, 0.8}, f4 = {9, 9, 1.0, 9};
+  const std::vector<double> y4 = ground_offset_yaws(f4, r4, late, 0, 1);
+  CHECK(y4[0] == doctest::Approx(0.5 + (1.0 - 0.7)));
+  CHECK(y4[3] == doctest::Approx(0.8 + (1.0 - 0.7)));
+  const std::vector<double> none = ground_offset_yaws(f4, r4, {0, 0, 0, 0}, 0, 1);
+  CHECK(none == r4);
+}
