@@ -53,6 +53,7 @@ if(NOT mujoco_FOUND)
 endif()
 
 include(cmake/MultiIsa.cmake)
+include(cmake/PrecompiledHeaders.cmake)
 
 add_subdirectory(core)
 # Module folders after core (a folder without a CMakeLists.txt is skipped; -DMF_MODULES=... trims).

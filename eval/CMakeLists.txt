@@ -12,3 +12,4 @@ add_library(mf_eval STATIC
   evaluate.cpp)
 target_include_directories(mf_eval PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mf_eval PUBLIC mf_flow mf_vq mf_kinematics mf_coupling Eigen3::Eigen)
+mf_precompile_headers(mf_eval JSON EIGEN)

@@ -77,4 +77,5 @@ add_library(mf_kinematics STATIC ${MF_KIN_SOURCES} ${gen})
 target_include_directories(mf_kinematics PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mf_kinematics PUBLIC mf_core Eigen3::Eigen nlohmann_json::nlohmann_json
                       PRIVATE mujoco::mujoco pugixml::pugixml xxhash z)  # xxhash, zlib: dataset files, .npz
+mf_precompile_headers(mf_kinematics JSON EIGEN)
 target_compile_definitions(mf_kinematics PUBLIC MF_EMBEDDED_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")

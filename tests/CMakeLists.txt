@@ -24,6 +24,19 @@ function(mf_add_test_suite module)
   endif()
   add_executable(mf_tests_${module} ${srcs})
   target_link_libraries(mf_tests_${module} PRIVATE mf_test_main ${ARGN})
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    # GCC 12's -Warray-bounds / -Wstringop-overflow false positives on std::string operator+ with
+    # a literal (GCC bugs 105329, 105651), which the precompiled headers' inlining exposes in the
+    # tests' path helpers (MF_SHARED_DATA_DIR + "/...").
+    target_compile_options(mf_tests_${module} PRIVATE -Wno-array-bounds -Wno-stringop-overflow)
+  endif()
+  if(module MATCHES "^(core|coupling|infer|dist)$")
+    mf_precompile_headers(mf_tests_${module} DOCTEST)
+  elseif(module STREQUAL "nn")
+    mf_precompile_headers(mf_tests_${module} DOCTEST JSON)
+  else()  # the suites on kinematics: nlohmann-json and Eigen come with it
+    mf_precompile_headers(mf_tests_${module} DOCTEST JSON EIGEN)
+  endif()
   doctest_discover_tests(mf_tests_${module} TEST_PREFIX "${module}: "
     PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE"
     # An entry that ran no test case (e.g. a name that ctest split) fails instead of passing.
