@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <stdexcept>
 
@@ -149,13 +150,17 @@ std::string category_label(const std::string& c) {
   return c.empty() ? "(untagged)" : c;
 }
 
-std::string table_markdown(const EvalTable& t) {
+namespace {
+
+// One Markdown table: | Method | Target | then, per category, a column per title ("Loco. FID");
+// each row's cells for a category from `cells` (one per title), "—" where the row lacks it.
+std::string category_table(const EvalTable& t, const std::vector<std::string>& titles,
+                           const std::function<std::vector<std::string>(const CategoryMetrics&)>& cells) {
   std::string s = "| Method | Target |";
   std::string rule = "|---|---|";
   for (const std::string& c : t.categories) {
     const std::string l = category_label(c);
-    s += " " + l + " FID | " + l + " DIV | " + l + " ALI | " + l + " NAT |";
-    rule += "--:|--:|--:|--:|";
+    for (const std::string& title : titles) s += " " + l + " " + title + " |", rule += "--:|";
   }
   s += "\n" + rule + "\n";
   for (const TableRow& r : t.rows) {
@@ -163,44 +168,35 @@ std::string table_markdown(const EvalTable& t) {
     for (const std::string& c : t.categories) {
       auto it = r.metrics.find(c);
       if (it == r.metrics.end()) {
-        s += " — | — | — | — |";
+        for (size_t k = 0; k < titles.size(); ++k) s += " — |";
         continue;
       }
-      const CategoryMetrics& m = it->second;
-      s += " " + cell(m.fid, 3) + " | " + cell(m.div, 3) + " | " + cell(m.ali, 3) + " | " + cell(m.nat, 1) + " |";
+      for (const std::string& v : cells(it->second)) s += " " + v + " |";
     }
     s += "\n";
   }
   return s;
 }
 
+}  // namespace
+
+std::string table_markdown(const EvalTable& t) {
+  return category_table(t, {"FID", "DIV", "ALI", "NAT"}, [](const CategoryMetrics& m) {
+    return std::vector<std::string>{cell(m.fid, 3), cell(m.div, 3), cell(m.ali, 3), cell(m.nat, 1)};
+  });
+}
+
 std::string jerk_markdown(const EvalTable& t) {
-  std::string s = "| Method | Target |";
-  std::string rule = "|---|---|";
-  for (const std::string& c : t.categories) {
-    const std::string l = category_label(c);
-    s += " " + l + " jerk p50 / p99 | " + l + " distal p50 / p99 | " + l + " proximal p50 / p99 | " + l +
-         " frames > threshold |";
-    rule += "--:|--:|--:|--:|";
-  }
-  s += "\n" + rule + "\n";
   auto pair = [](double a, double b) { return cell(a, 0) + " / " + cell(b, 0); };
-  for (const TableRow& r : t.rows) {
-    s += "| " + r.method + " | " + r.target + " |";
-    for (const std::string& c : t.categories) {
-      auto it = r.metrics.find(c);
-      if (it == r.metrics.end()) {
-        s += " — | — | — | — |";
-        continue;
-      }
-      const CategoryMetrics& m = it->second;
-      const double share = m.frames ? 100.0 * double(m.jerk) / double(m.frames) : std::numeric_limits<double>::quiet_NaN();
-      s += " " + pair(m.jerk_p50, m.jerk_p99) + " | " + pair(m.jerk_p50_distal, m.jerk_p99_distal) + " | " +
-           pair(m.jerk_p50_proximal, m.jerk_p99_proximal) + " | " + cell(share, 1) + " % |";
-    }
-    s += "\n";
-  }
-  return s;
+  return category_table(t, {"jerk p50 / p99", "distal p50 / p99", "proximal p50 / p99", "frames > threshold"},
+                        [&](const CategoryMetrics& m) {
+                          const double share = m.frames ? 100.0 * double(m.jerk) / double(m.frames)
+                                                        : std::numeric_limits<double>::quiet_NaN();
+                          return std::vector<std::string>{pair(m.jerk_p50, m.jerk_p99),
+                                                          pair(m.jerk_p50_distal, m.jerk_p99_distal),
+                                                          pair(m.jerk_p50_proximal, m.jerk_p99_proximal),
+                                                          cell(share, 1) + " %"};
+                        });
 }
 
 }  // namespace mf::eval
