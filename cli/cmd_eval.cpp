@@ -1,5 +1,5 @@
 // `moreflow eval --source-data HUMAN.mfd --target-data T.mfd [--target-data ...]
-//  [--model [LABEL=]RUN]... [--baseline ik|nn]... [--condition root-vel] [--guidance 2]
+//  [--model [LABEL=]RUN]... [--baseline ik|nn]... [--condition root-vel] [--guidance 2 | --guidance 0,1,2,4]
 //  [--out eval.json] [--models-root DIR]... [--max-clips N] [--seed S]`: the retargeting
 // evaluation (eval/evaluate.h, docs/eval.md). The source dataset's eval part gives the held-out
 // clips; each target dataset gives a target character and its nearest-neighbour pool. Prints
@@ -29,7 +29,7 @@ using namespace mf;
 struct EvalArgs {
   std::string source_data, out = "eval.json", condition = "root-vel";
   std::vector<std::string> target_data, models, baselines, roots;
-  double guidance = 2.0;
+  std::vector<double> guidance{2.0};
   int steps = 16, max_clips = 0, threads = 0, window_stride = 8, nn_stride = 4, div_pairs = 300;
   uint64_t seed = 0;
 };
@@ -62,7 +62,11 @@ void add_eval(CLI::App& app) {
   cmd->add_option("--model", a.models, "train-flow run, optionally LABEL=RUN (repeatable)");
   cmd->add_option("--baseline", a.baselines, "ik or nn (repeatable; default both when no --model)");
   cmd->add_option("--condition", a.condition, "condition the methods keep and ALI measures")->default_val("root-vel");
-  cmd->add_option("--guidance", a.guidance, "guidance scale gamma for flow rows (Eq. 10)")->default_val(2.0);
+  cmd->add_option("--guidance", a.guidance,
+                  "guidance scale gamma for flow rows (Eq. 10); a list (0,1,2,4) gives each model a row per gamma, "
+                  "labelled LABEL g=GAMMA")
+      ->delimiter(',')
+      ->default_str("2");
   cmd->add_option("--steps", a.steps, "Euler steps for flow rows")->default_val(16);
   cmd->add_option("--out", a.out, "JSON table")->default_val("eval.json");
   cmd->add_option("--models-root", a.roots, "folder to resolve specs' relative model paths against (repeatable)");
@@ -98,17 +102,24 @@ void add_eval(CLI::App& app) {
       m.label = b;
       methods.push_back(m);
     }
+    if (a.guidance.empty()) a.guidance = {2.0};
     for (const auto& s : a.models) {
       const auto [label, run] = split_model(s);
-      eval::EvalMethod m;
-      m.kind = eval::EvalMethod::Kind::Flow;
-      m.label = label;
-      m.run = std::make_shared<flow::FlowRun>(flow::load_flow_run(run));
-      methods.push_back(std::move(m));
+      auto loaded = std::make_shared<flow::FlowRun>(flow::load_flow_run(run));
+      for (double g : a.guidance) {
+        eval::EvalMethod m;
+        m.kind = eval::EvalMethod::Kind::Flow;
+        char suffix[32];
+        std::snprintf(suffix, sizeof suffix, " g=%g", g);
+        m.label = a.guidance.size() > 1 ? label + suffix : label;
+        m.guidance = g;
+        m.run = loaded;
+        methods.push_back(std::move(m));
+      }
     }
     eval::EvalOptions o;
     o.condition = a.condition;
-    o.guidance = a.guidance;
+    o.guidance = a.guidance.front();
     o.steps = a.steps;
     o.seed = a.seed;
     o.max_clips = a.max_clips;
@@ -122,10 +133,19 @@ void add_eval(CLI::App& app) {
     eval::EvalTable table = eval::evaluate(sds, source, targets, methods, o);
     std::fprintf(stderr, "\n");
     table.meta["source_dataset"] = a.source_data;
-    std::printf("condition %s, guidance %g, %d held-out clips of %s\n\n%s", a.condition.c_str(), a.guidance,
+    std::string gammas;
+    for (double g : a.guidance) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%s%g", gammas.empty() ? "" : ",", g);
+      gammas += buf;
+    }
+    std::printf("condition %s, guidance %s, %d held-out clips of %s\n\n%s", a.condition.c_str(), gammas.c_str(),
                 table.meta.value("source_clips", 0), a.source_data.c_str(), eval::table_markdown(table).c_str());
     std::printf("\nlargest body jerk per frame (m/s^3; distal = end effectors and feet), NAT jerk threshold %g\n\n%s",
                 o.nat.jerk, eval::jerk_markdown(table).c_str());
+    std::printf("\nforward speed per window (root-vel vx, heading frame): mean output, output / source, "
+                "correlation with the source over windows\n\n%s",
+                eval::speed_markdown(table).c_str());
     eval::write_table_json(table, a.out);
     std::fprintf(stderr, "eval: wrote %s\n", a.out.c_str());
   });

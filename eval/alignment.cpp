@@ -41,4 +41,20 @@ double alignment(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const Eigen
   return 1.0 / (1.0 + alignment_error(a, b, sigma));
 }
 
+SpeedAgreement speed_agreement(const Eigen::VectorXd& source, const Eigen::VectorXd& output) {
+  if (source.size() != output.size())
+    throw std::invalid_argument("speed_agreement: " + std::to_string(source.size()) + " source windows but " +
+                                std::to_string(output.size()) + " output windows");
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  SpeedAgreement a;
+  const Eigen::Index n = source.size();
+  if (n == 0) return {nan, nan, nan, nan};
+  a.source = source.mean(), a.output = output.mean();
+  a.ratio = a.source != 0 ? a.output / a.source : nan;
+  const Eigen::VectorXd ds = source.array() - a.source, dout = output.array() - a.output;
+  const double ss = ds.squaredNorm(), so = dout.squaredNorm();
+  a.correlation = n >= 2 && ss > 0 && so > 0 ? ds.dot(dout) / std::sqrt(ss * so) : nan;
+  return a;
+}
+
 }  // namespace mf::eval

@@ -27,4 +27,12 @@ Eigen::RowVectorXd alignment_feature_error(const Eigen::MatrixXd& phi_source, co
 double alignment(const Eigen::MatrixXd& phi_source, const Eigen::MatrixXd& phi_retargeted,
                  const Eigen::RowVectorXd& sigma);
 
+// Forward-speed agreement of a method's windows with the source's (eval's speed columns):
+// means of both, out / source, and the Pearson correlation over windows (NaN when either has
+// zero variance or there are fewer than 2 windows). Throws std::invalid_argument on a size mismatch.
+struct SpeedAgreement {
+  double source = 0, output = 0, ratio = 0, correlation = 0;
+};
+SpeedAgreement speed_agreement(const Eigen::VectorXd& source, const Eigen::VectorXd& output);
+
 }  // namespace mf::eval

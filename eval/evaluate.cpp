@@ -30,6 +30,7 @@ struct SourceClip {
 struct ClipMeasures {
   Eigen::MatrixXd descriptor;  // [windows, dim] raw
   Eigen::MatrixXd phi;         // [windows, cdim]
+  Eigen::MatrixXd speed;       // [windows, 6] root-vel (column 0: forward speed vx), any condition
   NaturalnessReport nat;
 };
 
@@ -117,6 +118,9 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
     const DescriptorSpec spec = make_descriptor_spec(source, target.character);
     const std::vector<kin::PairCondition> cset = kin::build_condition_set(source, target.character, {o.condition});
     const kin::PairCondition& cond = find_condition(cset, o.condition);
+    // the speed columns measure root-vel whatever the condition
+    const std::vector<kin::PairCondition> vset = kin::build_condition_set(source, target.character, {"root-vel"});
+    const kin::PairCondition& vel = find_condition(vset, "root-vel");
     const std::vector<double> tgt_clear = ground_clearances(tch, kin::ik_reference_pose(target.character));
 
     // source measures (the reference of FID and ALI)
@@ -124,6 +128,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
     for (size_t i = 0; i < clips.size(); ++i) {
       ref[i].descriptor = window_descriptors(spec, false, sch, clips[i].motion, clips[i].starts, W);
       ref[i].phi = condition_rows(sch, clips[i].motion, cond.source, clips[i].starts, W);
+      ref[i].speed = condition_rows(sch, clips[i].motion, vel.source, clips[i].starts, W);
       ref[i].nat = naturalness(sch, clips[i].motion, src_clear, o.nat);
     }
     std::vector<Eigen::MatrixXd> all_d, all_phi;
@@ -136,7 +141,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
       row.method = label;
       row.target = tch.name();
       for (const std::string& cat : table.categories) {
-        std::vector<Eigen::MatrixXd> sd, rd, sp, rp;
+        std::vector<Eigen::MatrixXd> sd, rd, sp, rp, sv, rv;
         NaturalnessReport nat;
         CategoryMetrics m;
         for (size_t i = 0; i < clips.size(); ++i) {
@@ -144,6 +149,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
           ++m.clips;
           sd.push_back(ref[i].descriptor), rd.push_back(rows[i].descriptor);
           sp.push_back(ref[i].phi), rp.push_back(rows[i].phi);
+          sv.push_back(ref[i].speed), rv.push_back(rows[i].speed);
           nat.add(rows[i].nat);
         }
         const Eigen::MatrixXd S = stdz.apply(stack_rows(sd, spec.dim())), R = stdz.apply(stack_rows(rd, spec.dim()));
@@ -155,6 +161,10 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
         m.ali = alignment(PS, PR, sigma);
         const Eigen::RowVectorXd fe = alignment_feature_error(PS, PR, sigma);
         m.ali_feature_error.assign(fe.data(), fe.data() + fe.size());
+        const SpeedAgreement speed = speed_agreement(stack_rows(sv, vel.source.dim()).col(0),
+                                                     stack_rows(rv, vel.target.dim()).col(0));
+        m.speed_source = speed.source, m.speed = speed.output;
+        m.speed_ratio = speed.ratio, m.speed_corr = speed.correlation;
         m.nat = nat.natural_percent();
         m.frames = nat.frames;
         m.slide = nat.slide, m.penetration = nat.penetration, m.jerk = nat.jerk, m.joint_limit = nat.joint_limit;
@@ -192,7 +202,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
         } else {
           flow::RetargetOptions ro;
           ro.condition = o.condition;
-          ro.guidance = o.guidance;
+          ro.guidance = std::isnan(m.guidance) ? o.guidance : m.guidance;
           ro.steps = o.steps;
           ro.seed = o.seed;
           out = flow::retarget_motion(*m.run, clips[i].motion, ro);
@@ -202,6 +212,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
                                    clips[i].name + " of " + std::to_string(clips[i].motion.frames.size()));
         rows[i].descriptor = window_descriptors(spec, true, tch, out, clips[i].starts, W);
         rows[i].phi = condition_rows(tch, out, cond.target, clips[i].starts, W);
+        rows[i].speed = condition_rows(tch, out, vel.target, clips[i].starts, W);
         rows[i].nat = naturalness(tch, out, tgt_clear, o.nat);
       }
       make_row(m.label, rows);
@@ -216,7 +227,9 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
   for (const EvalMethod& m : methods)
     methods_j.push_back({{"label", m.label},
                          {"kind", m.kind == EvalMethod::Kind::Ik ? "ik" : m.kind == EvalMethod::Kind::Nn ? "nn" : "flow"},
-                         {"run", m.run ? m.run->path : ""}});
+                         {"run", m.run ? m.run->path : ""},
+                         {"guidance", m.kind == EvalMethod::Kind::Flow ? nlohmann::json(std::isnan(m.guidance) ? o.guidance : m.guidance)
+                                                                       : nlohmann::json(nullptr)}});
   table.meta = {{"source_dataset", sds.source_path()},
                 {"source_character", sch.name()},
                 {"source_clips", clips.size()},

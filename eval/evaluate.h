@@ -13,6 +13,7 @@
 // standardised descriptors; DIV of the retargeted descriptors; ALI between Phi(source, c) and
 // Phi(retargeted, c) window by window; NAT over every frame of the retargeted clips.
 #pragma once
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -36,6 +37,7 @@ struct EvalMethod {
   Kind kind = Kind::Ik;
   std::string label;                    // the table's Method column
   std::shared_ptr<flow::FlowRun> run;   // Flow only
+  double guidance = NAN;                // Flow only: gamma for this row (NaN: EvalOptions::guidance)
 };
 
 struct EvalOptions {

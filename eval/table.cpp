@@ -57,6 +57,8 @@ nlohmann::json table_to_json(const EvalTable& t) {
       m[cat]["jerk_p50_distal"] = number(c.jerk_p50_distal), m[cat]["jerk_p99_distal"] = number(c.jerk_p99_distal);
       m[cat]["jerk_p50_proximal"] = number(c.jerk_p50_proximal);
       m[cat]["jerk_p99_proximal"] = number(c.jerk_p99_proximal);
+      m[cat]["speed_source"] = number(c.speed_source), m[cat]["speed"] = number(c.speed);
+      m[cat]["speed_ratio"] = number(c.speed_ratio), m[cat]["speed_corr"] = number(c.speed_corr);
     }
     rows.push_back({{"method", r.method}, {"target", r.target}, {"metrics", m}});
   }
@@ -109,6 +111,8 @@ EvalTable table_from_json(const nlohmann::json& j, const std::string& origin) {
       c.jerk_p99_distal = read_optional_number(m, "jerk_p99_distal", w);
       c.jerk_p50_proximal = read_optional_number(m, "jerk_p50_proximal", w);
       c.jerk_p99_proximal = read_optional_number(m, "jerk_p99_proximal", w);
+      c.speed_source = read_optional_number(m, "speed_source", w), c.speed = read_optional_number(m, "speed", w);
+      c.speed_ratio = read_optional_number(m, "speed_ratio", w), c.speed_corr = read_optional_number(m, "speed_corr", w);
       if (m.contains("ali_feature_error")) {
         if (!m.at("ali_feature_error").is_array()) throw std::runtime_error(w + ": field 'ali_feature_error': expected an array");
         for (const auto& v : m.at("ali_feature_error"))
@@ -197,6 +201,12 @@ std::string jerk_markdown(const EvalTable& t) {
                                                           pair(m.jerk_p50_proximal, m.jerk_p99_proximal),
                                                           cell(share, 1) + " %"};
                         });
+}
+
+std::string speed_markdown(const EvalTable& t) {
+  return category_table(t, {"speed (m/s)", "speed ratio", "speed corr."}, [](const CategoryMetrics& m) {
+    return std::vector<std::string>{cell(m.speed, 2), cell(m.speed_ratio, 2), cell(m.speed_corr, 2)};
+  });
 }
 
 }  // namespace mf::eval

@@ -8,7 +8,8 @@
 //        "rows": [{"method", "target", "metrics": {"<category>": {"fid", "div", "ali", "nat",
 //                  "clips", "windows", "frames", "slide", "penetration", "jerk", "joint_limit",
 //                  "ali_feature_error": [...], "jerk_p50", "jerk_p99", "jerk_p50_distal",
-//                  "jerk_p99_distal", "jerk_p50_proximal", "jerk_p99_proximal"}}}]}
+//                  "jerk_p99_distal", "jerk_p50_proximal", "jerk_p99_proximal",
+//                  "speed_source", "speed", "speed_ratio", "speed_corr"}}}]}
 #pragma once
 #include <cmath>
 #include <cstdint>
@@ -30,6 +31,11 @@ struct CategoryMetrics {
   // absent (tables written before these fields).
   double jerk_p50 = NAN, jerk_p99 = NAN;
   double jerk_p50_distal = NAN, jerk_p99_distal = NAN, jerk_p50_proximal = NAN, jerk_p99_proximal = NAN;
+  // Forward speed per metric window (root-vel's vx: the mean root velocity along the heading,
+  // m/s), whatever the condition: the mean over the category's windows of the source clips and of
+  // this row's output, output / source, and the Pearson correlation of the two over windows
+  // (NaN when either side has no variance or the table predates these fields).
+  double speed_source = NAN, speed = NAN, speed_ratio = NAN, speed_corr = NAN;
 };
 
 struct TableRow {
@@ -60,5 +66,7 @@ std::string table_markdown(const EvalTable& table);
 // | Method | Target | Loco. jerk p50 / p99 | Loco. distal p50 / p99 | Loco. proximal p50 / p99 | Loco. frames > threshold | ...
 // (m/s^3, 0 decimals; the share of frames the NAT jerk test flags, in percent).
 std::string jerk_markdown(const EvalTable& table);
+// | Method | Target | Loco. speed (m/s) | Loco. speed ratio | Loco. speed corr. | ...
+std::string speed_markdown(const EvalTable& table);
 
 }  // namespace mf::eval

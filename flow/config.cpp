@@ -96,8 +96,8 @@ void FlowTrainOptions::validate(const std::string& origin) const {
   if (iterations < 1) bad("iterations", "must be >= 1");
   if (coupling_k < 1) bad("coupling_k", "must be >= 1");
   if (batch < 1 || batch > coupling_k) bad("batch", "must be in [1, coupling_k = " + std::to_string(coupling_k) + "]");
-  if (coupling != "nn" && coupling != "ot" && coupling != "random")
-    bad("coupling", "must be \"nn\", \"ot\" or \"random\" (got \"" + coupling + "\")");
+  if (coupling != "nn" && coupling != "ot" && coupling != "random" && coupling != "paired")
+    bad("coupling", "must be \"nn\", \"ot\", \"random\" or \"paired\" (got \"" + coupling + "\")");
   if (coupling_metric != "sqeuclidean" && coupling_metric != "cosine")
     bad("coupling_metric", "must be \"sqeuclidean\" or \"cosine\" (got \"" + coupling_metric + "\")");
   if (!(lr > 0)) bad("lr", "must be > 0");

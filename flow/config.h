@@ -43,7 +43,10 @@ struct FlowArch {
 struct FlowTrainOptions {
   int64_t iterations = 200000;
   int64_t batch = 512;            // coupled pairs trained on per step (<= coupling_k)
-  std::string coupling = "nn";    // "nn" | "ot" | "random" (the ablation: no condition coupling)
+  // "nn" | "ot" | "random" (the ablation: no condition coupling) | "paired" (the oracle: source
+  // and target datasets hold the same clips, e.g. the target made by IK from the source part, and
+  // window i of one is window i of the other; no coupling, the true pairs)
+  std::string coupling = "nn";
   std::string coupling_metric = "sqeuclidean";  // "sqeuclidean" (Eq. 14) | "cosine" (the window-64 ablation)
   int64_t coupling_k = 512;       // independently drawn windows per side per step
   double lr = 1e-4, min_lr = 0.0;

@@ -60,7 +60,7 @@ void latent_stats(const Tensor& z, std::vector<double>& mean, std::vector<double
 }  // namespace
 
 ContinuousFlowTrainer::ContinuousFlowTrainer(const FlowConfig& c, const FlowTrainData& d)
-    : cfg(c), data(d), data_rng(c.train.seed, 2), draw_(c.train, flow_cond_max_dim(d)) {
+    : cfg(c), data(d), data_rng(c.train.seed, 2), draw_(c.train, d) {
   check_continuous_data(d);
   cfg.arch.seq_len = d.source.latents.size(2);
   cfg.arch.code_dim = d.source.latents.size(1);

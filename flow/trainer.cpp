@@ -98,13 +98,19 @@ CosineWithWarmup make_flow_schedule(const FlowTrainOptions& o) {
   return schedule;
 }
 
-FlowPairDraw::FlowPairDraw(const FlowTrainOptions& o, int64_t cond_max_dim)
-    : k_(o.coupling_k), batch_(o.batch), coupling_(parse_coupling_method(o.coupling)),
+FlowPairDraw::FlowPairDraw(const FlowTrainOptions& o, const FlowTrainData& data)
+    : k_(o.coupling_k), batch_(o.batch), paired_(o.coupling == "paired"),
+      coupling_(paired_ ? CouplingMethod::Random : parse_coupling_method(o.coupling)),
       metric_(parse_cost_metric(o.coupling_metric)) {
   rows_s.resize(k_);
   rows_t.resize(k_);
   pi.resize(k_);
-  fs_.resize(static_cast<size_t>(k_ * std::max<int64_t>(1, cond_max_dim)));
+  if (paired_ && data.source.rows() != data.target.rows())
+    throw std::invalid_argument("coupling \"paired\": the source side has " + std::to_string(data.source.rows()) +
+                                " windows and the target side " + std::to_string(data.target.rows()) +
+                                "; the paired oracle needs the same clips on both (e.g. the target dataset made by "
+                                "`prepare --keep source` from the source dataset's clips)");
+  fs_.resize(static_cast<size_t>(k_ * std::max<int64_t>(1, flow_cond_max_dim(data))));
   ft_.resize(fs_.size());
 }
 
@@ -117,20 +123,24 @@ int64_t FlowPairDraw::draw(Rng& rng, const FlowTrainData& data, const FlowBackbo
   st.condition = c;
   const int64_t Ns = data.source.rows(), Nt = data.target.rows();
   for (int64_t i = 0; i < k; ++i) rows_s[i] = static_cast<int32_t>(rng.below(static_cast<uint64_t>(Ns)));
-  for (int64_t i = 0; i < k; ++i) rows_t[i] = static_cast<int32_t>(rng.below(static_cast<uint64_t>(Nt)));
+  if (paired_)
+    rows_t = rows_s;
+  else
+    for (int64_t i = 0; i < k; ++i) rows_t[i] = static_cast<int32_t>(rng.below(static_cast<uint64_t>(Nt)));
 
   // 2. coupling on normalised condition features
   const int64_t dim = data.condition_dims[c];
-  if (c == 0) {
+  if (c == 0 || paired_) {
     for (int64_t i = 0; i < k; ++i) pi[i] = static_cast<int32_t>(i);
-  } else {
+  }
+  if (c != 0) {
     const float* Fs = data.source.features[c].data();
     const float* Ft = data.target.features[c].data();
     for (int64_t i = 0; i < k; ++i) {
       model.normalize_condition(fs_.data() + i * dim, Fs + int64_t(rows_s[i]) * dim, c, dim);
       model.normalize_condition(ft_.data() + i * dim, Ft + int64_t(rows_t[i]) * dim, c, dim);
     }
-    pi = couple(fs_.data(), k, ft_.data(), k, dim, coupling_, metric_);
+    if (!paired_) pi = couple(fs_.data(), k, ft_.data(), k, dim, coupling_, metric_);
     double cost = 0;
     for (int64_t i = 0; i < B; ++i)
       for (int64_t j = 0; j < dim; ++j) {
@@ -198,7 +208,7 @@ int64_t flow_cond_max_dim(const FlowTrainData& d) {
 }
 
 FlowTrainer::FlowTrainer(const FlowConfig& c, const FlowTrainData& d)
-    : cfg(c), data(d), data_rng(c.train.seed, 2), draw_(c.train, flow_cond_max_dim(d)) {
+    : cfg(c), data(d), data_rng(c.train.seed, 2), draw_(c.train, d) {
   check_data(d);
   cfg.arch.code_dim = 0;  // discrete: no latent width (a stale value would mark the checkpoint continuous)
   cfg.arch.seq_len = d.source.tokens.size(1);

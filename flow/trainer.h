@@ -94,15 +94,19 @@ class ContinuousFlowModel;
 // below(N_side); for c != null, the coupling pi of the normalised features of c (model's
 // condition statistics), coupling_cost = mean over the first `batch` pairs of |f_s - f_t(pi)|^2;
 // for c = null, pi = identity (the independent coupling). Also the pair_vx_* statistics.
+// Coupling "paired" (the oracle): no target draw, rows_t = rows_s and pi = identity for every c
+// (the two sides must have the same window count: checked by FlowTrainer).
 class FlowPairDraw {
  public:
-  FlowPairDraw(const FlowTrainOptions& o, int64_t cond_max_dim);
+  // Throws std::invalid_argument when coupling is "paired" and the sides' window counts differ.
+  FlowPairDraw(const FlowTrainOptions& o, const FlowTrainData& data);
   // Returns c; writes st.condition and st.coupling_cost.
   int64_t draw(Rng& rng, const FlowTrainData& data, const FlowBackbone& model, FlowStepStats& st);
   std::vector<int32_t> rows_s, rows_t, pi;  // [k] source rows, target rows, pair i <-> target rows_t[pi[i]]
 
  private:
   int64_t k_, batch_;
+  bool paired_;  // coupling "paired": rows_t = rows_s (no target draw), pi = identity
   CouplingMethod coupling_;
   CostMetric metric_;
   std::vector<float> fs_, ft_;  // [k, dim] normalised features (scratch, sized once)

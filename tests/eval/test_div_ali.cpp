@@ -71,3 +71,22 @@ TEST_CASE("ali: the scale floors a constant feature") {
   const Eigen::MatrixXd c = Eigen::MatrixXd::Constant(10, 1, 300.0);
   CHECK(alignment_scale(c)(0) == doctest::Approx(0.3));
 }
+
+TEST_CASE("speed agreement: means, ratio and Pearson correlation over windows") {
+  Eigen::VectorXd src(4), out(4);
+  src << 0.0, 1.0, 2.0, 3.0;
+  out << 0.5, 1.0, 1.5, 2.0;  // half the speed plus 0.5: perfectly correlated
+  const SpeedAgreement a = speed_agreement(src, out);
+  CHECK(a.source == doctest::Approx(1.5));
+  CHECK(a.output == doctest::Approx(1.25));
+  CHECK(a.ratio == doctest::Approx(1.25 / 1.5));
+  CHECK(a.correlation == doctest::Approx(1.0));
+  Eigen::VectorXd flipped(4);
+  flipped << 3.0, 2.0, 1.0, 0.0;
+  CHECK(speed_agreement(src, flipped).correlation == doctest::Approx(-1.0));
+  Eigen::VectorXd still = Eigen::VectorXd::Constant(4, 0.2);  // the target's mean speed for every window
+  const SpeedAgreement s = speed_agreement(src, still);
+  CHECK(s.ratio == doctest::Approx(0.2 / 1.5));
+  CHECK(std::isnan(s.correlation));  // no variance: undefined, not 0
+  CHECK_THROWS_AS(speed_agreement(src, Eigen::VectorXd::Zero(3)), std::invalid_argument);
+}

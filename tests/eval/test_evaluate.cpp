@@ -95,6 +95,12 @@ TEST_CASE("eval: end to end on synthetic clips with both baselines and a flow mo
   for (const std::string& cat : t.categories) {
     CHECK(t.rows[0].metrics.at(cat).fid < 1e-9);
     CHECK(t.rows[0].metrics.at(cat).ali == 1.0);
+    CHECK(t.rows[0].metrics.at(cat).speed_ratio == doctest::Approx(1.0));
+    CHECK(t.rows[0].metrics.at(cat).speed_corr == doctest::Approx(1.0));
+    for (const TableRow& r : t.rows) CHECK(r.metrics.at(cat).speed_source == t.rows[0].metrics.at(cat).speed);
+    // IK moves the root by the leg-length ratio, in step with the source
+    CHECK(t.rows[1].metrics.at(cat).speed_ratio > 0.3);
+    CHECK(t.rows[1].metrics.at(cat).speed_corr > 0.9);
     // the random model's output is no retargeting: further from the source than IK
     CHECK(t.rows[3].metrics.at(cat).fid > t.rows[1].metrics.at(cat).fid);
   }

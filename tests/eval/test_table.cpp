@@ -90,6 +90,22 @@ TEST_CASE("table: the jerk percentiles round-trip through JSON and print as thei
   CHECK(std::isnan(table_from_json(j, "old.json").rows[0].metrics.at("locomotion").jerk_p50));
 }
 
+TEST_CASE("table: the forward-speed columns round-trip through JSON and print as their own table") {
+  EvalTable t = sample_table();
+  CategoryMetrics& m = t.rows[0].metrics.at("locomotion");
+  m.speed_source = 1.25, m.speed = 1.0, m.speed_ratio = 0.8, m.speed_corr = 0.9375;
+  const EvalTable u = table_from_json(table_to_json(t), "t.json");
+  CHECK(u.rows[0].metrics.at("locomotion").speed_ratio == 0.8);
+  CHECK(u.rows[0].metrics.at("locomotion").speed_corr == 0.9375);
+  CHECK(std::isnan(u.rows[0].metrics.at("upper-body").speed));
+  const std::string md = speed_markdown(t);
+  CHECK(md.find("| Method | Target | Loco. speed (m/s) | Loco. speed ratio | Loco. speed corr. |") == 0);
+  CHECK(md.find("| ik | t1 | 1.00 | 0.80 | 0.94 | — | — | — |") != std::string::npos);
+  nlohmann::json j = table_to_json(sample_table());  // written before the fields existed
+  j["rows"][0]["metrics"]["locomotion"].erase("speed_ratio");
+  CHECK(std::isnan(table_from_json(j, "old.json").rows[0].metrics.at("locomotion").speed_ratio));
+}
+
 TEST_CASE("table: malformed documents name the field") {
   nlohmann::json j = table_to_json(sample_table());
   j["rows"][0]["metrics"]["locomotion"].erase("nat");

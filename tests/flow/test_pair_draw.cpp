@@ -1,6 +1,7 @@
 // Pair quality on forward speed (flow/trainer.h, FlowPairDraw's pair_vx_* statistics): the
 // batch means are the drawn rows' own vx, nearest-neighbour coupling on a root-vel condition
-// pairs speeds that correlate, random pairing does not, and other conditions report NaN.
+// pairs speeds that correlate, random pairing does not, and other conditions report NaN; the
+// paired oracle trains on window i of both sides for every condition.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -69,7 +70,7 @@ FlowStepStats draw_condition(const FlowConfig& cfg, const FlowTrainData& d, int6
 TEST_CASE("flow pair draw: forward-speed pair statistics follow the coupling") {
   const FlowTrainData d = speed_data();
   const FlowConfig nn = speed_config("nn");
-  FlowPairDraw draw(nn.train, kDim);
+  FlowPairDraw draw(nn.train, d);
   const FlowStepStats st = draw_condition(nn, d, 1, draw);
   double ms = 0, mt = 0;
   for (int64_t i = 0; i < nn.train.batch; ++i) {
@@ -81,12 +82,31 @@ TEST_CASE("flow pair draw: forward-speed pair statistics follow the coupling") {
   CHECK(st.pair_vx_corr > 0.95);  // the features say speed: nearest neighbours keep it
 
   const FlowConfig rnd = speed_config("random");
-  FlowPairDraw random_draw(rnd.train, kDim);
+  FlowPairDraw random_draw(rnd.train, d);
   const FlowStepStats sr = draw_condition(rnd, d, 1, random_draw);
   CHECK(std::fabs(sr.pair_vx_corr) < 0.4);  // 64 independent pairs
 
-  FlowPairDraw other_draw(nn.train, kDim);
+  FlowPairDraw other_draw(nn.train, d);
   CHECK(std::isnan(draw_condition(nn, d, 2, other_draw).pair_vx_corr));  // not a root-vel condition
-  FlowPairDraw null_draw(nn.train, kDim);
+  FlowPairDraw null_draw(nn.train, d);
   CHECK(std::isnan(draw_condition(nn, d, 0, null_draw).pair_vx_source));
+}
+
+TEST_CASE("flow pair draw: the paired oracle pairs window i with window i for every condition") {
+  const FlowTrainData d = speed_data();
+  const FlowConfig paired = speed_config("paired");
+  for (int64_t c : {0, 1, 2}) {
+    FlowPairDraw draw(paired.train, d);
+    const FlowStepStats st = draw_condition(paired, d, c, draw);
+    for (int64_t i = 0; i < paired.train.coupling_k; ++i) {
+      CHECK(draw.rows_t[i] == draw.rows_s[i]);
+      CHECK(draw.pi[i] == i);
+    }
+    if (c == 1) CHECK(st.pair_vx_corr < 0.5);  // the two sides' features are unrelated here: the pairs are not coupled
+  }
+  // a target side with another window count cannot be paired
+  FlowTrainData uneven = speed_data();
+  uneven.target.tokens = uneven.target.tokens.narrow0(0, kPool - 1).contiguous();
+  for (int c : {1, 2}) uneven.target.features[c] = uneven.target.features[c].narrow0(0, kPool - 1).contiguous();
+  CHECK_THROWS_WITH_AS(FlowPairDraw(paired.train, uneven), doctest::Contains("same clips"), std::invalid_argument);
 }
