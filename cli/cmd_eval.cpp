@@ -32,6 +32,7 @@ struct EvalArgs {
   std::vector<double> guidance{2.0};
   int steps = 16, max_clips = 0, threads = 0, window_stride = 8, nn_stride = 4, div_pairs = 300;
   uint64_t seed = 0;
+  bool sample = false;
 };
 
 // "label=RUN" -> (label, RUN); "RUN" -> (RUN's folder name, RUN).
@@ -60,7 +61,9 @@ void add_eval(CLI::App& app) {
   cmd->add_option("--source-data", a.source_data, "source dataset with an eval part (prepare --keep source,eval)")->required();
   cmd->add_option("--target-data", a.target_data, "target character's dataset (repeatable: one per target)")->required();
   cmd->add_option("--model", a.models, "train-flow run, optionally LABEL=RUN (repeatable)");
-  cmd->add_option("--baseline", a.baselines, "ik or nn (repeatable; default both when no --model)");
+  cmd->add_option("--baseline", a.baselines,
+                  "ik, nn, still (the target standing) or tokenizer (the IK result through each --model's target "
+                  "tokenizer) (repeatable; default ik and nn when no --model)");
   cmd->add_option("--condition", a.condition, "condition the methods keep and ALI measures")->default_val("root-vel");
   cmd->add_option("--guidance", a.guidance,
                   "guidance scale gamma for flow rows (Eq. 10); a list (0,1,2,4) gives each model a row per gamma, "
@@ -68,6 +71,8 @@ void add_eval(CLI::App& app) {
       ->delimiter(',')
       ->default_str("2");
   cmd->add_option("--steps", a.steps, "Euler steps for flow rows")->default_val(16);
+  cmd->add_flag("--sample", a.sample,
+                "flow rows: sample jumps and tokens from the posterior (seeded by --seed) instead of the most likely");
   cmd->add_option("--out", a.out, "JSON table")->default_val("eval.json");
   cmd->add_option("--models-root", a.roots, "folder to resolve specs' relative model paths against (repeatable)");
   cmd->add_option("--max-clips", a.max_clips, "at most N eval clips per category (0: all)")->default_val(0);
@@ -94,18 +99,30 @@ void add_eval(CLI::App& app) {
     std::vector<eval::EvalMethod> methods;
     std::vector<std::string> baselines = a.baselines;
     if (baselines.empty() && a.models.empty()) baselines = {"ik", "nn"};
+    bool tokenizer_rows = false;
     for (const auto& b : baselines) {
       eval::EvalMethod m;
       if (b == "ik") m.kind = eval::EvalMethod::Kind::Ik;
       else if (b == "nn") m.kind = eval::EvalMethod::Kind::Nn;
-      else throw std::invalid_argument("--baseline: unknown baseline '" + b + "' (expected ik or nn)");
+      else if (b == "still") m.kind = eval::EvalMethod::Kind::Still;
+      else if (b == "tokenizer") { tokenizer_rows = true; continue; }
+      else throw std::invalid_argument("--baseline: unknown baseline '" + b + "' (expected ik, nn, still or tokenizer)");
       m.label = b;
       methods.push_back(m);
     }
+    if (tokenizer_rows && a.models.empty())
+      throw std::invalid_argument("--baseline tokenizer: needs a --model (its target tokenizer is the one measured)");
     if (a.guidance.empty()) a.guidance = {2.0};
     for (const auto& s : a.models) {
       const auto [label, run] = split_model(s);
       auto loaded = std::make_shared<flow::FlowRun>(flow::load_flow_run(run));
+      if (tokenizer_rows) {
+        eval::EvalMethod t;
+        t.kind = eval::EvalMethod::Kind::Tokenizer;
+        t.label = a.models.size() > 1 ? "tokenizer (" + label + ")" : "tokenizer";
+        t.run = loaded;
+        methods.push_back(t);
+      }
       for (double g : a.guidance) {
         eval::EvalMethod m;
         m.kind = eval::EvalMethod::Kind::Flow;
@@ -121,6 +138,7 @@ void add_eval(CLI::App& app) {
     o.condition = a.condition;
     o.guidance = a.guidance.front();
     o.steps = a.steps;
+    o.sample = a.sample;
     o.seed = a.seed;
     o.max_clips = a.max_clips;
     o.window_stride = a.window_stride;

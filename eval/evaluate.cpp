@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "eval/alignment.h"
+#include "eval/baseline_reference.h"
 #include "eval/baseline_ik.h"
 #include "eval/baseline_nn.h"
 #include "eval/descriptor.h"
@@ -51,6 +52,17 @@ const kin::PairCondition& find_condition(const std::vector<kin::PairCondition>& 
   throw std::invalid_argument("condition '" + name + "' was not built");
 }
 
+const char* method_kind_name(EvalMethod::Kind k) {
+  switch (k) {
+    case EvalMethod::Kind::Ik: return "ik";
+    case EvalMethod::Kind::Nn: return "nn";
+    case EvalMethod::Kind::Flow: return "flow";
+    case EvalMethod::Kind::Still: return "still";
+    case EvalMethod::Kind::Tokenizer: return "tokenizer";
+  }
+  return "?";
+}
+
 std::vector<std::string> ordered_categories(const std::vector<SourceClip>& clips) {
   std::vector<std::string> cats;
   for (const char* c : {"locomotion", "upper-body"})
@@ -92,7 +104,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
                                 " has no eval clips (build the source dataset with prepare --keep source,eval)");
   // 2. flow models: which target each one serves
   for (const EvalMethod& m : methods)
-    if (m.kind == EvalMethod::Kind::Flow) {
+    if (m.kind == EvalMethod::Kind::Flow || m.kind == EvalMethod::Kind::Tokenizer) {
       if (!m.run) throw std::invalid_argument("eval: model '" + m.label + "' is not loaded");
       const std::string in = m.run->pair.source_lc.character->name(), out = m.run->pair.target_lc.character->name();
       if (in != sch.name())
@@ -183,9 +195,10 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
 
     std::unique_ptr<RetrievalPool> pool;
     for (const EvalMethod& m : methods) {
-      if (m.kind == EvalMethod::Kind::Flow && m.run->pair.target_lc.character->name() != tch.name()) continue;
+      const bool uses_run = m.kind == EvalMethod::Kind::Flow || m.kind == EvalMethod::Kind::Tokenizer;
+      if (uses_run && m.run->pair.target_lc.character->name() != tch.name()) continue;
       std::unique_ptr<IkBaseline> ik;
-      if (m.kind == EvalMethod::Kind::Ik) ik = std::make_unique<IkBaseline>(source, target.character);
+      if (m.kind == EvalMethod::Kind::Ik || m.kind == EvalMethod::Kind::Tokenizer) ik = std::make_unique<IkBaseline>(source, target.character);
       if (m.kind == EvalMethod::Kind::Nn && !pool)
         pool = std::make_unique<RetrievalPool>(
             build_retrieval_pool(target.dataset, tch, cond.target, W, o.nn_pool_stride));
@@ -197,6 +210,10 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
         kin::Motion out;
         if (m.kind == EvalMethod::Kind::Ik) {
           out = ik->retarget(clips[i].motion);
+        } else if (m.kind == EvalMethod::Kind::Tokenizer) {
+          out = tokenizer_roundtrip(m.run->pair.target_tok, m.run->pair.target_stats, target.character, ik->retarget(clips[i].motion));
+        } else if (m.kind == EvalMethod::Kind::Still) {
+          out = still_motion(target.character, sch, clips[i].motion);
         } else if (m.kind == EvalMethod::Kind::Nn) {
           out = nn_retarget(sch, clips[i].motion, cond.source, *pool, tch, target.dataset, sigma).motion;
         } else {
@@ -204,6 +221,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
           ro.condition = o.condition;
           ro.guidance = std::isnan(m.guidance) ? o.guidance : m.guidance;
           ro.steps = o.steps;
+          ro.sample = o.sample;
           ro.seed = o.seed;
           out = flow::retarget_motion(*m.run, clips[i].motion, ro);
         }
@@ -226,7 +244,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
   nlohmann::json methods_j = nlohmann::json::array();
   for (const EvalMethod& m : methods)
     methods_j.push_back({{"label", m.label},
-                         {"kind", m.kind == EvalMethod::Kind::Ik ? "ik" : m.kind == EvalMethod::Kind::Nn ? "nn" : "flow"},
+                         {"kind", method_kind_name(m.kind)},
                          {"run", m.run ? m.run->path : ""},
                          {"guidance", m.kind == EvalMethod::Kind::Flow ? nlohmann::json(std::isnan(m.guidance) ? o.guidance : m.guidance)
                                                                        : nlohmann::json(nullptr)}});
@@ -240,6 +258,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
                 {"nn_pool_stride", o.nn_pool_stride},
                 {"div_pairs", o.div_pairs},
                 {"steps", o.steps},
+                {"sample", o.sample},
                 {"thresholds",
                  {{"contact_height_m", o.nat.contact_height},
                   {"slide_speed_m_s", o.nat.slide_speed},

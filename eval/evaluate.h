@@ -4,7 +4,8 @@
 //
 // Methods: "source" (the held-out clips themselves, always the first row of each target: the
 // metrics' floor — FID 0 and ALI 1 by construction, its DIV and NAT are the real motion's),
-// "ik" (baseline_ik.h), "nn" (baseline_nn.h) and trained flow models (flow/retarget.h's
+// "ik" (baseline_ik.h), "nn" (baseline_nn.h), the reference rows "still" and "tokenizer"
+// (baseline_reference.h) and trained flow models (flow/retarget.h's
 // retarget_motion with the chosen condition and guidance; a model is used for the target whose
 // character it outputs). Every method sees the same clips and the same window starts.
 //
@@ -33,10 +34,12 @@ struct EvalTarget {
 };
 
 struct EvalMethod {
-  enum class Kind { Ik, Nn, Flow };
+  // Still and Tokenizer are reference rows (baseline_reference.h); Tokenizer uses `run`'s target
+  // tokenizer and, like Flow, applies to the target character `run` outputs.
+  enum class Kind { Ik, Nn, Flow, Still, Tokenizer };
   Kind kind = Kind::Ik;
   std::string label;                    // the table's Method column
-  std::shared_ptr<flow::FlowRun> run;   // Flow only
+  std::shared_ptr<flow::FlowRun> run;   // Flow and Tokenizer
   double guidance = NAN;                // Flow only: gamma for this row (NaN: EvalOptions::guidance)
 };
 
@@ -44,6 +47,7 @@ struct EvalOptions {
   std::string condition = "root-vel";
   double guidance = 2.0;       // gamma of Eq. 10 (flow rows)
   int steps = 16;              // Euler steps (flow rows)
+  bool sample = false;         // flow rows: draw jumps and tokens from the posterior (seeded) instead of the most likely
   uint64_t seed = 0;           // DIV pairs and flow sampling
   int max_clips = 0;           // per category, first N eval clips (0: all)
   int window = 32;             // frames per window (the tokenizers')

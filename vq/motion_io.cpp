@@ -58,6 +58,11 @@ void write_character_motion(const kin::LoadedCharacter& lc, const kin::Motion& m
 
 Tensor tokenizer_input(const LoadedTokenizer& tok, const kin::LoadedCharacter& lc, const kin::Motion& motion,
                        const std::string& what) {
+  return tokenizer_input(tok, tokenizer_stats(tok), lc, motion, what);
+}
+
+Tensor tokenizer_input(const LoadedTokenizer& tok, const kin::FeatureStats& stats, const kin::LoadedCharacter& lc,
+                       const kin::Motion& motion, const std::string& what) {
   const VqArch& arch = tok.model->arch;
   Tensor f = kin::encode_motion(*lc.character, motion, lc.contact);  // [T, D]
   if (f.size(1) != arch.input_dim)
@@ -67,18 +72,22 @@ Tensor tokenizer_input(const LoadedTokenizer& tok, const kin::LoadedCharacter& l
   const int64_t T = f.size(0) / fac * fac;
   if (T < fac)
     throw std::invalid_argument(what + ": " + std::to_string(f.size(0)) + " frames, fewer than " + std::to_string(fac));
-  Tensor n = kin::normalize_features(f.narrow0(0, T).contiguous(), tokenizer_stats(tok));
+  Tensor n = kin::normalize_features(f.narrow0(0, T).contiguous(), stats);
   return n.transpose_last2().contiguous().reshape({1, arch.input_dim, T});
 }
 
 Reconstruction reconstruct_motion(const LoadedTokenizer& tok, const kin::LoadedCharacter& lc, const kin::Motion& motion,
                                   const std::string& what) {
+  return reconstruct_motion(tok, tokenizer_stats(tok), lc, motion, what);
+}
+
+Reconstruction reconstruct_motion(const LoadedTokenizer& tok, const kin::FeatureStats& stats,
+                                  const kin::LoadedCharacter& lc, const kin::Motion& motion, const std::string& what) {
   Reconstruction r;
-  Tensor x = tokenizer_input(tok, lc, motion, what);
+  Tensor x = tokenizer_input(tok, stats, lc, motion, what);
   r.codes = tok.model->encode(x);
   Tensor y = tok.model->decode(r.codes);  // [1, D, T]
   const int64_t D = y.size(1), T = y.size(2);
-  const kin::FeatureStats stats = tokenizer_stats(tok);
   Tensor rows = kin::denormalize_features(y.reshape({D, T}).transpose_last2().contiguous(), stats);  // [T, D]
   Tensor ref = kin::denormalize_features(x.reshape({D, T}).transpose_last2().contiguous(), stats);
   r.motion = kin::decode_motion(*lc.character, rows, motion.fps, kin::trajectory_start(*lc.character, motion));

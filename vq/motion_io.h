@@ -32,6 +32,8 @@ void write_character_motion(const kin::LoadedCharacter& lc, const kin::Motion& m
 // clip is shorter than one factor or the feature width differs from the tokenizer's.
 Tensor tokenizer_input(const LoadedTokenizer& tok, const kin::LoadedCharacter& lc, const kin::Motion& motion,
                        const std::string& what);
+Tensor tokenizer_input(const LoadedTokenizer& tok, const kin::FeatureStats& stats, const kin::LoadedCharacter& lc,
+                       const kin::Motion& motion, const std::string& what);
 
 struct Reconstruction {
   IndexTensor codes;      // [1, T' / f]
@@ -40,5 +42,9 @@ struct Reconstruction {
 };
 Reconstruction reconstruct_motion(const LoadedTokenizer& tok, const kin::LoadedCharacter& lc, const kin::Motion& motion,
                                   const std::string& what);
+// The same with the normalisation statistics given (e.g. a flow run's copy of them) instead of
+// the tokenizer's config.
+Reconstruction reconstruct_motion(const LoadedTokenizer& tok, const kin::FeatureStats& stats,
+                                  const kin::LoadedCharacter& lc, const kin::Motion& motion, const std::string& what);
 
 }  // namespace mf::vq

@@ -53,11 +53,14 @@ TEST_CASE("eval: end to end on synthetic clips with both baselines and a flow mo
   std::vector<EvalTarget> targets(1);
   targets[0].dataset = tds;
   targets[0].character = kin::load_character_by_name("small-humanoid");
-  std::vector<EvalMethod> methods(3);
+  std::vector<EvalMethod> methods(5);
   methods[0].kind = EvalMethod::Kind::Ik, methods[0].label = "ik";
   methods[1].kind = EvalMethod::Kind::Nn, methods[1].label = "nn";
   methods[2].kind = EvalMethod::Kind::Flow, methods[2].label = "flow-random";
   methods[2].run = random_flow(sds, tds);
+  methods[3].kind = EvalMethod::Kind::Still, methods[3].label = "still";
+  methods[4].kind = EvalMethod::Kind::Tokenizer, methods[4].label = "tokenizer";
+  methods[4].run = methods[2].run;  // its target tokenizer
   EvalOptions o;
   o.condition = "root-vel";
   o.guidance = 2.0;
@@ -69,13 +72,15 @@ TEST_CASE("eval: end to end on synthetic clips with both baselines and a flow mo
   fs::remove_all(dir);
 
   CHECK(t.categories == std::vector<std::string>{"locomotion", "upper-body"});
-  REQUIRE(t.rows.size() == 4);
+  REQUIRE(t.rows.size() == 6);
   CHECK(t.rows[0].method == "source");
   CHECK(t.rows[1].method == "ik");
   CHECK(t.rows[2].method == "nn");
   CHECK(t.rows[3].method == "flow-random");
+  CHECK(t.rows[4].method == "still");
+  CHECK(t.rows[5].method == "tokenizer");
   const int64_t clips_used = t.meta.at("source_clips").get<int64_t>();
-  CHECK(progress_calls == 3 * clips_used);
+  CHECK(progress_calls == 5 * clips_used);
   for (const TableRow& r : t.rows) {
     CHECK(r.target == "small-humanoid");
     for (const std::string& cat : t.categories) {
@@ -85,7 +90,10 @@ TEST_CASE("eval: end to end on synthetic clips with both baselines and a flow mo
       CHECK(m.frames == t.rows[0].metrics.at(cat).frames);  // same clips, same frame counts
       CHECK(std::isfinite(m.fid));
       CHECK(m.fid >= 0);
-      CHECK(m.div > 0);
+      if (r.method == "still")
+        CHECK(m.div < 1e-9);  // every window the same pose
+      else
+        CHECK(m.div > 0);
       CHECK(m.ali > 0);
       CHECK(m.ali <= 1);
       CHECK(m.nat >= 0);
@@ -101,6 +109,9 @@ TEST_CASE("eval: end to end on synthetic clips with both baselines and a flow mo
     // IK moves the root by the leg-length ratio, in step with the source
     CHECK(t.rows[1].metrics.at(cat).speed_ratio > 0.3);
     CHECK(t.rows[1].metrics.at(cat).speed_corr > 0.9);
+    // standing still: no forward speed, no correlation to measure
+    CHECK(std::fabs(t.rows[4].metrics.at(cat).speed) < 1e-6);
+    CHECK(std::isnan(t.rows[4].metrics.at(cat).speed_corr));
     // the random model's output is no retargeting: further from the source than IK
     CHECK(t.rows[3].metrics.at(cat).fid > t.rows[1].metrics.at(cat).fid);
   }

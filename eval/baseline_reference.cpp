@@ -1,0 +1,35 @@
+// The still and tokenizer reference rows (see baseline_reference.h).
+#include "eval/baseline_reference.h"
+
+#include <stdexcept>
+
+#include "kinematics/ik.h"
+#include "kinematics/motion_features.h"
+#include "kinematics/rotation.h"
+#include "vq/motion_io.h"
+
+namespace mf::eval {
+
+kin::Motion still_motion(const kin::LoadedCharacter& target, const kin::Character& source,
+                         const kin::Motion& source_motion) {
+  if (source_motion.frames.empty()) throw std::invalid_argument("still_motion: the source clip has no frames");
+  const kin::TrajectoryStart start = kin::trajectory_start(source, source_motion);
+  kin::Pose pose = kin::ik_reference_pose(target);
+  // the rest pose's own heading replaced by the source's start heading, its xy by the source's
+  pose.root_rotation = kin::yaw_rotation(start.yaw) * kin::remove_heading(pose.root_rotation);
+  pose.root_position.x() = start.x, pose.root_position.y() = start.y;
+  kin::Motion m;
+  m.fps = source_motion.fps;
+  m.frames.assign(source_motion.frames.size(), pose);
+  return m;
+}
+
+kin::Motion tokenizer_roundtrip(const vq::LoadedTokenizer& tokenizer, const kin::FeatureStats& stats,
+                                const kin::LoadedCharacter& target, const kin::Motion& ik_motion) {
+  kin::Motion m = vq::reconstruct_motion(tokenizer, stats, target, ik_motion, "tokenizer row").motion;
+  if (m.frames.empty()) throw std::runtime_error("tokenizer row: the tokenizer decoded no frames");
+  m.frames.resize(ik_motion.frames.size(), m.frames.back());
+  return m;
+}
+
+}  // namespace mf::eval
