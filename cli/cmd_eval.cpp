@@ -33,6 +33,7 @@ struct EvalArgs {
   int steps = 16, max_clips = 0, threads = 0, window_stride = 8, nn_stride = 4, div_pairs = 300;
   uint64_t seed = 0;
   bool sample = false;
+  int candidates = 1;
 };
 
 // "label=RUN" -> (label, RUN); "RUN" -> (RUN's folder name, RUN).
@@ -73,6 +74,10 @@ void add_eval(CLI::App& app) {
   cmd->add_option("--steps", a.steps, "Euler steps for flow rows")->default_val(16);
   cmd->add_flag("--sample", a.sample,
                 "flow rows: sample jumps and tokens from the posterior (seeded by --seed) instead of the most likely");
+  cmd->add_option("--candidates", a.candidates,
+                  "flow rows: decode K token proposals per window and keep the one closest to the condition")
+      ->default_val(1)
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--out", a.out, "JSON table")->default_val("eval.json");
   cmd->add_option("--models-root", a.roots, "folder to resolve specs' relative model paths against (repeatable)");
   cmd->add_option("--max-clips", a.max_clips, "at most N eval clips per category (0: all)")->default_val(0);
@@ -139,6 +144,7 @@ void add_eval(CLI::App& app) {
     o.guidance = a.guidance.front();
     o.steps = a.steps;
     o.sample = a.sample;
+    o.candidates = a.candidates;
     o.seed = a.seed;
     o.max_clips = a.max_clips;
     o.window_stride = a.window_stride;

@@ -6,7 +6,7 @@
 #include "kinematics/ik.h"
 #include "kinematics/motion_features.h"
 #include "kinematics/rotation.h"
-#include "vq/motion_io.h"
+#include "core/autograd.h"
 
 namespace mf::eval {
 
@@ -24,12 +24,13 @@ kin::Motion still_motion(const kin::LoadedCharacter& target, const kin::Characte
   return m;
 }
 
-kin::Motion tokenizer_roundtrip(const vq::LoadedTokenizer& tokenizer, const kin::FeatureStats& stats,
-                                const kin::LoadedCharacter& target, const kin::Motion& ik_motion) {
-  kin::Motion m = vq::reconstruct_motion(tokenizer, stats, target, ik_motion, "tokenizer row").motion;
-  if (m.frames.empty()) throw std::runtime_error("tokenizer row: the tokenizer decoded no frames");
-  m.frames.resize(ik_motion.frames.size(), m.frames.back());
-  return m;
+kin::Motion tokenizer_roundtrip(const flow::FlowRun& run, const kin::Motion& ik_motion) {
+  const vq::LoadedTokenizer& tok = run.pair.target_tok;
+  return flow::windowed_motion(run.pair.target_lc, run.pair.target_stats, run.pair.target_lc, run.pair.target_stats,
+                               ik_motion, run.pair.window, 0, [&](const Tensor& windows) {
+                                 NoGradGuard ng;
+                                 return tok.model->decode(tok.model->encode(windows));
+                               });
 }
 
 }  // namespace mf::eval

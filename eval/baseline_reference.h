@@ -2,14 +2,15 @@
 //   still      the target character standing in its rest posture (kinematics/ik.h's
 //              ik_reference_pose) for the whole clip, at the source's start position and heading:
 //              what ALI and FID give a method that ignores the source entirely;
-//   tokenizer  the IK result encoded and decoded by the target character's tokenizer (the
-//              tokens of the whole clip in one pass, vq/motion_io.h's reconstruct_motion): the
-//              ceiling a codebook flow can reach through that decoder.
+//   tokenizer  the IK result encoded and decoded by the target character's tokenizer, window by
+//              window and stitched exactly as retarget_motion stitches a flow's decoded windows
+//              (flow/retarget.h's windowed_motion): the ceiling a codebook flow can reach
+//              through that decoder.
 #pragma once
 #include "kinematics/character.h"
 #include "kinematics/motion_features.h"
 #include "kinematics/spec.h"
-#include "vq/trainer.h"
+#include "flow/retarget.h"
 
 namespace mf::eval {
 
@@ -17,11 +18,8 @@ namespace mf::eval {
 kin::Motion still_motion(const kin::LoadedCharacter& target, const kin::Character& source,
                          const kin::Motion& source_motion);
 
-// `ik_motion` (the IK baseline's output) through `tokenizer` (normalised with `stats`, e.g. a flow
-// run's target statistics), frame count kept: the decoded clip
-// covers T rounded down to the tokenizer's downsampling factor; the last decoded frame is held
-// for the remaining frames.
-kin::Motion tokenizer_roundtrip(const vq::LoadedTokenizer& tokenizer, const kin::FeatureStats& stats,
-                                const kin::LoadedCharacter& target, const kin::Motion& ik_motion);
+// `ik_motion` (the IK baseline's output on run's target character) through run's target
+// tokenizer and statistics, windows of the run's length every window / 2 frames.
+kin::Motion tokenizer_roundtrip(const flow::FlowRun& run, const kin::Motion& ik_motion);
 
 }  // namespace mf::eval

@@ -211,7 +211,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
         if (m.kind == EvalMethod::Kind::Ik) {
           out = ik->retarget(clips[i].motion);
         } else if (m.kind == EvalMethod::Kind::Tokenizer) {
-          out = tokenizer_roundtrip(m.run->pair.target_tok, m.run->pair.target_stats, target.character, ik->retarget(clips[i].motion));
+          out = tokenizer_roundtrip(*m.run, ik->retarget(clips[i].motion));
         } else if (m.kind == EvalMethod::Kind::Still) {
           out = still_motion(target.character, sch, clips[i].motion);
         } else if (m.kind == EvalMethod::Kind::Nn) {
@@ -222,6 +222,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
           ro.guidance = std::isnan(m.guidance) ? o.guidance : m.guidance;
           ro.steps = o.steps;
           ro.sample = o.sample;
+          ro.candidates = o.candidates;
           ro.seed = o.seed;
           out = flow::retarget_motion(*m.run, clips[i].motion, ro);
         }
@@ -259,6 +260,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
                 {"div_pairs", o.div_pairs},
                 {"steps", o.steps},
                 {"sample", o.sample},
+                {"candidates", o.candidates},
                 {"thresholds",
                  {{"contact_height_m", o.nat.contact_height},
                   {"slide_speed_m_s", o.nat.slide_speed},

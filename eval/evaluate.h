@@ -47,6 +47,7 @@ struct EvalOptions {
   std::string condition = "root-vel";
   double guidance = 2.0;       // gamma of Eq. 10 (flow rows)
   int steps = 16;              // Euler steps (flow rows)
+  int candidates = 1;          // flow rows: RetargetOptions::candidates (best of K by the condition's features)
   bool sample = false;         // flow rows: draw jumps and tokens from the posterior (seeded) instead of the most likely
   uint64_t seed = 0;           // DIV pairs and flow sampling
   int max_clips = 0;           // per category, first N eval clips (0: all)

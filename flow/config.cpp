@@ -86,6 +86,7 @@ nlohmann::json FlowTrainOptions::to_json() const {
           {"conditions", conditions}, {"seed", seed}, {"log_every", log_every},
           {"checkpoint_every", checkpoint_every}};
   if (latent != "discrete") j["latent"] = latent;  // discrete checkpoints keep their config
+  if (coupling_segments != 1) j["coupling_segments"] = coupling_segments;  // so do unsegmented runs
   return j;
 }
 
@@ -106,6 +107,7 @@ void FlowTrainOptions::validate(const std::string& origin) const {
   if (!(p_mask >= 0 && p_mask <= 1)) bad("p_mask", "must be in [0, 1]");
   if (!(kappa_exponent > 0)) bad("kappa_exponent", "must be > 0");
   if (window_stride < 1) bad("window_stride", "must be >= 1");
+  if (coupling_segments < 1) bad("coupling_segments", "must be >= 1");
   if (log_every < 1) bad("log_every", "must be >= 1");
   if (checkpoint_every < 1) bad("checkpoint_every", "must be >= 1");
   if (latent != "discrete" && latent != "continuous")
@@ -130,7 +132,7 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
     const std::string where = origin + ": train";
     check_keys(t, {"iterations", "batch", "coupling", "coupling_metric", "coupling_k", "lr", "min_lr", "warmup", "beta1", "beta2",
                    "weight_decay", "grad_clip", "alpha", "p_mask", "kappa_exponent", "reverse", "window_stride",
-                   "conditions", "seed", "log_every", "checkpoint_every", "latent"}, where);
+                   "conditions", "seed", "log_every", "checkpoint_every", "latent", "coupling_segments"}, where);
     FlowTrainOptions& o = c.train;
     read(t, "iterations", o.iterations, where);
     read(t, "batch", o.batch, where);
@@ -154,6 +156,7 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
     read(t, "log_every", o.log_every, where);
     read(t, "checkpoint_every", o.checkpoint_every, where);
     read(t, "latent", o.latent, where);
+    read(t, "coupling_segments", o.coupling_segments, where);
   }
   c.train.validate(origin);
   return c;

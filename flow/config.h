@@ -59,6 +59,12 @@ struct FlowTrainOptions {
   double kappa_exponent = 1.0;    // kappa(q) = q^exponent
   bool reverse = true;            // also train the target -> source head
   int64_t window_stride = 4;      // frames between training window starts
+  // S: the coupling compares a condition's features measured on S equal segments of the window
+  // (S * dim_c columns) instead of the whole window (S = 1, Eq. 14). S > 1 also pairs the timing
+  // inside the window (under root-vel: the gait phase), so that a source window's tokens say
+  // more about its coupled target's (docs/flow.md "Coupling segments"). The condition input and
+  // L_feat stay whole-window. Must divide the window length.
+  int64_t coupling_segments = 1;
   std::vector<std::string> conditions;  // empty: the target spec's list
   uint64_t seed = 1234;
   std::string latent = "discrete";  // "discrete" | "continuous" (the no-quantisation ablation)

@@ -67,7 +67,8 @@ int64_t continuous_code_dim(const FlowPair& pair) {
   return cs;
 }
 
-FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& windows, bool with_latents) {
+FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& windows, bool with_latents,
+                        int64_t segments) {
   const vq::LoadedTokenizer& tok = target_side ? pair.target_tok : pair.source_tok;
   const kin::LoadedCharacter& lc = target_side ? pair.target_lc : pair.source_lc;
   const kin::FeatureStats& stats = target_side ? pair.target_stats : pair.source_stats;
@@ -86,6 +87,15 @@ FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& wi
     const kin::ConditionTerm& term = target_side ? pair.conditions[c].target : pair.conditions[c].source;
     side.features[c] = Tensor::empty({N, term.dim()});
   }
+  if (segments < 1 || W % segments)
+    throw std::invalid_argument("coupling_segments " + std::to_string(segments) + " does not divide the window of " +
+                                std::to_string(W) + " frames");
+  const int64_t Wseg = W / segments;
+  if (segments > 1) {
+    side.segment_features.resize(pair.conditions.size());
+    for (size_t c = 1; c < pair.conditions.size(); ++c)
+      side.segment_features[c] = Tensor::empty({N, segments * side.features[c].size(1)});
+  }
   const int64_t chunk = 256;
   for (int64_t s = 0; s < N; s += chunk) {
     const int64_t n = std::min(chunk, N - s);
@@ -103,6 +113,18 @@ FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& wi
       const kin::ConditionTerm& term = target_side ? pair.conditions[c].target : pair.conditions[c].source;
       Tensor phi = kin::condition_features(xw, stats, *lc.character, term, pair.fps).contiguous();
       std::copy(phi.data(), phi.data() + phi.numel(), side.features[c].data() + s * term.dim());
+    }
+    for (int64_t g = 0; segments > 1 && g < segments; ++g) {
+      Tensor seg = Tensor::empty({n, Wseg, D});  // frames [g Wseg, (g + 1) Wseg) of each window
+      for (int64_t i = 0; i < n; ++i)
+        std::copy(xw.data() + (i * W + g * Wseg) * D, xw.data() + (i * W + (g + 1) * Wseg) * D, seg.data() + i * Wseg * D);
+      for (size_t c = 1; c < pair.conditions.size(); ++c) {
+        const kin::ConditionTerm& term = target_side ? pair.conditions[c].target : pair.conditions[c].source;
+        const int64_t dim = term.dim(), w = segments * dim;
+        Tensor phi = kin::condition_features(seg, stats, *lc.character, term, pair.fps).contiguous();
+        for (int64_t i = 0; i < n; ++i)
+          std::copy(phi.data() + i * dim, phi.data() + (i + 1) * dim, side.segment_features[c].data() + (s + i) * w + g * dim);
+      }
     }
   }
   return side;
@@ -123,7 +145,7 @@ FeatureDecoder make_feature_decoder(const FlowPair& pair, bool target_side) {
 }
 
 FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& src_ds, const kin::Dataset& tgt_ds,
-                                    int64_t stride, std::FILE* log, bool with_latents) {
+                                    int64_t stride, std::FILE* log, bool with_latents, int64_t coupling_segments) {
   auto check_ds = [](const kin::Dataset& ds, const vq::LoadedTokenizer& tok) {
     const std::string ch = tok.config.at("identity").value("character", "");
     if (ds.character() != ch)
@@ -140,8 +162,8 @@ FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& sr
                              std::to_string(pair.window) + " frames");
   if (log) std::fprintf(log, "train-flow: tokenizing %lld source and %lld target windows\n", (long long)ws.size(0),
                         (long long)wt.size(0));
-  d.source = make_flow_side(pair, false, ws, with_latents);
-  d.target = make_flow_side(pair, true, wt, with_latents);
+  d.source = make_flow_side(pair, false, ws, with_latents, coupling_segments);
+  d.target = make_flow_side(pair, true, wt, with_latents, coupling_segments);
   for (const kin::PairCondition& pc : pair.conditions) {
     d.condition_names.push_back(pc.name);
     d.condition_dims.push_back(pc.source.dim());
@@ -159,7 +181,7 @@ FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& sr
 FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& src_ds, const kin::Dataset& tgt_ds,
                                     const FlowTrainOptions& train, std::FILE* log) {
   if (train.continuous()) continuous_code_dim(pair);  // throws when the widths differ
-  return build_flow_train_data(pair, src_ds, tgt_ds, train.window_stride, log, train.continuous());
+  return build_flow_train_data(pair, src_ds, tgt_ds, train.window_stride, log, train.continuous(), train.coupling_segments);
 }
 
 }  // namespace mf::flow

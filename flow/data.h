@@ -37,7 +37,9 @@ FlowPair load_flow_pair(const std::string& source_tokenizer, const std::string& 
 
 // Tokens and condition features of windows [N, D, W] (normalised, channel-first) of one side;
 // with_latents: also the encoder's pre-quantisation latents [N, C_code, L] (continuous variant).
-FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& windows, bool with_latents = false);
+// segments S > 1: also segment_features (Phi of each of S equal segments of the window).
+FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& windows, bool with_latents = false,
+                        int64_t segments = 1);
 
 // The continuous variant's C_code: the two tokenizers' code_dim, which must be equal (throws
 // std::invalid_argument naming both tokenizers and their code_dim otherwise).
@@ -52,9 +54,10 @@ FeatureDecoder make_feature_decoder(const FlowPair& pair, bool target_side);
 
 // Everything train_flow needs. The pair must outlive the result (the decoders refer to it).
 FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& source_ds, const kin::Dataset& target_ds,
-                                    int64_t window_stride, std::FILE* log = stderr, bool with_latents = false);
-// The same for a training recipe: its window_stride, and the latents when train.latent is
-// "continuous" (after checking continuous_code_dim).
+                                    int64_t window_stride, std::FILE* log = stderr, bool with_latents = false,
+                                    int64_t coupling_segments = 1);
+// The same for a training recipe: its window_stride and coupling_segments, and the latents when
+// train.latent is "continuous" (after checking continuous_code_dim).
 FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& source_ds, const kin::Dataset& target_ds,
                                     const FlowTrainOptions& train, std::FILE* log = stderr);
 

@@ -123,6 +123,61 @@ IndexTensor retarget_tokens(FlowRun& run, const IndexTensor& codes, const Tensor
   return sample_codes(*run.model, codes, condition_index(run, o.condition), phi, o.reverse, o.guidance, so);
 }
 
+namespace {
+
+// RetargetOptions::candidates: r holds candidate 0 (the plain sampler's tokens and decode);
+// K - 1 sampled proposals are added in one batch and every window keeps the proposal whose
+// decoded features are closest to phi [N, dim] (sum over features of ((phi_out - phi) / std_c)^2,
+// the first of equals).
+void pick_best_candidates(FlowRun& run, const Tensor& phi, int64_t c, const RetargetOptions& o, WindowResult& r) {
+  const vq::LoadedTokenizer& out_tok = o.reverse ? run.pair.source_tok : run.pair.target_tok;
+  const kin::LoadedCharacter& out_lc = output_character(run, o.reverse);
+  const kin::FeatureStats& out_stats = o.reverse ? run.pair.source_stats : run.pair.target_stats;
+  const kin::ConditionTerm& out_term = o.reverse ? run.pair.conditions[c].source : run.pair.conditions[c].target;
+  const int64_t N = r.input_codes.size(0), L = r.input_codes.size(1), K = o.candidates, dim = phi.size(1);
+  r.output = r.output.contiguous();
+  const int64_t Do = r.output.size(1), W = r.output.size(2);
+  IndexTensor codes = IndexTensor::empty({(K - 1) * N, L});
+  Tensor phis = Tensor::empty({(K - 1) * N, dim});
+  for (int64_t k = 0; k + 1 < K; ++k) {
+    std::copy(r.input_codes.data(), r.input_codes.data() + N * L, codes.data() + k * N * L);
+    std::copy(phi.data(), phi.data() + N * dim, phis.data() + k * N * dim);
+  }
+  RetargetOptions so = o;
+  so.sample = true;
+  so.seed = o.seed + 0x9e3779b97f4a7c15ull;  // not the plain sampler's stream (candidate 0 with --sample)
+  const IndexTensor proposals = retarget_tokens(run, codes, phis, so);
+  const Tensor decoded = out_tok.model->decode(proposals).contiguous();  // [(K-1) N, Do, W]
+  auto features = [&](const Tensor& dec) {
+    return kin::condition_features(dec.transpose_last2().contiguous(), out_stats, *out_lc.character, out_term, run.pair.fps)
+        .contiguous();
+  };
+  const Tensor f0 = features(r.output), fk = features(decoded);
+  const std::vector<float> sd = run.model->condition_std(c, dim);
+  auto error = [&](const Tensor& f, int64_t row, int64_t n) {
+    double e = 0;
+    for (int64_t j = 0; j < dim; ++j) {
+      const double d = (double(f.data()[row * dim + j]) - double(phi.data()[n * dim + j])) / sd[j];
+      e += d * d;
+    }
+    return e;
+  };
+  for (int64_t n = 0; n < N; ++n) {
+    double best = error(f0, n, n);
+    int64_t pick = -1;
+    for (int64_t k = 0; k + 1 < K; ++k) {
+      const double e = error(fk, k * N + n, n);
+      if (e < best) best = e, pick = k;
+    }
+    if (pick < 0) continue;
+    const int64_t row = pick * N + n;
+    std::copy(proposals.data() + row * L, proposals.data() + (row + 1) * L, r.output_codes.data() + n * L);
+    std::copy(decoded.data() + row * Do * W, decoded.data() + (row + 1) * Do * W, r.output.data() + n * Do * W);
+  }
+}
+
+}  // namespace
+
 WindowResult retarget_windows(FlowRun& run, const Tensor& windows, const RetargetOptions& o) {
   NoGradGuard ng;
   const vq::LoadedTokenizer& in_tok = o.reverse ? run.pair.target_tok : run.pair.source_tok;
@@ -146,17 +201,16 @@ WindowResult retarget_windows(FlowRun& run, const Tensor& windows, const Retarge
   r.input_codes = in_tok.model->encode(windows);
   r.output_codes = retarget_tokens(run, r.input_codes, phi, o);
   r.output = out_tok.model->decode(r.output_codes);
+  if (o.candidates > 1 && c != 0) pick_best_candidates(run, phi, c, o, r);
   return r;
 }
 
-kin::Motion retarget_motion(FlowRun& run, const kin::Motion& input, const RetargetOptions& o) {
-  const kin::LoadedCharacter& in_lc = input_character(run, o.reverse);
-  const kin::LoadedCharacter& out_lc = output_character(run, o.reverse);
-  const kin::FeatureStats& in_stats = o.reverse ? run.pair.target_stats : run.pair.source_stats;
-  const kin::FeatureStats& out_stats = o.reverse ? run.pair.source_stats : run.pair.target_stats;
+kin::Motion windowed_motion(const kin::LoadedCharacter& in_lc, const kin::FeatureStats& in_stats,
+                            const kin::LoadedCharacter& out_lc, const kin::FeatureStats& out_stats, const kin::Motion& input,
+                            int64_t W, int64_t stride, const std::function<Tensor(const Tensor&)>& map_windows) {
   if (input.frames.empty()) throw std::invalid_argument("retarget: the input motion has no frames");
-  const int64_t W = run.pair.window, T = static_cast<int64_t>(input.frames.size());
-  const int64_t stride = o.stride > 0 ? o.stride : std::max<int64_t>(1, W / 2);
+  const int64_t T = static_cast<int64_t>(input.frames.size());
+  if (stride < 1) stride = std::max<int64_t>(1, W / 2);
   Tensor f = kin::normalize_features(kin::encode_motion(*in_lc.character, input, in_lc.contact), in_stats);  // [T, D]
   const int64_t D = f.size(1), Tp = std::max(T, W);
   // window starts: 0, stride, ..., and one ending at the last frame
@@ -170,8 +224,10 @@ kin::Motion retarget_motion(FlowRun& run, const kin::Motion& input, const Retarg
       const int64_t src = std::min(starts[n] + t, T - 1);  // pads a short clip with its last frame
       for (int64_t d = 0; d < D; ++d) windows.data()[(n * D + d) * W + t] = f.data()[src * D + d];
     }
-  WindowResult wr = retarget_windows(run, windows, o);
-  const int64_t Do = wr.output.size(1);
+  const Tensor out = map_windows(windows).contiguous();
+  if (out.ndim() != 3 || out.size(0) != N || out.size(2) != W)
+    throw std::runtime_error("windowed_motion: the window map returned " + out.shape().str());
+  const int64_t Do = out.size(1);
   // triangular cross-fade of overlapping windows
   std::vector<double> acc(static_cast<size_t>(Tp * Do), 0.0), wsum(static_cast<size_t>(Tp), 0.0);
   for (int64_t n = 0; n < N; ++n)
@@ -179,7 +235,7 @@ kin::Motion retarget_motion(FlowRun& run, const kin::Motion& input, const Retarg
       const double w = double(std::min(t + 1, W - t));
       const int64_t frame = starts[n] + t;
       wsum[frame] += w;
-      for (int64_t d = 0; d < Do; ++d) acc[frame * Do + d] += w * wr.output.data()[(n * Do + d) * W + t];
+      for (int64_t d = 0; d < Do; ++d) acc[frame * Do + d] += w * out.data()[(n * Do + d) * W + t];
     }
   Tensor blended = Tensor::empty({T, Do});
   for (int64_t t = 0; t < T; ++t)
@@ -187,6 +243,13 @@ kin::Motion retarget_motion(FlowRun& run, const kin::Motion& input, const Retarg
   Tensor feats = kin::denormalize_features(blended, out_stats);
   const kin::TrajectoryStart start = kin::trajectory_start(*in_lc.character, input);
   return kin::decode_motion(*out_lc.character, feats, input.fps, start);
+}
+
+kin::Motion retarget_motion(FlowRun& run, const kin::Motion& input, const RetargetOptions& o) {
+  const kin::FeatureStats& in_stats = o.reverse ? run.pair.target_stats : run.pair.source_stats;
+  const kin::FeatureStats& out_stats = o.reverse ? run.pair.source_stats : run.pair.target_stats;
+  return windowed_motion(input_character(run, o.reverse), in_stats, output_character(run, o.reverse), out_stats, input,
+                         run.pair.window, o.stride, [&](const Tensor& windows) { return retarget_windows(run, windows, o).output; });
 }
 
 }  // namespace mf::flow

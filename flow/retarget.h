@@ -16,6 +16,7 @@
 // deterministic). Everything downstream (stitching, retarget_motion) is shared.
 #pragma once
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -49,6 +50,12 @@ struct RetargetOptions {
   bool sample = false;     // variations: draw jumps and tokens
   uint64_t seed = 0;
   int64_t stride = 0;      // window stride in frames (0: W / 2)
+  // K > 1 (discrete runs, a condition other than null): K token sequences per window — the
+  // most likely one (or, with `sample`, a sampled one) and K - 1 sampled ones (seeded by `seed`)
+  // — are decoded and the one whose decoded Phi(., c) is closest to the input window's (the
+  // feature loss's normalised distance, Eq. 12) is kept: the alignment objective picks among
+  // the model's own proposals. K = 1: the plain sampler.
+  int candidates = 1;
 };
 
 // Index of a condition name in the run's set; throws std::invalid_argument listing the names.
@@ -77,6 +84,15 @@ WindowResult retarget_windows(FlowRun& run, const Tensor& windows, const Retarge
 
 // The input character's motion -> the output character's motion (long clips stitched).
 kin::Motion retarget_motion(FlowRun& run, const kin::Motion& input, const RetargetOptions& o);
+
+// The windowing and stitching of retarget_motion with any map of normalised windows: `input`
+// (in_lc's motion) is encoded, normalised with in_stats and cut into [N, D_in, W] windows every
+// `stride` frames (< 1: W / 2); map_windows returns [N, D_out, W] normalised output windows,
+// which are cross-faded, de-normalised with out_stats and decoded onto the input's start.
+// (eval's tokenizer row maps the windows through one tokenizer's encode and decode.)
+kin::Motion windowed_motion(const kin::LoadedCharacter& in_lc, const kin::FeatureStats& in_stats,
+                            const kin::LoadedCharacter& out_lc, const kin::FeatureStats& out_stats, const kin::Motion& input,
+                            int64_t window, int64_t stride, const std::function<Tensor(const Tensor&)>& map_windows);
 
 // The characters of a direction.
 const kin::LoadedCharacter& input_character(const FlowRun& run, bool reverse);

@@ -99,7 +99,7 @@ CosineWithWarmup make_flow_schedule(const FlowTrainOptions& o) {
 }
 
 FlowPairDraw::FlowPairDraw(const FlowTrainOptions& o, const FlowTrainData& data)
-    : k_(o.coupling_k), batch_(o.batch), paired_(o.coupling == "paired"),
+    : k_(o.coupling_k), batch_(o.batch), segments_(o.coupling_segments), paired_(o.coupling == "paired"),
       coupling_(paired_ ? CouplingMethod::Random : parse_coupling_method(o.coupling)),
       metric_(parse_cost_metric(o.coupling_metric)) {
   rows_s.resize(k_);
@@ -110,7 +110,36 @@ FlowPairDraw::FlowPairDraw(const FlowTrainOptions& o, const FlowTrainData& data)
                                 " windows and the target side " + std::to_string(data.target.rows()) +
                                 "; the paired oracle needs the same clips on both (e.g. the target dataset made by "
                                 "`prepare --keep source` from the source dataset's clips)");
-  fs_.resize(static_cast<size_t>(k_ * std::max<int64_t>(1, flow_cond_max_dim(data))));
+  if (segments_ > 1) {
+    // the segment columns' own statistics over both sides (as flow_condition_stats does for the
+    // whole-window features): each column weighs alike in the coupling cost
+    const size_t C = data.condition_names.size();
+    seg_mean_.assign(C, {});
+    seg_std_.assign(C, {});
+    for (size_t c = 1; c < C; ++c) {
+      const int64_t w = segments_ * data.condition_dims[c];
+      for (const FlowSide* side : {&data.source, &data.target})
+        if (side->segment_features.size() != C || side->segment_features[c].shape() != Shape{side->rows(), w})
+          throw std::invalid_argument("coupling_segments " + std::to_string(segments_) + ": the " +
+                                      (side == &data.source ? "source" : "target") + " side has no [" +
+                                      std::to_string(side->rows()) + ", " + std::to_string(w) +
+                                      "] segment features for condition '" + data.condition_names[c] + "'");
+      std::vector<double> sum(w, 0.0), sq(w, 0.0);
+      double n = 0;
+      for (const FlowSide* side : {&data.source, &data.target}) {
+        const float* F = side->segment_features[c].data();
+        for (int64_t i = 0; i < side->rows(); ++i, n += 1)
+          for (int64_t j = 0; j < w; ++j) sum[j] += F[i * w + j], sq[j] += double(F[i * w + j]) * F[i * w + j];
+      }
+      seg_mean_[c].resize(w), seg_std_[c].resize(w);
+      for (int64_t j = 0; j < w; ++j) {
+        const double m = sum[j] / n;
+        seg_mean_[c][j] = static_cast<float>(m);
+        seg_std_[c][j] = static_cast<float>(std::max(std::sqrt(std::max(sq[j] / n - m * m, 0.0)), 1e-3));
+      }
+    }
+  }
+  fs_.resize(static_cast<size_t>(k_ * segments_ * std::max<int64_t>(1, flow_cond_max_dim(data))));
   ft_.resize(fs_.size());
 }
 
@@ -136,15 +165,29 @@ int64_t FlowPairDraw::draw(Rng& rng, const FlowTrainData& data, const FlowBackbo
   if (c != 0) {
     const float* Fs = data.source.features[c].data();
     const float* Ft = data.target.features[c].data();
-    for (int64_t i = 0; i < k; ++i) {
-      model.normalize_condition(fs_.data() + i * dim, Fs + int64_t(rows_s[i]) * dim, c, dim);
-      model.normalize_condition(ft_.data() + i * dim, Ft + int64_t(rows_t[i]) * dim, c, dim);
+    int64_t w = dim;  // coupling columns
+    if (segments_ == 1) {
+      for (int64_t i = 0; i < k; ++i) {
+        model.normalize_condition(fs_.data() + i * dim, Fs + int64_t(rows_s[i]) * dim, c, dim);
+        model.normalize_condition(ft_.data() + i * dim, Ft + int64_t(rows_t[i]) * dim, c, dim);
+      }
+    } else {
+      w = segments_ * dim;
+      const float* Ss = data.source.segment_features[c].data();
+      const float* St = data.target.segment_features[c].data();
+      const float* mean = seg_mean_[c].data();
+      const float* sd = seg_std_[c].data();
+      for (int64_t i = 0; i < k; ++i)
+        for (int64_t j = 0; j < w; ++j) {
+          fs_[i * w + j] = (Ss[int64_t(rows_s[i]) * w + j] - mean[j]) / sd[j];
+          ft_[i * w + j] = (St[int64_t(rows_t[i]) * w + j] - mean[j]) / sd[j];
+        }
     }
-    if (!paired_) pi = couple(fs_.data(), k, ft_.data(), k, dim, coupling_, metric_);
+    if (!paired_) pi = couple(fs_.data(), k, ft_.data(), k, w, coupling_, metric_);
     double cost = 0;
     for (int64_t i = 0; i < B; ++i)
-      for (int64_t j = 0; j < dim; ++j) {
-        const double dd = fs_[i * dim + j] - ft_[int64_t(pi[i]) * dim + j];
+      for (int64_t j = 0; j < w; ++j) {
+        const double dd = fs_[i * w + j] - ft_[int64_t(pi[i]) * w + j];
         cost += dd * dd;
       }
     st.coupling_cost = cost / double(B);

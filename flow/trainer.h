@@ -57,6 +57,9 @@ namespace mf::flow {
 struct FlowSide {
   IndexTensor tokens;            // [N, L] codes in [0, vocab)
   std::vector<Tensor> features;  // per condition c: [N, dim_c] raw Phi (undefined for c = 0, null)
+  // coupling_segments S > 1 only: per condition c, [N, S * dim_c] raw Phi of the window's S equal
+  // segments (segment-major); empty when S = 1 (the coupling then uses `features`)
+  std::vector<Tensor> segment_features;
   int64_t vocab = 0;
   Tensor latents;                // [N, C_code, L] pre-quantisation encoder output (continuous variant only)
   // N: the window count (tokens' rows, else latents' rows)
@@ -98,7 +101,8 @@ class ContinuousFlowModel;
 // (the two sides must have the same window count: checked by FlowTrainer).
 class FlowPairDraw {
  public:
-  // Throws std::invalid_argument when coupling is "paired" and the sides' window counts differ.
+  // Throws std::invalid_argument when coupling is "paired" and the sides' window counts differ,
+  // or coupling_segments > 1 and the sides lack segment_features of that width.
   FlowPairDraw(const FlowTrainOptions& o, const FlowTrainData& data);
   // Returns c; writes st.condition and st.coupling_cost.
   int64_t draw(Rng& rng, const FlowTrainData& data, const FlowBackbone& model, FlowStepStats& st);
@@ -106,6 +110,8 @@ class FlowPairDraw {
 
  private:
   int64_t k_, batch_;
+  int64_t segments_;  // coupling_segments
+  std::vector<std::vector<float>> seg_mean_, seg_std_;  // S > 1: per condition, per column of segment_features
   bool paired_;  // coupling "paired": rows_t = rows_s (no target draw), pi = identity
   CouplingMethod coupling_;
   CostMetric metric_;

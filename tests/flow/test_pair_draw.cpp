@@ -110,3 +110,33 @@ TEST_CASE("flow pair draw: the paired oracle pairs window i with window i for ev
   for (int c : {1, 2}) uneven.target.features[c] = uneven.target.features[c].narrow0(0, kPool - 1).contiguous();
   CHECK_THROWS_WITH_AS(FlowPairDraw(paired.train, uneven), doctest::Contains("same clips"), std::invalid_argument);
 }
+
+TEST_CASE("flow pair draw: coupling segments couple on the segment features and need them") {
+  FlowTrainData d = speed_data();
+  FlowConfig seg = speed_config("nn");
+  seg.train.coupling_segments = 2;
+  CHECK_THROWS_WITH_AS(FlowPairDraw(seg.train, d), doctest::Contains("segment features"), std::invalid_argument);
+  // segment features: segment 0 = the window's features, segment 1 = a copy with vx reversed in
+  // order on the target side, so the coupling must differ from the unsegmented one
+  for (FlowSide* side : {&d.source, &d.target}) {
+    side->segment_features.resize(3);
+    for (int c : {1, 2}) {
+      side->segment_features[c] = Tensor::empty({kPool, 2 * kDim});
+      for (int64_t i = 0; i < kPool; ++i)
+        for (int64_t j = 0; j < kDim; ++j) {
+          const float v = side->features[c].data()[i * kDim + j];
+          side->segment_features[c].data()[i * 2 * kDim + j] = v;
+          side->segment_features[c].data()[i * 2 * kDim + kDim + j] = side == &d.source ? v : 2.5f - v;
+        }
+    }
+  }
+  FlowPairDraw segmented(seg.train, d);
+  const FlowStepStats st = draw_condition(seg, d, 1, segmented);
+  const FlowConfig nn = speed_config("nn");
+  FlowPairDraw whole(nn.train, d);
+  draw_condition(nn, d, 1, whole);
+  REQUIRE(segmented.rows_s == whole.rows_s);  // the same draws
+  CHECK(segmented.pi != whole.pi);            // a different coupling
+  CHECK(std::isfinite(st.coupling_cost));
+  CHECK(std::isfinite(st.pair_vx_corr));      // still measured on the whole-window features
+}
