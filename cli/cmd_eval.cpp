@@ -170,6 +170,12 @@ void add_eval(CLI::App& app) {
     std::printf("\nforward speed per window (root-vel vx, heading frame): mean output, output / source, "
                 "correlation with the source over windows\n\n%s",
                 eval::speed_markdown(table).c_str());
+    const auto& tj = table.meta.at("targets");
+    if (!tj.empty() && tj[0].contains("condition_columns") && !tj[0]["condition_columns"].empty())
+      std::printf("\nALI error per feature of %s (E_j = mean squared error / source variance; 1 = predicting the "
+                  "source's mean)\n\n%s",
+                  a.condition.c_str(),
+                  eval::feature_error_markdown(table, tj[0]["condition_columns"].get<std::vector<std::string>>()).c_str());
     eval::write_table_json(table, a.out);
     std::fprintf(stderr, "eval: wrote %s\n", a.out.c_str());
   });

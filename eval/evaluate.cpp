@@ -240,6 +240,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
                           {"dataset", target.dataset.source_path()},
                           {"descriptor_columns", spec.columns},
                           {"condition_dim", cond.target.dim()},
+                          {"condition_columns", cond.source.column_names(sch)},
                           {"nn_pool_windows", pool ? pool->size() : 0}});
   }
   nlohmann::json methods_j = nlohmann::json::array();

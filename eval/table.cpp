@@ -209,4 +209,13 @@ std::string speed_markdown(const EvalTable& t) {
   });
 }
 
+std::string feature_error_markdown(const EvalTable& t, const std::vector<std::string>& columns) {
+  return category_table(t, columns, [&](const CategoryMetrics& m) {
+    std::vector<std::string> cells;
+    for (size_t j = 0; j < columns.size(); ++j)
+      cells.push_back(j < m.ali_feature_error.size() ? cell(m.ali_feature_error[j], 2) : "—");
+    return cells;
+  });
+}
+
 }  // namespace mf::eval

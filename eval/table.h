@@ -68,5 +68,9 @@ std::string table_markdown(const EvalTable& table);
 std::string jerk_markdown(const EvalTable& table);
 // | Method | Target | Loco. speed (m/s) | Loco. speed ratio | Loco. speed corr. | ...
 std::string speed_markdown(const EvalTable& table);
+// | Method | Target | Loco. <column> | ... : ALI's per-feature error E_j (ali_feature_error), one
+// column per condition feature (`columns`, e.g. vx vy vz wx wy wz), 2 decimals. E_j = 1 is the
+// error of predicting the source windows' mean; it shows which features decide ALI.
+std::string feature_error_markdown(const EvalTable& table, const std::vector<std::string>& columns);
 
 }  // namespace mf::eval

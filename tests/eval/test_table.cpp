@@ -106,6 +106,12 @@ TEST_CASE("table: the forward-speed columns round-trip through JSON and print as
   CHECK(std::isnan(table_from_json(j, "old.json").rows[0].metrics.at("locomotion").speed_ratio));
 }
 
+TEST_CASE("table: ALI's per-feature error prints one column per condition feature") {
+  const std::string md = feature_error_markdown(sample_table(), {"vx", "vy", "vz"});
+  CHECK(md.find("| Method | Target | Loco. vx | Loco. vy | Loco. vz | Upper. vx |") == 0);
+  CHECK(md.find("| ik | t1 | 0.25 | 0.50 | — | 0.25 | 0.50 | — |") != std::string::npos);  // 2 of 3 errors known
+}
+
 TEST_CASE("table: malformed documents name the field") {
   nlohmann::json j = table_to_json(sample_table());
   j["rows"][0]["metrics"]["locomotion"].erase("nat");
