@@ -214,7 +214,8 @@ void run_demo(const DemoOptions& o) {
           if (ch == ':') ch = '_';
         const std::string json = (out / ("eval-" + tgt + "-" + tag + ".json")).string();
         run_moreflow(with_roots({"eval", "--source-data", dataset_of(src), "--target-data", dataset_of(tgt), "--model",
-                                 "moreflow=" + flow_run(tgt), "--baseline", "ik", "--baseline", "nn", "--condition", cond,
+                                 "moreflow=" + flow_run(tgt), "--baseline", "ik", "--baseline", "nn", "--baseline",
+                                 "still", "--baseline", "tokenizer", "--condition", cond,
                                  "--guidance", "2", "--out", json},
                                 o));
         written.push_back({"metric table " + tgt + " / " + cond + " (JSON; Markdown printed above)", json});

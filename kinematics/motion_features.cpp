@@ -2,6 +2,7 @@
 // motion_features.h for the definitions).
 #include "kinematics/motion_features.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -195,8 +196,9 @@ Motion decode_values(const Character& c, const std::vector<double>& x, int T, do
         p.joint_values[vo + 1] = q.x();
         p.joint_values[vo + 2] = q.y();
         p.joint_values[vo + 3] = q.z();
-      } else {
-        p.joint_values[vo] = r[L.joint_offset[j]];
+      } else {  // hinge or slide: within its limits (a decoder's output can overshoot them)
+        const double v = r[L.joint_offset[j]];
+        p.joint_values[vo] = joints[j].limited ? std::clamp(v, joints[j].lower, joints[j].upper) : v;
       }
     }
   }

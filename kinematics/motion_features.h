@@ -75,7 +75,8 @@ TrajectoryStart trajectory_start(const Character& character, const Motion& motio
 
 // Features [T, D] (float or double, contiguous or not) -> Motion: integrates the root velocity
 // and yaw rate from `start`, root height from v, tilt and joint rotations from r (6-D by
-// Gram-Schmidt). `fps` is the motion's frame rate.
+// Gram-Schmidt). `fps` is the motion's frame rate. Limited hinge and slide joints are clamped
+// into their range (a decoder's output may overshoot it; a robot cannot).
 Motion decode_motion(const Character& character, const Tensor& features, double fps, const TrajectoryStart& start = {});
 Motion decode_motion(const Character& character, const TensorD& features, double fps, const TrajectoryStart& start = {});
 // World body positions straight from p and the integrated root trajectory: [T][num_bodies].

@@ -425,6 +425,26 @@ TEST_CASE("features: MJCF robots encode and decode (float32) to qpos rows whose 
   fs::remove(csv);
 }
 
+TEST_CASE("features: decoding clamps limited hinge joints into their range, values inside unchanged") {
+  const LoadedCharacter lc = load_character_by_name("small-humanoid");
+  const auto& mc = dynamic_cast<const MjcfCharacter&>(*lc.character);
+  const Motion m = test_motions::robot_walk(mc, 8, 30.0);
+  TensorD f = encode_motion_double(mc, m, lc.contact);
+  const FeatureLayout L = make_feature_layout(mc);
+  int limited = -1;
+  for (size_t j = 0; j < mc.joints().size(); ++j)
+    if (mc.joints()[j].kind == JointKind::Hinge && mc.joints()[j].limited) { limited = static_cast<int>(j); break; }
+  REQUIRE(limited >= 0);
+  const JointInfo& ji = mc.joints()[limited];
+  const int col = L.joint_offset[limited];
+  f.data()[0 * L.dim + col] = ji.upper + 0.5;  // a decoder overshooting both ways
+  f.data()[1 * L.dim + col] = ji.lower - 0.5;
+  const Motion back = decode_motion(mc, f, m.fps, trajectory_start(mc, m));
+  CHECK(back.frames[0].joint_values[ji.value_offset] == ji.upper);
+  CHECK(back.frames[1].joint_values[ji.value_offset] == ji.lower);
+  for (int t = 2; t < 8; ++t) CHECK(back.frames[t].joint_values[ji.value_offset] == doctest::Approx(m.frames[t].joint_values[ji.value_offset]).epsilon(1e-9));
+}
+
 TEST_CASE("features: a CMU clip (120 fps, CMU units inferred) resamples to 30 fps and encodes and decodes within 1 mm") {
   if (!have_shared(kCmuWalk)) return;
   const LoadedCharacter h = load_character_by_name("cmu-human", shared_roots());
