@@ -1,5 +1,5 @@
 // `moreflow retarget --model RUN --input FILE --condition NAME --guidance G --out FILE
-//  [--reverse] [--via RUN] [--steps N] [--samples N --seed S] [--stream]`: retargets a clip with
+//  [--reverse] [--via RUN] [--steps N] [--samples N --seed S] [--candidates K] [--stream]`: retargets a clip with
 // a trained codebook flow (flow/retarget.h) and writes BVH (skeleton targets) or qpos CSV
 // (MJCF targets). --via RUN chains a second model (A -> B with --model, in the direction --reverse gives;
 // B -> C with --via, whose direction follows from B). --samples N writes N variations (sampled jumps and
@@ -109,7 +109,7 @@ void add_retarget(CLI::App& app) {
   static std::string model, input, out, via, condition = "null";
   static double guidance = 1.0;
   static bool reverse = false, stream = false;
-  static int steps = 16, samples = 0, threads = 0, candidates = 1;
+  static int steps = 16, samples = 0, threads = 0, candidates = 16;
   static uint64_t seed = 0;
   cmd->add_option("--model", model, "train-flow run directory")->required();
   cmd->add_option("--input", input, "input motion (.bvh or qpos .csv of the model's input character)");
@@ -123,8 +123,8 @@ void add_retarget(CLI::App& app) {
   cmd->add_option("--seed", seed, "seed of the first variation")->default_val(0);
   cmd->add_option("--candidates", candidates,
                   "decode K token proposals per window and keep the one whose features are closest to the condition "
-                  "(discrete runs; 1: off)")
-      ->default_val(1)
+                  "(discrete runs; 1: the sampler's tokens alone)")
+      ->default_val(16)
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--stream", stream, "frames on stdin -> frames on stdout, one window at a time");
   cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);

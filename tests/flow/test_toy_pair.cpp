@@ -296,6 +296,11 @@ TEST_CASE("the built-in flow configs load: paper is Table 3, cpu is smaller") {
   CHECK(paper.train.alpha == doctest::Approx(0.2));
   CHECK(cpu.arch.d_model < paper.arch.d_model);
   CHECK(cpu.train.iterations < paper.train.iterations);
+  // the cpu recipe's two departures from Table 3, measured on the real capture (docs/results.md)
+  CHECK(cpu.train.alpha == doctest::Approx(1.0));
+  CHECK(cpu.train.coupling_segments == 4);
+  CHECK(paper.train.coupling_segments == 1);
+  CHECK_FALSE(paper.train.to_json().contains("coupling_segments"));  // unsegmented configs (and checkpoints) keep their form
   CHECK_THROWS_WITH_AS(load_flow_config("tiny"), doctest::Contains("no built-in config"), std::invalid_argument);
 }
 
