@@ -33,7 +33,7 @@ struct EvalArgs {
   int steps = 16, max_clips = 0, threads = 0, window_stride = 8, nn_stride = 4, div_pairs = 300;
   uint64_t seed = 0;
   bool sample = false;
-  int candidates = 16;
+  int candidates = 1;
 };
 
 // "label=RUN" -> (label, RUN); "RUN" -> (RUN's folder name, RUN).
@@ -77,7 +77,7 @@ void add_eval(CLI::App& app) {
   cmd->add_option("--candidates", a.candidates,
                   "flow rows: decode K token proposals per window and keep the one closest to the condition "
                   "(1: the sampler's tokens alone)")
-      ->default_val(16)
+      ->default_val(1)
       ->check(CLI::PositiveNumber);
   cmd->add_option("--out", a.out, "JSON table")->default_val("eval.json");
   cmd->add_option("--models-root", a.roots, "folder to resolve specs' relative model paths against (repeatable)");

@@ -109,7 +109,7 @@ void add_retarget(CLI::App& app) {
   static std::string model, input, out, via, condition = "null";
   static double guidance = 1.0;
   static bool reverse = false, stream = false;
-  static int steps = 16, samples = 0, threads = 0, candidates = 16;
+  static int steps = 16, samples = 0, threads = 0, candidates = 1;
   static uint64_t seed = 0;
   cmd->add_option("--model", model, "train-flow run directory")->required();
   cmd->add_option("--input", input, "input motion (.bvh or qpos .csv of the model's input character)");
@@ -123,8 +123,8 @@ void add_retarget(CLI::App& app) {
   cmd->add_option("--seed", seed, "seed of the first variation")->default_val(0);
   cmd->add_option("--candidates", candidates,
                   "decode K token proposals per window and keep the one whose features are closest to the condition "
-                  "(discrete runs; 1: the sampler's tokens alone)")
-      ->default_val(16)
+                  "(discrete runs; 1: the sampler's tokens alone; docs/results.md has the trade-off)")
+      ->default_val(1)
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--stream", stream, "frames on stdin -> frames on stdout, one window at a time");
   cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);

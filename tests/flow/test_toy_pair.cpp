@@ -317,4 +317,12 @@ TEST_CASE("flow config: coupling random and coupling_metric cosine parse and bad
   j["train"]["coupling_metric"] = "sqeuclidean";
   j["train"]["coupling"] = "hungarian";
   CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("'coupling'"), std::invalid_argument);
+  j["train"]["coupling"] = "paired";  // the oracle
+  CHECK(parse_flow_config(j, "test.json").train.coupling == "paired");
+  j["train"]["coupling_segments"] = 2;
+  const FlowConfig seg = parse_flow_config(j, "test.json");
+  CHECK(seg.train.coupling_segments == 2);
+  CHECK(parse_flow_config(nlohmann::json{{"train", seg.train.to_json()}}, "rt.json").train.coupling_segments == 2);
+  j["train"]["coupling_segments"] = 0;
+  CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("coupling_segments"), std::invalid_argument);
 }
