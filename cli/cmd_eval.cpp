@@ -30,6 +30,7 @@ struct EvalArgs {
   std::string source_data, out = "eval.json", condition = "root-vel";
   std::vector<std::string> target_data, models, baselines, roots;
   std::vector<double> guidance{2.0};
+  std::vector<std::string> stitching{"tokens"};
   int steps = 16, max_clips = 0, threads = 0, window_stride = 8, nn_stride = 4, div_pairs = 300;
   uint64_t seed = 0;
   bool sample = false;
@@ -79,6 +80,12 @@ void add_eval(CLI::App& app) {
                   "(1: the sampler's tokens alone)")
       ->default_val(1)
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--stitch", a.stitching,
+                  "flow rows: how windows join, tokens, tokens-one-pass or crossfade (flow/retarget.h); a list gives "
+                  "each model a row per choice, labelled LABEL stitch=NAME")
+      ->delimiter(',')
+      ->default_str("tokens")
+      ->check(CLI::IsMember({"tokens", "tokens-one-pass", "crossfade"}));
   cmd->add_option("--out", a.out, "JSON table")->default_val("eval.json");
   cmd->add_option("--models-root", a.roots, "folder to resolve specs' relative model paths against (repeatable)");
   cmd->add_option("--max-clips", a.max_clips, "at most N eval clips per category (0: all)")->default_val(0);
@@ -119,6 +126,7 @@ void add_eval(CLI::App& app) {
     if (tokenizer_rows && a.models.empty())
       throw std::invalid_argument("--baseline tokenizer: needs a --model (its target tokenizer is the one measured)");
     if (a.guidance.empty()) a.guidance = {2.0};
+    if (a.stitching.empty()) a.stitching = {"tokens"};
     for (const auto& s : a.models) {
       const auto [label, run] = split_model(s);
       auto loaded = std::make_shared<flow::FlowRun>(flow::load_flow_run(run));
@@ -129,16 +137,18 @@ void add_eval(CLI::App& app) {
         t.run = loaded;
         methods.push_back(t);
       }
-      for (double g : a.guidance) {
-        eval::EvalMethod m;
-        m.kind = eval::EvalMethod::Kind::Flow;
-        char suffix[32];
-        std::snprintf(suffix, sizeof suffix, " g=%g", g);
-        m.label = a.guidance.size() > 1 ? label + suffix : label;
-        m.guidance = g;
-        m.run = loaded;
-        methods.push_back(std::move(m));
-      }
+      for (const std::string& st : a.stitching)
+        for (double g : a.guidance) {
+          eval::EvalMethod m;
+          m.kind = eval::EvalMethod::Kind::Flow;
+          char suffix[32];
+          std::snprintf(suffix, sizeof suffix, " g=%g", g);
+          m.label = label + (a.guidance.size() > 1 ? suffix : "") + (a.stitching.size() > 1 ? " stitch=" + st : "");
+          m.guidance = g;
+          m.stitching = st;
+          m.run = loaded;
+          methods.push_back(std::move(m));
+        }
     }
     eval::EvalOptions o;
     o.condition = a.condition;
@@ -146,6 +156,7 @@ void add_eval(CLI::App& app) {
     o.steps = a.steps;
     o.sample = a.sample;
     o.candidates = a.candidates;
+    o.stitching = a.stitching.front();
     o.seed = a.seed;
     o.max_clips = a.max_clips;
     o.window_stride = a.window_stride;

@@ -1,13 +1,16 @@
 // `moreflow retarget --model RUN --input FILE --condition NAME --guidance G --out FILE
-//  [--reverse] [--via RUN] [--steps N] [--samples N --seed S] [--candidates K] [--stream]`: retargets a clip with
+//  [--reverse] [--via RUN] [--steps N] [--samples N --seed S] [--candidates K] [--stitch tokens|tokens-one-pass|crossfade]
+//  [--stream]`: retargets a clip with
 // a trained codebook flow (flow/retarget.h) and writes BVH (skeleton targets) or qpos CSV
 // (MJCF targets). --via RUN chains a second model (A -> B with --model, in the direction --reverse gives;
 // B -> C with --via, whose direction follows from B). --samples N writes N variations (sampled jumps and
 // tokens, seeds S, S+1, ...) to OUT_0.ext, OUT_1.ext, ... (OUT itself when N = 1).
 // --stream reads input frames on stdin (skeleton inputs: one BVH MOTION row per line in the
 // character's channel order; MJCF inputs: one qpos row per line, comma-separated, optionally
-// preceded by a time column as in qpos CSV files; lines that do not start with a number skipped) and writes output frames the same way on stdout, one window
-// (W frames) at a time: at most one window of latency.
+// preceded by a time column as in qpos CSV files; lines that do not start with a number skipped) and writes output
+// frames the same way on stdout. With token stitching (the default; flow/retarget_stream.h) frames come out as
+// they become final, at most W + 1 input frames behind, continuous across windows; with --stitch crossfade
+// (and for continuous-latent runs) each block of W frames is retargeted on its own, one window of latency.
 #include <cstdio>
 #include <filesystem>
 #include <cctype>
@@ -18,6 +21,7 @@
 #include "cli/command_registry.h"
 #include "core/parallel.h"
 #include "flow/retarget.h"
+#include "flow/retarget_stream.h"
 #include "kinematics/mjcf_character.h"
 #include "kinematics/qpos_csv.h"
 #include "kinematics/skeleton_character.h"
@@ -76,6 +80,12 @@ kin::Pose parse_frame(const kin::LoadedCharacter& lc, const std::string& line, i
   throw std::runtime_error("--stream: unsupported input character " + lc.character->name());
 }
 
+// Lines that do not start with a number (headers, comments, blank lines) are skipped.
+bool is_frame_line(const std::string& line) {
+  const size_t p = line.find_first_not_of(" \t");
+  return p != std::string::npos && (std::isdigit(static_cast<unsigned char>(line[p])) || line[p] == '-' || line[p] == '.');
+}
+
 void write_frames(const kin::LoadedCharacter& lc, const kin::Motion& m, std::ostream& out) {
   if (const auto* sc = dynamic_cast<const kin::SkeletonCharacter*>(lc.character.get())) {
     kin::Bvh b = sc->motion_to_bvh(m);
@@ -106,7 +116,7 @@ kin::Motion run_hops(const std::vector<Hop>& hops, const kin::Motion& input, Ret
 
 void add_retarget(CLI::App& app) {
   auto* cmd = app.add_subcommand("retarget", "Retarget a motion with a trained codebook flow");
-  static std::string model, input, out, via, condition = "null";
+  static std::string model, input, out, via, condition = "null", stitch = "tokens";
   static double guidance = 1.0;
   static bool reverse = false, stream = false;
   static int steps = 16, samples = 0, threads = 0, candidates = 1;
@@ -126,6 +136,12 @@ void add_retarget(CLI::App& app) {
                   "(discrete runs; 1: the sampler's tokens alone; docs/results.md has the trade-off)")
       ->default_val(1)
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--stitch", stitch,
+                  "how windows join: tokens (consecutive windows share their overlapping tokens; each window decoded, "
+                  "frames blended), tokens-one-pass (the same tokens decoded in one pass) or crossfade (windows "
+                  "retargeted independently, frames blended)")
+      ->default_val("tokens")
+      ->check(CLI::IsMember({"tokens", "tokens-one-pass", "crossfade"}));
   cmd->add_flag("--stream", stream, "frames on stdin -> frames on stdout, one window at a time");
   cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
   cmd->callback([] {
@@ -147,6 +163,48 @@ void add_retarget(CLI::App& app) {
     o.seed = seed;
     o.sample = samples > 0;
     o.candidates = candidates;
+    o.stitching = parse_stitching(stitch);
+    bool token_stream = o.stitching != Stitching::crossfade;
+    for (const Hop& h : hops) token_stream = token_stream && !h.run->is_continuous();
+    if (stream && token_stream) {
+      std::vector<StreamRetargeter> chain;
+      for (const Hop& h : hops) {
+        RetargetOptions ho = o;
+        ho.reverse = h.reverse;
+        chain.emplace_back(*h.run, ho);
+      }
+      // frames through every hop in turn; `tail` = true: end of input
+      auto pass = [&](kin::Motion m, bool tail) {
+        for (StreamRetargeter& s : chain) {
+          kin::Motion next;
+          next.fps = m.fps;
+          for (const kin::Pose& p : m.frames) {
+            kin::Motion got = s.push(p);
+            next.frames.insert(next.frames.end(), got.frames.begin(), got.frames.end());
+          }
+          if (tail) {
+            kin::Motion rest = s.finish();
+            next.frames.insert(next.frames.end(), rest.frames.begin(), rest.frames.end());
+          }
+          m = std::move(next);
+        }
+        if (!m.frames.empty()) write_frames(out_lc, m, std::cout);
+      };
+      std::string line;
+      int64_t lineno = 0;
+      while (std::getline(std::cin, line)) {
+        ++lineno;
+        if (!is_frame_line(line)) continue;
+        kin::Motion one;
+        one.fps = first.pair.fps;
+        one.frames.push_back(parse_frame(in_lc, line, lineno));
+        pass(std::move(one), false);
+      }
+      kin::Motion none;
+      none.fps = first.pair.fps;
+      pass(std::move(none), true);
+      return;
+    }
     if (stream) {
       const int64_t W = first.pair.window;
       kin::Motion chunk;
@@ -160,9 +218,7 @@ void add_retarget(CLI::App& app) {
       };
       while (std::getline(std::cin, line)) {
         ++lineno;
-        const size_t p = line.find_first_not_of(" \t");
-        if (p == std::string::npos || !(std::isdigit(static_cast<unsigned char>(line[p])) || line[p] == '-' || line[p] == '.'))
-          continue;
+        if (!is_frame_line(line)) continue;
         chunk.frames.push_back(parse_frame(in_lc, line, lineno));
         if (int64_t(chunk.frames.size()) == W) flush();
       }

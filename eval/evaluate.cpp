@@ -223,6 +223,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
           ro.steps = o.steps;
           ro.sample = o.sample;
           ro.candidates = o.candidates;
+          ro.stitching = flow::parse_stitching(m.stitching.empty() ? o.stitching : m.stitching);
           ro.seed = o.seed;
           out = flow::retarget_motion(*m.run, clips[i].motion, ro);
         }
@@ -249,7 +250,10 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
                          {"kind", method_kind_name(m.kind)},
                          {"run", m.run ? m.run->path : ""},
                          {"guidance", m.kind == EvalMethod::Kind::Flow ? nlohmann::json(std::isnan(m.guidance) ? o.guidance : m.guidance)
-                                                                       : nlohmann::json(nullptr)}});
+                                                                       : nlohmann::json(nullptr)},
+                         {"stitching", m.kind == EvalMethod::Kind::Flow
+                                           ? nlohmann::json(m.stitching.empty() ? o.stitching : m.stitching)
+                                           : nlohmann::json(nullptr)}});
   table.meta = {{"source_dataset", sds.source_path()},
                 {"source_character", sch.name()},
                 {"source_clips", clips.size()},

@@ -41,6 +41,7 @@ struct EvalMethod {
   std::string label;                    // the table's Method column
   std::shared_ptr<flow::FlowRun> run;   // Flow and Tokenizer
   double guidance = NAN;                // Flow only: gamma for this row (NaN: EvalOptions::guidance)
+  std::string stitching;                // Flow only: "tokens" or "crossfade" for this row (empty: EvalOptions::stitching)
 };
 
 struct EvalOptions {
@@ -48,6 +49,7 @@ struct EvalOptions {
   double guidance = 2.0;       // gamma of Eq. 10 (flow rows)
   int steps = 16;              // Euler steps (flow rows)
   int candidates = 1;          // flow rows: RetargetOptions::candidates (best of K by the condition's features)
+  std::string stitching = "tokens";  // flow rows: RetargetOptions::stitching
   bool sample = false;         // flow rows: draw jumps and tokens from the posterior (seeded) instead of the most likely
   uint64_t seed = 0;           // DIV pairs and flow sampling
   int max_clips = 0;           // per category, first N eval clips (0: all)

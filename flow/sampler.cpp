@@ -27,18 +27,33 @@ int32_t argmax_row(const float* p, int64_t V) {
 }  // namespace
 
 IndexTensor euler_sample(const PosteriorFn& posterior, const IndexTensor& x0, int64_t out_offset, int64_t V,
-                         const SamplerOptions& o, std::vector<double>* still_input) {
+                         const SamplerOptions& o, std::vector<double>* still_input, const IndexTensor* fixed) {
   if (o.steps < 1) throw std::invalid_argument("euler_sample: steps must be >= 1 (got " + std::to_string(o.steps) + ")");
+  if (o.first_step < 0 || o.first_step >= o.steps)
+    throw std::invalid_argument("euler_sample: first_step must be in [0, steps) (got " + std::to_string(o.first_step) +
+                                " of " + std::to_string(o.steps) + ")");
   if (x0.ndim() != 2) throw std::invalid_argument("euler_sample: x0 must be [B, L] (got " + x0.shape().str() + ")");
   const int64_t B = x0.size(0), L = x0.size(1);
   IndexTensor x = x0.clone();
+  std::vector<char> held(static_cast<size_t>(B * L), 0);  // fixed positions: never moved
+  if (fixed) {
+    if (fixed->shape() != x0.shape())
+      throw std::invalid_argument("euler_sample: fixed is " + fixed->shape().str() + ", expected " + x0.shape().str());
+    for (int64_t i = 0; i < B * L; ++i) {
+      const int32_t v = fixed->data()[i];
+      if (v < -1 || v >= V)
+        throw std::invalid_argument("euler_sample: fixed token " + std::to_string(v) + " outside [-1, " +
+                                    std::to_string(V) + ")");
+      if (v >= 0) x.data()[i] = static_cast<int32_t>(out_offset + v), held[i] = 1;
+    }
+  }
   IndexTensor out = IndexTensor::zeros({B, L});
   Rng rng(o.seed, 77);
   auto is_output = [&](int32_t id) { return id >= out_offset && id < out_offset + V; };
   std::vector<int64_t> order(static_cast<size_t>(L));
   if (still_input) still_input->clear();
   const double h = 1.0 / o.steps;
-  for (int s = 0; s < o.steps; ++s) {
+  for (int s = o.first_step; s < o.steps; ++s) {
     const double q = s * h;
     const bool last = s + 1 == o.steps;
     Tensor p = posterior(x, q).contiguous();
@@ -53,11 +68,12 @@ IndexTensor euler_sample(const PosteriorFn& posterior, const IndexTensor& x0, in
         for (int64_t l = 0; l < L; ++l) {
           const int64_t i = b * L + l;
           const double u_jump = rng.uniform_double(), u_tok = rng.uniform_double();  // two draws always: fixed stream
-          if (last || (!is_output(xs[i]) && u_jump < lambda))
+          if (!held[i] && (last || (!is_output(xs[i]) && u_jump < lambda)))
             xs[i] = static_cast<int32_t>(out_offset + draw_categorical(pp + i * V, V, u_tok));
         }
       } else if (last) {
-        for (int64_t l = 0; l < L; ++l) xs[b * L + l] = static_cast<int32_t>(out_offset + argmax_row(pp + (b * L + l) * V, V));
+        for (int64_t l = 0; l < L; ++l)
+          if (!held[b * L + l]) xs[b * L + l] = static_cast<int32_t>(out_offset + argmax_row(pp + (b * L + l) * V, V));
       } else {
         // the round(lambda m) most confident of the m positions still holding input tokens jump
         int64_t m = 0;

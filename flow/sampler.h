@@ -36,14 +36,21 @@ struct SamplerOptions {
   bool sample = false;        // draw jumps and tokens (variations) instead of the most likely
   uint64_t seed = 0;          // for sample = true
   KappaScheduler kappa;
+  // Steps before it are skipped: sampling starts at q = first_step / steps (for a state some of
+  // whose positions are fixed output tokens: see euler_sample's `fixed`). 0 <= first_step < steps.
+  int first_step = 0;
 };
 
 // x0 [B, L] unified ids of the input tokens; output tokens are ids [out_offset, out_offset + V)
 // in the unified space. Returns the final tokens as indices in [0, V) [B, L]. When `still_input`
 // is given it receives, after every step, the fraction of positions still holding input tokens
-// (steps entries). Throws std::invalid_argument for steps < 1 or a posterior of the wrong shape.
+// (steps - first_step entries). `fixed` [B, L] (optional): output tokens in [0, V) that positions
+// hold from the start and keep (inpainting: the sampler only moves the positions where it is -1).
+// Throws std::invalid_argument for steps < 1, first_step outside [0, steps), a posterior or
+// `fixed` of the wrong shape.
 IndexTensor euler_sample(const PosteriorFn& posterior, const IndexTensor& x0, int64_t out_offset, int64_t vocab,
-                         const SamplerOptions& options, std::vector<double>* still_input = nullptr);
+                         const SamplerOptions& options, std::vector<double>* still_input = nullptr,
+                         const IndexTensor* fixed = nullptr);
 
 // p = (1 - g) p_null + g p_cond, clipped at 0 and renormalised per row of the last axis when any
 // entry is negative. p_null, p_cond [..., V] contiguous, same shape.

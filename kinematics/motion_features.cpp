@@ -155,6 +155,14 @@ std::vector<double> to_double_rows(const BasicTensor<T>& f, const FeatureLayout&
 }
 
 // The integrated root trajectory: yaw and xy per frame.
+// One frame of the root's Euler integration: the state after a frame with feature row r.
+void advance_root(const double* r, const FeatureLayout& L, double fps, double& yaw, Eigen::Vector2d& xy) {
+  const double c = std::cos(yaw), sn = std::sin(yaw);
+  const double vx = r[L.root_velocity_offset], vy = r[L.root_velocity_offset + 1];
+  xy += Eigen::Vector2d(c * vx - sn * vy, sn * vx + c * vy) / fps;
+  yaw += r[L.yaw_rate_offset] / fps;
+}
+
 void integrate_root(const std::vector<double>& x, const FeatureLayout& L, int T, double fps, const TrajectoryStart& s,
                     std::vector<double>& yaw, std::vector<Eigen::Vector2d>& xy) {
   yaw.resize(T);
@@ -162,11 +170,9 @@ void integrate_root(const std::vector<double>& x, const FeatureLayout& L, int T,
   yaw[0] = s.yaw;
   xy[0] = Eigen::Vector2d(s.x, s.y);
   for (int t = 0; t + 1 < T; ++t) {
-    const double* r = x.data() + static_cast<size_t>(t) * L.dim;
-    const double c = std::cos(yaw[t]), sn = std::sin(yaw[t]);
-    const double vx = r[L.root_velocity_offset], vy = r[L.root_velocity_offset + 1];
-    xy[t + 1] = xy[t] + Eigen::Vector2d(c * vx - sn * vy, sn * vx + c * vy) / fps;
-    yaw[t + 1] = yaw[t] + r[L.yaw_rate_offset] / fps;
+    yaw[t + 1] = yaw[t];
+    xy[t + 1] = xy[t];
+    advance_root(x.data() + static_cast<size_t>(t) * L.dim, L, fps, yaw[t + 1], xy[t + 1]);
   }
 }
 
@@ -237,6 +243,15 @@ Motion decode_motion(const Character& c, const Tensor& f, double fps, const Traj
 Motion decode_motion(const Character& c, const TensorD& f, double fps, const TrajectoryStart& s) {
   const FeatureLayout L = make_feature_layout(c);
   return decode_values(c, to_double_rows(f, L, "decode_motion"), static_cast<int>(f.size(0)), fps, s);
+}
+
+TrajectoryStart trajectory_after(const Character& c, const Tensor& f, double fps, const TrajectoryStart& s) {
+  const FeatureLayout L = make_feature_layout(c);
+  const std::vector<double> x = to_double_rows(f, L, "trajectory_after");
+  double yaw = s.yaw;
+  Eigen::Vector2d xy(s.x, s.y);
+  for (int64_t t = 0; t < f.size(0); ++t) advance_root(x.data() + static_cast<size_t>(t) * L.dim, L, fps, yaw, xy);
+  return TrajectoryStart{xy.x(), xy.y(), yaw};
 }
 
 std::vector<std::vector<Eigen::Vector3d>> decode_world_positions(const Character& c, const TensorD& f, double fps,

@@ -79,6 +79,11 @@ TrajectoryStart trajectory_start(const Character& character, const Motion& motio
 // into their range (a decoder's output may overshoot it; a robot cannot).
 Motion decode_motion(const Character& character, const Tensor& features, double fps, const TrajectoryStart& start = {});
 Motion decode_motion(const Character& character, const TensorD& features, double fps, const TrajectoryStart& start = {});
+// The root state one frame past the last of features [T, D] integrated from `start` as
+// decode_motion integrates it: decoding consecutive pieces of a clip, each from the state after
+// the one before, gives the whole clip's trajectory (a stream decodes this way).
+TrajectoryStart trajectory_after(const Character& character, const Tensor& features, double fps,
+                                 const TrajectoryStart& start);
 // World body positions straight from p and the integrated root trajectory: [T][num_bodies].
 std::vector<std::vector<Eigen::Vector3d>> decode_world_positions(const Character& character, const TensorD& features,
                                                                  double fps, const TrajectoryStart& start = {});

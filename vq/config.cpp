@@ -72,11 +72,13 @@ void VqArch::validate(const std::string& origin) const {
 }
 
 nlohmann::json VqTrainOptions::to_json() const {
-  return {{"batch", batch}, {"iterations", iterations}, {"window", window}, {"lr", lr}, {"warmup", warmup},
+  nlohmann::json j = {{"batch", batch}, {"iterations", iterations}, {"window", window}, {"lr", lr}, {"warmup", warmup},
           {"milestones", milestones}, {"gamma", gamma}, {"beta1", beta1}, {"beta2", beta2},
           {"weight_decay", weight_decay}, {"grad_clip", grad_clip}, {"commit_beta", commit_beta},
           {"ema_mu", ema_mu}, {"position_loss_weight", position_loss_weight}, {"seed", seed},
           {"log_every", log_every}, {"checkpoint_every", checkpoint_every}, {"eval_stride", eval_stride}};
+  if (acceleration_loss_weight != 0) j["acceleration_loss_weight"] = acceleration_loss_weight;  // older runs stay byte-identical
+  return j;
 }
 
 void VqTrainOptions::validate(const std::string& origin) const {
@@ -88,7 +90,8 @@ void VqTrainOptions::validate(const std::string& origin) const {
   for (size_t i = 1; i < milestones.size(); ++i)
     if (milestones[i] <= milestones[i - 1]) fail(origin, "train.milestones must be increasing");
   if (!(ema_mu > 0 && ema_mu < 1)) fail(origin, "train.ema_mu must be in (0, 1)");
-  if (commit_beta < 0 || position_loss_weight < 0) fail(origin, "train.commit_beta and position_loss_weight must be >= 0");
+  if (commit_beta < 0 || position_loss_weight < 0 || acceleration_loss_weight < 0)
+    fail(origin, "train.commit_beta, position_loss_weight and acceleration_loss_weight must be >= 0");
   if (log_every < 1 || checkpoint_every < 1 || eval_stride < 1)
     fail(origin, "train.log_every, checkpoint_every and eval_stride must be >= 1");
 }
@@ -114,8 +117,8 @@ VqConfig parse_vq_config(const nlohmann::json& j, const std::string& character, 
   if (j.contains("train")) {
     const auto& t = j["train"];
     check_keys(t, {"batch", "iterations", "window", "lr", "warmup", "milestones", "gamma", "beta1", "beta2",
-                   "weight_decay", "grad_clip", "commit_beta", "ema_mu", "position_loss_weight", "seed",
-                   "log_every", "checkpoint_every", "eval_stride"},
+                   "weight_decay", "grad_clip", "commit_beta", "ema_mu", "position_loss_weight",
+                   "acceleration_loss_weight", "seed", "log_every", "checkpoint_every", "eval_stride"},
                origin, "train");
     auto& o = c.train;
     read_field(t, "batch", o.batch, origin, "train");
@@ -132,6 +135,7 @@ VqConfig parse_vq_config(const nlohmann::json& j, const std::string& character, 
     read_field(t, "commit_beta", o.commit_beta, origin, "train");
     read_field(t, "ema_mu", o.ema_mu, origin, "train");
     read_field(t, "position_loss_weight", o.position_loss_weight, origin, "train");
+    read_field(t, "acceleration_loss_weight", o.acceleration_loss_weight, origin, "train");
     read_field(t, "seed", o.seed, origin, "train");
     read_field(t, "log_every", o.log_every, origin, "train");
     read_field(t, "checkpoint_every", o.checkpoint_every, origin, "train");

@@ -44,6 +44,10 @@ struct VqTrainOptions {
   double commit_beta = 0.02;         // beta in beta * mean((z - sg[e])^2)
   double ema_mu = 0.99;
   double position_loss_weight = 0.5; // smooth-L1 on the joint-position channels (T2M-GPT's loss_vel)
+  // smooth-L1 between the second time differences of reconstruction and input, every channel
+  // (normalised units): penalises the decoder's frame-to-frame jitter (docs/vq.md). 0: off (the
+  // paper's loss); written to JSON only when set.
+  double acceleration_loss_weight = 0.0;
   uint64_t seed = 123;
   int64_t log_every = 100;
   int64_t checkpoint_every = 5000;

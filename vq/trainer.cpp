@@ -36,6 +36,13 @@ Tensor channel_slice(const Tensor& x, int64_t offset, int64_t count) {
   return split(x, sizes, 1)[piece];
 }
 
+// The second time difference x[t+1] - 2 x[t] + x[t-1] of x [N, D, W]: [N, D, W - 2], with its grad path.
+Tensor second_time_difference(const Tensor& x) {
+  const int64_t W = x.size(2);
+  const Tensor before = split(x, {W - 2, 2}, 2)[0], middle = split(x, {1, W - 2, 1}, 2)[1], after = split(x, {2, W - 2}, 2)[1];
+  return add(sub(after, mul_scalar(middle, 2.0f)), before);
+}
+
 // Windows rows[i] of src [N, D, W] into dst [B, D, W].
 void gather_windows(Tensor& dst, const Tensor& src, const std::vector<int64_t>& rows) {
   const int64_t stride = src.size(1) * src.size(2);
@@ -75,6 +82,11 @@ VqLoss vq_loss(const VqForward& fwd, const Tensor& target, const VqTrainOptions&
                                 channel_slice(target, position_offset, position_count), 1.0f);
     l.position = pos.item();
     total = add(total, mul_scalar(pos, static_cast<float>(o.position_loss_weight)));
+  }
+  if (o.acceleration_loss_weight > 0 && target.size(2) >= 3) {
+    Tensor acc = smooth_l1_loss(second_time_difference(fwd.reconstruction), second_time_difference(target), 1.0f);
+    l.acceleration = acc.item();
+    total = add(total, mul_scalar(acc, static_cast<float>(o.acceleration_loss_weight)));
   }
   l.total = total;
   return l;
@@ -143,9 +155,9 @@ nlohmann::json vq_checkpoint_config(const VqConfig& cfg, const nlohmann::json& i
 
 namespace {
 
-// One step's loss parts summed over this rank's shards: total, recon, commit, position.
+// One step's loss parts summed over this rank's shards: total, recon, commit, position, acceleration.
 struct ShardLossSums {
-  double v[4] = {0, 0, 0, 0};
+  double v[5] = {0, 0, 0, 0, 0};
 };
 
 }  // namespace
@@ -216,10 +228,13 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
   const int64_t total = o.iterations;
   const int64_t end = opt.stop_after >= 0 ? std::min(total, opt.stop_after) : total;
   std::unique_ptr<CsvLog> log;
-  if (root)
-    log = std::make_unique<CsvLog>(run.log_csv(), std::vector<std::string>{"step", "lr", "loss", "recon", "commit", "position",
-                                                                          "perplexity", "codes_used", "grad_norm"},
-                                   opt.resume ? step : -1);
+  const bool log_acceleration = o.acceleration_loss_weight > 0;  // the column only when the term is on
+  if (root) {
+    std::vector<std::string> columns{"step", "lr", "loss", "recon", "commit", "position"};
+    if (log_acceleration) columns.push_back("acceleration");
+    columns.insert(columns.end(), {"perplexity", "codes_used", "grad_norm"});
+    log = std::make_unique<CsvLog>(run.log_csv(), columns, opt.resume ? step : -1);
+  }
   ProgressOptions po;
   po.print_every = o.log_every;
   std::unique_ptr<ProgressPrinter> progress;
@@ -284,6 +299,7 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
       ls.v[1] = loss.recon;
       ls.v[2] = loss.commit;
       ls.v[3] = loss.position;
+      ls.v[4] = loss.acceleration;
       perplexity = fwd.q.perplexity;
       codes_used = fwd.q.codes_used;
     } else {  // shards: this rank's micro-batches, then one reduction (trainer.h)
@@ -315,8 +331,8 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
         const int64_t n = shard_rows * Tq;
         std::copy(fwd.q.rows.data(), fwd.q.rows.data() + n * C, x_local.data() + m * n * C);
         std::copy(fwd.q.codes.data(), fwd.q.codes.data() + n, idx_local.data() + m * n);
-        const double parts[4] = {loss.total.item(), loss.recon, loss.commit, loss.position};
-        for (int j = 0; j < 4; ++j) ls.v[j] = m == 0 ? parts[j] : ls.v[j] + parts[j];
+        const double parts[5] = {loss.total.item(), loss.recon, loss.commit, loss.position, loss.acceleration};
+        for (int j = 0; j < 5; ++j) ls.v[j] = m == 0 ? parts[j] : ls.v[j] + parts[j];
       }
       // the quantizer's EMA-reset update on the global batch, identically on every rank
       comm.allgather(x_local.data(), local_rows * C, x_global.data());
@@ -324,7 +340,7 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
       model->quantizer->ema_update(x_global.data(), idx_global.data(), global_rows, batch_count.data());
       perplexity = code_perplexity(batch_count.data(), K);
       for (int64_t k = 0; k < K; ++k) codes_used += batch_count[k] > 0;
-      comm.allreduce_sum(ls.v, 4);
+      comm.allreduce_sum(ls.v, 5);
       for (double& v : ls.v) v /= static_cast<double>(S);
       grads->finish(comm, S);
       check_finite_gradients(params, s1);
@@ -336,15 +352,22 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
     res.last_recon = ls.v[1];
     res.last_commit = ls.v[2];
     res.last_position = ls.v[3];
+    res.last_acceleration = ls.v[4];
     res.last_perplexity = perplexity;
     res.last_codes_used = codes_used;
     if (log && (s1 % o.log_every == 0 || s1 == end)) {
-      log->write_row({double(s1), optimizer.lr(), res.last_loss, res.last_recon, res.last_commit, res.last_position,
-                      perplexity, double(codes_used), gnorm});
+      std::vector<double> row{double(s1), optimizer.lr(), res.last_loss, res.last_recon, res.last_commit, res.last_position};
+      if (log_acceleration) row.push_back(res.last_acceleration);
+      row.insert(row.end(), {perplexity, double(codes_used), gnorm});
+      log->write_row(row);
     }
-    if (progress)
-      progress->update(s1, {{"loss", res.last_loss}, {"rec", res.last_recon}, {"commit", res.last_commit},
-                            {"pos", res.last_position}, {"ppl", perplexity}, {"used", double(codes_used)}});
+    if (progress) {
+      std::vector<std::pair<std::string, double>> fields{
+          {"loss", res.last_loss}, {"rec", res.last_recon}, {"commit", res.last_commit}, {"pos", res.last_position}};
+      if (log_acceleration) fields.push_back({"acc", res.last_acceleration});
+      fields.insert(fields.end(), {{"ppl", perplexity}, {"used", double(codes_used)}});
+      progress->update(s1, fields);
+    }
     if (s1 % o.checkpoint_every == 0 && s1 != end) save(s1);
   }
   if (progress) progress->finish();

@@ -46,10 +46,12 @@ struct VqTrainData {
   std::vector<double> position_std;  // [position_count]
 };
 
-// The loss of one batch: total = recon + commit_beta * commit + w * position.
+// The loss of one batch: total = recon + commit_beta * commit + w * position + w_a * acceleration,
+// acceleration = smooth-L1(y[t+1] - 2 y[t] + y[t-1], x[t+1] - 2 x[t] + x[t-1]) over every channel
+// of the normalised windows (0 when w_a = 0 or W < 3).
 struct VqLoss {
   Tensor total;  // 0-dim, with the graph
-  double recon = 0, commit = 0, position = 0;
+  double recon = 0, commit = 0, position = 0, acceleration = 0;
 };
 VqLoss vq_loss(const VqForward& fwd, const Tensor& target, const VqTrainOptions& o, int64_t position_offset,
                int64_t position_count);
@@ -93,7 +95,7 @@ struct VqRunOptions {
 
 struct VqTrainResult {
   int64_t steps = 0;        // total steps done (resumed ones included)
-  double last_loss = 0, last_recon = 0, last_commit = 0, last_position = 0, last_perplexity = 0;
+  double last_loss = 0, last_recon = 0, last_commit = 0, last_position = 0, last_acceleration = 0, last_perplexity = 0;
   int64_t last_codes_used = 0;
   double seconds = 0;       // wall time of this invocation's loop
   VqEvalResult eval;

@@ -11,6 +11,8 @@
 #include "core/ops/reduce.h"
 #include "flow/data.h"
 #include "flow/retarget.h"
+#include "flow/retarget_stream.h"
+#include "kinematics/motion_jerk.h"
 #include "kinematics/conditions.h"
 #include "kinematics/motion_features.h"
 #include "kinematics/spec.h"
@@ -96,16 +98,19 @@ TEST_CASE("retarget_motion keeps the clip length, starts on the input's trajecto
   o.condition = "root-vel";
   o.guidance = 2.0;
   o.steps = 4;
-  for (int frames : {20, 32, 75}) {
-    INFO("frames " << frames);
-    const kin::Motion in = walk(*run.pair.source_lc.character, frames);
-    const kin::Motion out = retarget_motion(run, in, o);
-    CHECK(out.frames.size() == in.frames.size());
-    const kin::TrajectoryStart a = kin::trajectory_start(*run.pair.source_lc.character, in);
-    const kin::TrajectoryStart b = kin::trajectory_start(*run.pair.target_lc.character, out);
-    CHECK(b.x == doctest::Approx(a.x).epsilon(1e-6));
-    CHECK(b.y == doctest::Approx(a.y).epsilon(1e-6));
-  }
+  for (Stitching st : {Stitching::tokens, Stitching::crossfade})
+    for (int frames : {1, 20, 32, 75}) {
+      INFO("frames " << frames << " stitching " << stitching_name(st));
+      o.stitching = st;
+      const kin::Motion in = walk(*run.pair.source_lc.character, frames);
+      const kin::Motion out = retarget_motion(run, in, o);
+      CHECK(out.frames.size() == in.frames.size());
+      const kin::TrajectoryStart a = kin::trajectory_start(*run.pair.source_lc.character, in);
+      const kin::TrajectoryStart b = kin::trajectory_start(*run.pair.target_lc.character, out);
+      CHECK(b.x == doctest::Approx(a.x).epsilon(1e-6));
+      CHECK(b.y == doctest::Approx(a.y).epsilon(1e-6));
+    }
+  o.stitching = Stitching::tokens;
   o.reverse = true;
   const kin::Motion back = retarget_motion(run, walk(*run.pair.target_lc.character, 40), o);
   CHECK(back.frames.size() == 40);
@@ -186,4 +191,177 @@ TEST_CASE("make_flow_side with coupling segments: each segment's features are Ph
         CHECK(side.segment_features[1].data()[i * 4 * dim + g * dim + j] == phi.data()[i * dim + j]);
   }
   CHECK_THROWS_WITH_AS(make_flow_side(run.pair, false, w, false, 5), doctest::Contains("does not divide"), std::invalid_argument);
+}
+
+namespace {
+
+// A walk that turns and changes speed, so that windows differ.
+kin::Motion varied_walk(const kin::Character& c, int frames) {
+  kin::Motion m;
+  m.fps = 30;
+  double x = 0, y = 0, yaw = 0;
+  for (int f = 0; f < frames; ++f) {
+    kin::Pose p = c.rest_pose();
+    const double speed = 0.6 + 0.8 * std::sin(f / 23.0) * std::sin(f / 23.0), turn = 0.6 * std::sin(f / 41.0);
+    x += std::cos(yaw) * speed / 30.0;
+    y += std::sin(yaw) * speed / 30.0;
+    yaw += turn / 30.0;
+    p.root_position.x() = x;
+    p.root_position.y() = y;
+    p.root_rotation = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ())) * p.root_rotation;
+    m.frames.push_back(p);
+  }
+  return m;
+}
+
+IndexTensor output_tokens_of_windows(FlowRun& run, const kin::Motion& in, const RetargetOptions& o, int64_t n_windows) {
+  const Tensor f = kin::normalize_features(kin::encode_motion(*run.pair.source_lc.character, in, run.pair.source_lc.contact),
+                                           run.pair.source_stats);
+  const int64_t D = f.size(1), W = 32;
+  TokenChain chain(run, o);
+  for (int64_t n = 0; n < n_windows; ++n) {
+    Tensor w = Tensor::empty({1, D, W});
+    for (int64_t t = 0; t < W; ++t)
+      for (int64_t d = 0; d < D; ++d) w.data()[d * W + t] = f.data()[(n * chain.stride() + t) * D + d];
+    const EncodedWindows e = encode_windows(run, w, o);
+    chain.push(e.codes, e.phi);
+  }
+  return chain.tokens(chain.begin(), chain.end());
+}
+
+}  // namespace
+
+TEST_CASE("token stitching: each window's new tokens follow the last window's, held where they overlap") {
+  FlowRun run = random_run();
+  RetargetOptions o;
+  o.condition = "root-vel";
+  o.guidance = 2.0;
+  o.steps = 8;
+  const kin::Motion in = varied_walk(*run.pair.source_lc.character, 32 + 16 * 5);
+  // 6 windows at stride 16 (4 tokens): 8 + 5 * 4 tokens
+  const IndexTensor chained = output_tokens_of_windows(run, in, o, 6);
+  REQUIRE(chained.shape() == Shape{1, 28});
+  // window n alone, given the held tokens the chain had: the same new tokens (the chain is
+  // nothing but the sampler with fixed positions)
+  const Tensor f = kin::normalize_features(kin::encode_motion(*run.pair.source_lc.character, in, run.pair.source_lc.contact),
+                                           run.pair.source_stats);
+  const int64_t D = f.size(1);
+  for (int64_t n = 1; n < 6; ++n) {
+    Tensor w = Tensor::empty({1, D, 32});
+    for (int64_t t = 0; t < 32; ++t)
+      for (int64_t d = 0; d < D; ++d) w.data()[d * 32 + t] = f.data()[(n * 16 + t) * D + d];
+    const EncodedWindows e = encode_windows(run, w, o);
+    IndexTensor held = IndexTensor::full({1, 8}, -1);
+    for (int64_t j = 0; j < 4; ++j) held.data()[j] = chained.data()[n * 4 + j];
+    RetargetOptions wo = o;
+    wo.seed = o.seed + 0x632be59bd9b4e019ull * static_cast<uint64_t>(n);
+    const IndexTensor alone = retarget_tokens(run, e.codes, e.phi, wo, &held, 4);  // kappa = q: q0 = 1/2, step 4 of 8
+    for (int64_t j = 0; j < 8; ++j) CHECK(alone.data()[j] == chained.data()[n * 4 + j]);
+  }
+  // tokens-one-pass: the clip is the one decode of the chained tokens; tokens: each window's 8
+  // tokens decoded alone and cross-faded
+  const kin::TrajectoryStart start = kin::trajectory_start(*run.pair.source_lc.character, in);
+  const Tensor dec = run.pair.target_tok.model->decode(chained).transpose_last2().contiguous();
+  IndexTensor per_window = IndexTensor::empty({6, 8});
+  for (int64_t n = 0; n < 6; ++n) std::copy(chained.data() + 4 * n, chained.data() + 4 * n + 8, per_window.data() + 8 * n);
+  const Tensor blended = crossfade_windows(run.pair.target_tok.model->decode(per_window), {0, 16, 32, 48, 64, 80}, 112);
+  for (Stitching st : {Stitching::tokens_one_pass, Stitching::tokens}) {
+    INFO(stitching_name(st));
+    o.stitching = st;
+    const kin::Motion out = retarget_motion(run, in, o);
+    const Tensor rows = st == Stitching::tokens ? blended : Tensor::from(Shape{112, dec.size(2)}, dec.data());
+    const kin::Motion direct =
+        kin::decode_motion(*run.pair.target_lc.character, kin::denormalize_features(rows, run.pair.target_stats), 30.0, start);
+    REQUIRE(out.frames.size() == direct.frames.size());
+    double worst = 0;
+    for (size_t t = 0; t < out.frames.size(); ++t)
+      worst = std::max(worst, (out.frames[t].root_position - direct.frames[t].root_position).norm());
+    CHECK(worst < 1e-9);
+  }
+  o.stitching = Stitching::tokens;
+  // strides that are not whole tokens, or longer than the window, are refused
+  for (int64_t bad : {6, 40}) {
+    o.stride = bad;
+    CHECK_THROWS_WITH_AS(TokenChain(run, o), doctest::Contains("multiple of 4"), std::invalid_argument);
+  }
+  o.stride = 32;  // no overlap: windows side by side, still one decode
+  CHECK(output_tokens_of_windows(run, in, o, 3).size(1) == 24);
+}
+
+TEST_CASE("token stitching: window boundaries are no jerkier than window interiors") {
+  FlowRun run = random_run();
+  RetargetOptions o;
+  o.condition = "root-vel";
+  o.guidance = 2.0;
+  o.steps = 8;
+  const int frames = 32 + 16 * 20;
+  const kin::Motion in = varied_walk(*run.pair.source_lc.character, frames);
+  // per-frame largest body jerk; boundary frames: within 2 of the first frame of a window's new tokens
+  auto mean_jerk = [&](Stitching st, double& boundary, double& interior) {
+    o.stitching = st;
+    const kin::Motion out = retarget_motion(run, in, o);
+    const kin::Character& tc = *run.pair.target_lc.character;
+    const std::vector<double> j = kin::largest_body_jerk(kin::body_positions(tc, out), frames, tc.num_bodies(), 30.0);
+    double sb = 0, si = 0;
+    int nb = 0, ni = 0;
+    for (int t = 0; t < frames; ++t) {
+      if (!std::isfinite(j[t])) continue;
+      const int r = (t - 32) % 16;  // new tokens of window n start at frame 32 + 16 (n - 1)
+      const bool near = t >= 30 && (r <= 2 || r >= 14);
+      (near ? sb : si) += j[t];
+      (near ? nb : ni) += 1;
+    }
+    boundary = sb / nb;
+    interior = si / ni;
+  };
+  double tb, ti, ob, oi, cb, ci;
+  mean_jerk(Stitching::tokens, tb, ti);
+  mean_jerk(Stitching::tokens_one_pass, ob, oi);
+  mean_jerk(Stitching::crossfade, cb, ci);
+  MESSAGE("mean jerk m/s^3 at boundaries / interiors: tokens " << tb << " / " << ti << ", tokens-one-pass " << ob << " / "
+                                                               << oi << ", crossfade " << cb << " / " << ci);
+  // (the independent windows of crossfade fail this bound here: 12,598 / 9,391 = 1.34)
+  CHECK(tb <= 1.25 * ti);
+  CHECK(ob <= 1.25 * oi);
+}
+
+TEST_CASE("stream: frame by frame gives retarget_motion's frames, at most W + 1 frames behind") {
+  FlowRun run = random_run();
+  RetargetOptions o;
+  o.condition = "root-vel";
+  o.guidance = 2.0;
+  o.steps = 8;
+  for (Stitching st : {Stitching::tokens, Stitching::tokens_one_pass})
+    for (int frames : {0, 1, 20, 32, 33, 48, 150}) {
+      INFO("frames " << frames << " " << stitching_name(st));
+      o.stitching = st;
+      const kin::Motion in = varied_walk(*run.pair.source_lc.character, frames);
+      StreamRetargeter s(run, o);
+      kin::Motion got;
+      for (int t = 0; t < frames; ++t) {
+        kin::Motion m = s.push(in.frames[t]);
+        got.frames.insert(got.frames.end(), m.frames.begin(), m.frames.end());
+        CHECK(s.frames_out() == int64_t(got.frames.size()));
+        CHECK(t + 1 - s.frames_out() <= 33);  // latency: at most W + 1 input frames
+      }
+      kin::Motion rest = s.finish();
+      got.frames.insert(got.frames.end(), rest.frames.begin(), rest.frames.end());
+      REQUIRE(got.frames.size() == size_t(frames));
+      if (frames == 0) continue;
+      const kin::Motion offline = retarget_motion(run, in, o);
+      double worst = 0, joints = 0;
+      for (int t = 0; t < frames; ++t) {
+        worst = std::max(worst, (got.frames[t].root_position - offline.frames[t].root_position).norm());
+        for (size_t j = 0; j < got.frames[t].joint_values.size(); ++j)
+          joints = std::max(joints, std::fabs(got.frames[t].joint_values[j] - offline.frames[t].joint_values[j]));
+      }
+      // tokens: the same decodes and sums, so the same frames (up to float rounding of the root
+      // trajectory's piecewise integration); one pass: the decoder sees a slice of the tokens (16
+      // before the frames emitted, to the end so far), exact here (a depth-1 decoder sees few neighbours)
+      CHECK(worst <= 1e-6);
+      CHECK(joints <= 1e-6);
+    }
+  RetargetOptions cf = o;
+  cf.stitching = Stitching::crossfade;
+  CHECK_THROWS_AS(StreamRetargeter(run, cf), std::invalid_argument);
 }

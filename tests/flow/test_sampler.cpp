@@ -162,3 +162,38 @@ TEST_CASE("the inference path (W^T copies) gives the training path's posteriors 
   m.train();
   CHECK_FALSE(m.layers[0]->has_inference_cache());
 }
+
+TEST_CASE("fixed positions keep their tokens and first_step skips the steps before it") {
+  const int64_t B = 4, L = 8, Vin = 5, V = 7;
+  IndexTensor fixed = IndexTensor::full({B, L}, -1);
+  for (int64_t b = 0; b < B; ++b)
+    for (int64_t l = 0; l < L / 2; ++l) fixed.data()[b * L + l] = static_cast<int32_t>((b + l) % V);
+  // a posterior that puts all mass on token 6: every free position ends there
+  PosteriorFn six = [V](const IndexTensor& x, double) {
+    Tensor t = Tensor::zeros({x.size(0), x.size(1), V});
+    for (int64_t i = 0; i < x.numel(); ++i) t.data()[i * V + 6] = 1.0f;
+    return t;
+  };
+  for (bool sample : {false, true}) {
+    INFO("sample " << sample);
+    SamplerOptions o;
+    o.steps = 16;
+    o.first_step = 8;
+    o.sample = sample;
+    std::vector<double> frac;
+    const IndexTensor out = euler_sample(six, input_tokens(B, L, Vin), Vin, V, o, &frac, &fixed);
+    CHECK(frac.size() == 8);
+    CHECK(frac.front() < 0.5);  // half the positions are held output tokens from the start
+    for (int64_t i = 0; i < out.numel(); ++i) CHECK(out.data()[i] == (fixed.data()[i] >= 0 ? fixed.data()[i] : 6));
+  }
+  SamplerOptions o;
+  o.first_step = 16;  // == steps
+  CHECK_THROWS_WITH_AS(euler_sample(six, input_tokens(B, L, Vin), Vin, V, o), doctest::Contains("first_step"),
+                       std::invalid_argument);
+  o.first_step = 0;
+  IndexTensor bad = IndexTensor::full({B, L}, V);  // outside [-1, V)
+  CHECK_THROWS_WITH_AS(euler_sample(six, input_tokens(B, L, Vin), Vin, V, o, nullptr, &bad), doctest::Contains("fixed token"),
+                       std::invalid_argument);
+  IndexTensor narrow = IndexTensor::full({B, L - 1}, -1);
+  CHECK_THROWS_AS(euler_sample(six, input_tokens(B, L, Vin), Vin, V, o, nullptr, &narrow), std::invalid_argument);
+}

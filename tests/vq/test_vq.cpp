@@ -442,3 +442,64 @@ TEST_CASE("train_vq stops on NaN with a message naming the step and the tensor")
                        std::runtime_error);
   fs::remove_all(o.run_dir);
 }
+
+TEST_CASE("vq_loss: the acceleration term is smooth-L1 of second time differences, off at weight 0") {
+  const int64_t N = 2, D = 3, W = 6;
+  Rng r(5);
+  Tensor x = Tensor::empty({N, D, W}), y = Tensor::empty({N, D, W});
+  for (int64_t i = 0; i < x.numel(); ++i) x.data()[i] = r.uniform(-1, 1), y.data()[i] = r.uniform(-1, 1);
+  y.data()[3] += 2.5f;  // one difference in smooth-L1's linear part
+  y.set_requires_grad(true);
+  VqForward fwd;
+  fwd.reconstruction = y;
+  fwd.q.commit_loss = Tensor::full({}, 0.0f);
+  VqTrainOptions o;
+  o.position_loss_weight = 0;
+  o.acceleration_loss_weight = 0;
+  CHECK(vq_loss(fwd, x, o, 0, 0).acceleration == 0.0);
+  o.acceleration_loss_weight = 3.0;
+  const VqLoss l = vq_loss(fwd, x, o, 0, 0);
+  // reference in double: mean over [N, D, W - 2] of smooth-L1 (beta 1) of the differences' difference
+  auto dd = [&](const Tensor& t, int64_t n, int64_t d, int64_t k) {
+    const float* p = t.data() + (n * D + d) * W;
+    return double(p[k + 2]) - 2.0 * double(p[k + 1]) + double(p[k]);
+  };
+  double ref = 0;
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t d = 0; d < D; ++d)
+      for (int64_t k = 0; k + 2 < W; ++k) {
+        const double e = std::fabs(dd(y, n, d, k) - dd(x, n, d, k));
+        ref += e < 1.0 ? 0.5 * e * e : e - 0.5;
+      }
+  ref /= double(N * D * (W - 2));
+  CHECK(l.acceleration == doctest::Approx(ref).epsilon(1e-5));
+  CHECK(l.total.item() == doctest::Approx(l.recon + 3.0 * ref).epsilon(1e-5));
+  // the gradient reaches y (its composition of split, add and mul is grad-checked in core)
+  backward(l.total);
+  REQUIRE(y.grad().defined());
+  // central differences of the total in y at a few entries (float; step 1e-2 keeps away from kinks here)
+  for (int64_t i : {0, 7, 20, 35}) {
+    auto total_at = [&](float v) {
+      NoGradGuard ng;
+      Tensor yy = y.detach().clone();
+      yy.data()[i] = v;
+      VqForward f2;
+      f2.reconstruction = yy;
+      f2.q.commit_loss = Tensor::full({}, 0.0f);
+      return double(vq_loss(f2, x, o, 0, 0).total.item());
+    };
+    const float v = y.data()[i], h = 1e-2f;
+    const double fd = (total_at(v + h) - total_at(v - h)) / (2.0 * h);
+    CHECK(double(y.grad().data()[i]) == doctest::Approx(fd).epsilon(2e-2).scale(1e-3));
+  }
+  // configs: read, validated, written only when set
+  nlohmann::json j = nlohmann::json::parse(builtin_vq_config_text("cpu"));
+  CHECK_FALSE(load_vq_config("cpu", "human").train.to_json().contains("acceleration_loss_weight"));
+  j["train"]["acceleration_loss_weight"] = 2.0;
+  VqConfig c = parse_vq_config(j, "human", "test.json");
+  CHECK(c.train.acceleration_loss_weight == 2.0);
+  CHECK(c.train.to_json().at("acceleration_loss_weight") == 2.0);
+  j["train"]["acceleration_loss_weight"] = -1.0;
+  CHECK_THROWS_WITH_AS(parse_vq_config(j, "human", "test.json"), doctest::Contains("acceleration_loss_weight"),
+                       std::exception);
+}
