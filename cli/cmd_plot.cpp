@@ -1,7 +1,8 @@
 // `moreflow plot RUN_DIR`: the training curves of a train-vq or train-flow run (RUN_DIR/log.csv)
 // as SVG files in RUN_DIR/plots/ (or --out DIR): losses, perplexity, codes used, learning rate,
-// gradient norm, coupling cost, and any other logged column (viz/training_plots.h). Prints one
-// line per file written.
+// gradient norm, coupling cost, and any other logged column (viz/training_plots.h); for a
+// train-flow run also RUN_DIR/log_conditions.csv (L_FM per condition). Prints one line per file
+// written.
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -46,6 +47,13 @@ void add_plot(CLI::App& app) {
                   w.note.empty() ? "" : "; ", w.note.c_str());
     }
     std::printf("%d SVG files from %s (%zu rows)\n", files, log_path.string().c_str(), log.rows.size());
+    // train-flow's per-condition L_FM, beside log.csv
+    const fs::path cond_path = log_path.parent_path() / "log_conditions.csv";
+    if (!is_file && fs::exists(cond_path)) {
+      const viz::TrainingLog cond = viz::read_training_log(cond_path.string());
+      for (const viz::WrittenPlot& w : viz::write_training_plots(cond, dir, opts))
+        if (!w.path.empty()) std::printf("wrote %s: L_FM of %zu conditions, %d steps\n", w.path.c_str(), w.columns.size(), w.rows);
+    }
   });
 }
 

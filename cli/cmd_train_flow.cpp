@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <memory>
+#include <cstdlib>
 #include <filesystem>
 #include <sstream>
 #include <string>
@@ -39,7 +40,7 @@ std::vector<std::string> split_commas(const std::string& s) {
 
 void add_train_flow(CLI::App& app) {
   auto* cmd = app.add_subcommand("train-flow", "Train the codebook flow between two characters' tokenizers");
-  static std::string src_tok, tgt_tok, src_data, tgt_data, config = "cpu", out, conditions;
+  static std::string src_tok, tgt_tok, src_data, tgt_data, config = "cpu", out, conditions, condition_weights;
   static bool resume = false;
   static int threads = 0;
   static int64_t iterations = 0;
@@ -55,6 +56,9 @@ void add_train_flow(CLI::App& app) {
   cmd->add_option("--iterations", iterations, "override the config's iteration count (0: keep)")->default_val(0);
   cli::add_data_parallel_options(cmd, parallel);
   cmd->add_option("--conditions", conditions, "comma-separated condition names (default: the config's, else the target spec's)");
+  cmd->add_option("--condition-weights", condition_weights,
+                  "relative draw frequency per condition, NAME=W,... (unnamed conditions 1; default: the config's, "
+                  "else uniform)");
   cmd->callback([] {
     namespace fs = std::filesystem;
     if (threads > 0) set_num_threads(threads);
@@ -68,6 +72,18 @@ void add_train_flow(CLI::App& app) {
       if (cfg.train.warmup >= iterations) cfg.train.warmup = iterations / 10;
     }
     if (!conditions.empty()) cfg.train.conditions = split_commas(conditions);
+    if (!condition_weights.empty()) {
+      cfg.train.condition_weights.clear();
+      for (const std::string& item : split_commas(condition_weights)) {
+        const size_t eq = item.find('=');
+        char* end = nullptr;
+        const double w = eq == std::string::npos ? 0.0 : std::strtod(item.c_str() + eq + 1, &end);
+        if (eq == std::string::npos || eq == 0 || end == item.c_str() + eq + 1 || *end != '\0')
+          throw std::invalid_argument("--condition-weights: '" + item + "' is not NAME=WEIGHT");
+        cfg.train.condition_weights[item.substr(0, eq)] = w;
+      }
+      cfg.train.validate("--condition-weights");
+    }
     check_continuous_single_process(cfg, comm.size(), parallel.accumulate);  // before the data is read
     const std::string src_abs = fs::absolute(src_tok).lexically_normal().string();
     const std::string tgt_abs = fs::absolute(tgt_tok).lexically_normal().string();

@@ -1,6 +1,7 @@
 // Flow config parsing (see config.h).
 #include "flow/config.h"
 
+#include <cmath>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -87,6 +88,7 @@ nlohmann::json FlowTrainOptions::to_json() const {
           {"checkpoint_every", checkpoint_every}};
   if (latent != "discrete") j["latent"] = latent;  // discrete checkpoints keep their config
   if (coupling_segments != 1) j["coupling_segments"] = coupling_segments;  // so do unsegmented runs
+  if (!condition_weights.empty()) j["condition_weights"] = condition_weights;  // and uniformly drawn ones
   return j;
 }
 
@@ -108,6 +110,8 @@ void FlowTrainOptions::validate(const std::string& origin) const {
   if (!(kappa_exponent > 0)) bad("kappa_exponent", "must be > 0");
   if (window_stride < 1) bad("window_stride", "must be >= 1");
   if (coupling_segments < 1) bad("coupling_segments", "must be >= 1");
+  for (const auto& [name, w] : condition_weights)  // names are checked against the run's set by FlowPairDraw
+    if (!(w >= 0) || !std::isfinite(w)) bad("condition_weights", "must map names to finite weights >= 0 ('" + name + "')");
   if (log_every < 1) bad("log_every", "must be >= 1");
   if (checkpoint_every < 1) bad("checkpoint_every", "must be >= 1");
   if (latent != "discrete" && latent != "continuous")
@@ -132,7 +136,8 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
     const std::string where = origin + ": train";
     check_keys(t, {"iterations", "batch", "coupling", "coupling_metric", "coupling_k", "lr", "min_lr", "warmup", "beta1", "beta2",
                    "weight_decay", "grad_clip", "alpha", "p_mask", "kappa_exponent", "reverse", "window_stride",
-                   "conditions", "seed", "log_every", "checkpoint_every", "latent", "coupling_segments"}, where);
+                   "conditions", "seed", "log_every", "checkpoint_every", "latent", "coupling_segments",
+                   "condition_weights"}, where);
     FlowTrainOptions& o = c.train;
     read(t, "iterations", o.iterations, where);
     read(t, "batch", o.batch, where);
@@ -157,6 +162,7 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
     read(t, "checkpoint_every", o.checkpoint_every, where);
     read(t, "latent", o.latent, where);
     read(t, "coupling_segments", o.coupling_segments, where);
+    read(t, "condition_weights", o.condition_weights, where);
   }
   c.train.validate(origin);
   return c;

@@ -16,6 +16,7 @@
 // silently ignored). Not here: the model (flow/model.h) or the loop (flow/trainer.h).
 #pragma once
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -66,6 +67,9 @@ struct FlowTrainOptions {
   // L_feat stay whole-window. Must divide the window length.
   int64_t coupling_segments = 1;
   std::vector<std::string> conditions;  // empty: the target spec's list
+  // Relative frequency of each condition in the per-step draw (name -> weight >= 0; a condition
+  // not named has weight 1). Empty: uniform (the paper). Names must be in the run's condition set.
+  std::map<std::string, double> condition_weights;
   uint64_t seed = 1234;
   std::string latent = "discrete";  // "discrete" | "continuous" (the no-quantisation ablation)
   bool continuous() const { return latent == "continuous"; }

@@ -214,6 +214,7 @@ FlowTrainResult train_continuous_flow(const FlowConfig& cfg, const FlowTrainData
   lp.optimizer = tr.optimizer.get();
   lp.data_rng = &tr.data_rng;
   lp.step = [&tr](int64_t s) { return tr.step(s); };
+  lp.condition_names = data.condition_names;
   // The constructor standardised the latents with statistics recomputed from `data`; resume then
   // loads the checkpoint's latent statistics buffers into the model. Re-standardising from the
   // loaded ones keeps x_t and the model's destandardize on one set of statistics (as the discrete

@@ -110,6 +110,25 @@ FlowPairDraw::FlowPairDraw(const FlowTrainOptions& o, const FlowTrainData& data)
                                 " windows and the target side " + std::to_string(data.target.rows()) +
                                 "; the paired oracle needs the same clips on both (e.g. the target dataset made by "
                                 "`prepare --keep source` from the source dataset's clips)");
+  conditions_ = static_cast<int64_t>(data.condition_names.size());
+  if (!o.condition_weights.empty()) {
+    std::vector<double> w(static_cast<size_t>(conditions_), 1.0);
+    for (const auto& [name, weight] : o.condition_weights) {
+      const auto it = std::find(data.condition_names.begin(), data.condition_names.end(), name);
+      if (it == data.condition_names.end()) {
+        std::string all;
+        for (const auto& n : data.condition_names) all += (all.empty() ? "" : ", ") + n;
+        throw std::invalid_argument("train.condition_weights: '" + name + "' is not in the run's condition set (" + all + ")");
+      }
+      w[static_cast<size_t>(it - data.condition_names.begin())] = weight;
+    }
+    double total = 0;
+    for (double v : w) total += v;
+    if (!(total > 0)) throw std::invalid_argument("train.condition_weights: every condition has weight 0");
+    double acc = 0;
+    for (double v : w) cumulative_.push_back((acc += v) / total);
+    cumulative_.back() = 1.0;
+  }
   if (segments_ > 1) {
     // the segment columns' own statistics over both sides (as flow_condition_stats does for the
     // whole-window features): each column weighs alike in the coupling cost
@@ -143,12 +162,24 @@ FlowPairDraw::FlowPairDraw(const FlowTrainOptions& o, const FlowTrainData& data)
   ft_.resize(fs_.size());
 }
 
+std::vector<double> FlowPairDraw::condition_probabilities() const {
+  std::vector<double> p(static_cast<size_t>(conditions_), conditions_ ? 1.0 / double(conditions_) : 0.0);
+  for (size_t c = 0; c < cumulative_.size(); ++c) p[c] = cumulative_[c] - (c ? cumulative_[c - 1] : 0.0);
+  return p;
+}
+
 int64_t FlowPairDraw::draw(Rng& rng, const FlowTrainData& data, const FlowBackbone& model, FlowStepStats& st) {
   const int64_t k = k_, B = batch_;
 
   // 1. condition and independent batches
   const int64_t C = model.arch.num_conditions;
-  const int64_t c = static_cast<int64_t>(rng.below(static_cast<uint64_t>(C)));
+  int64_t c = 0;
+  if (cumulative_.empty()) {
+    c = static_cast<int64_t>(rng.below(static_cast<uint64_t>(C)));
+  } else {
+    const double u = rng.uniform_double();
+    while (c + 1 < C && !(u < cumulative_[static_cast<size_t>(c)])) ++c;
+  }
   st.condition = c;
   const int64_t Ns = data.source.rows(), Nt = data.target.rows();
   for (int64_t i = 0; i < k; ++i) rows_s[i] = static_cast<int32_t>(rng.below(static_cast<uint64_t>(Ns)));
@@ -563,6 +594,17 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
     save_checkpoint(run.checkpoint(s), ck);
     save_checkpoint(run.latest_checkpoint(), ck);
   };
+  // per-condition L_FM (log_conditions.csv): mean over the steps since the last row that drew each
+  // condition; empty (NaN) when none did
+  const std::vector<std::string>& cond_names = lp.condition_names;
+  std::unique_ptr<CsvLog> cond_log;
+  if (root && !cond_names.empty()) {
+    std::vector<std::string> cols{"step"};
+    for (const std::string& n : cond_names) cols.push_back("l_fm:" + n);
+    cond_log = std::make_unique<CsvLog>(run.file("log_conditions.csv"), cols, opt.resume ? step : -1);
+  }
+  std::vector<double> acc_cond_fm(cond_names.size(), 0.0);
+  std::vector<int64_t> acc_cond_n(cond_names.size(), 0);
   FlowTrainResult res;
   // running means of the logged values between log rows
   double acc_fm = 0, acc_feat = 0, acc_cost = 0, acc_vs = 0, acc_vt = 0, acc_vc = 0;
@@ -573,6 +615,8 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
     res.last = lp.step(step);
     acc_fm += res.last.fm;
     ++acc_n;
+    if (res.last.condition >= 0 && size_t(res.last.condition) < acc_cond_fm.size())
+      acc_cond_fm[size_t(res.last.condition)] += res.last.fm, ++acc_cond_n[size_t(res.last.condition)];
     if (res.last.condition != 0) {
       acc_feat += res.last.feat, ++acc_feat_n;
       acc_cost += res.last.coupling_cost, ++acc_cost_n;
@@ -588,6 +632,13 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
       if (log) log->write_row({double(s1), res.last.lr, res.last.loss, m_fm, m_feat, m_cost, double(res.last.condition),
                      res.last.grad_norm, acc_v_n ? acc_vs / acc_v_n : nan, acc_v_n ? acc_vt / acc_v_n : nan,
                      acc_vc_n ? acc_vc / acc_vc_n : nan});
+      if (cond_log) {
+        std::vector<double> row{double(s1)};
+        for (size_t c = 0; c < acc_cond_fm.size(); ++c) row.push_back(acc_cond_n[c] ? acc_cond_fm[c] / double(acc_cond_n[c]) : nan);
+        cond_log->write_row(row);
+      }
+      std::fill(acc_cond_fm.begin(), acc_cond_fm.end(), 0.0);
+      std::fill(acc_cond_n.begin(), acc_cond_n.end(), 0);
       acc_fm = acc_feat = acc_cost = acc_vs = acc_vt = acc_vc = 0;
       acc_n = acc_feat_n = acc_cost_n = acc_v_n = acc_vc_n = 0;
     }
@@ -613,6 +664,7 @@ FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, con
   lp.data_rng = &tr.data_rng;
   lp.step = [&tr](int64_t s) { return tr.step(s); };
   lp.sharded = tr.plan().shards() > 1;
+  lp.condition_names = data.condition_names;
   FlowTrainResult res = run_flow_loop(cfg, flow_checkpoint_config(cfg, tr.arch(), opt.identity), opt, comm, lp);
   res.model = tr.model;
   return res;

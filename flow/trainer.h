@@ -93,7 +93,8 @@ struct FlowStepStats {
 class ContinuousFlowModel;
 
 // Steps 1-2 of both flow trainers (the draw order is the contract resume and the trainers'
-// equivalence rest on): c = below(C) from the stream; k source rows, then k target rows, each
+// equivalence rest on): c = below(C) from the stream (with train.condition_weights: the first c
+// whose cumulative weight share exceeds one uniform draw); k source rows, then k target rows, each
 // below(N_side); for c != null, the coupling pi of the normalised features of c (model's
 // condition statistics), coupling_cost = mean over the first `batch` pairs of |f_s - f_t(pi)|^2;
 // for c = null, pi = identity (the independent coupling). Also the pair_vx_* statistics.
@@ -102,8 +103,11 @@ class ContinuousFlowModel;
 class FlowPairDraw {
  public:
   // Throws std::invalid_argument when coupling is "paired" and the sides' window counts differ,
-  // or coupling_segments > 1 and the sides lack segment_features of that width.
+  // coupling_segments > 1 and the sides lack segment_features of that width, or
+  // condition_weights names a condition outside the data's set or weighs every one 0.
   FlowPairDraw(const FlowTrainOptions& o, const FlowTrainData& data);
+  // The per-step draw probability of each condition (uniform without condition_weights).
+  std::vector<double> condition_probabilities() const;
   // Returns c; writes st.condition and st.coupling_cost.
   int64_t draw(Rng& rng, const FlowTrainData& data, const FlowBackbone& model, FlowStepStats& st);
   std::vector<int32_t> rows_s, rows_t, pi;  // [k] source rows, target rows, pair i <-> target rows_t[pi[i]]
@@ -116,6 +120,8 @@ class FlowPairDraw {
   CouplingMethod coupling_;
   CostMetric metric_;
   std::vector<float> fs_, ft_;  // [k, dim] normalised features (scratch, sized once)
+  std::vector<double> cumulative_;  // condition_weights: cumulative share per condition (empty: uniform)
+  int64_t conditions_ = 0;
   void pair_speed_stats(const float* Fs, const float* Ft, int64_t dim, int64_t B, FlowStepStats& st) const;
 };
 
@@ -201,6 +207,7 @@ struct FlowLoop {
   std::function<FlowStepStats(int64_t step)> step;
   std::function<void()> after_resume;  // optional: runs after a checkpoint's state is loaded
   bool sharded = false;  // every rank checks it resumes at rank 0's step
+  std::vector<std::string> condition_names;  // the columns of log_conditions.csv (none: no file)
 };
 FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_config, const FlowRunOptions& options,
                               Communicator& comm, const FlowLoop& loop);

@@ -17,7 +17,7 @@ namespace fs = std::filesystem;
 namespace {
 
 bool is_loss_column(const std::string& c) {
-  return c == "loss" || c == "recon" || c == "commit" || c == "position" || c.rfind("l_", 0) == 0 ||
+  return c == "loss" || c == "recon" || c == "commit" || c == "position" || c == "acceleration" || c.rfind("l_", 0) == 0 ||
          c.find("loss") != std::string::npos;
 }
 
@@ -36,6 +36,10 @@ std::vector<PlotGroup> plot_groups(const std::vector<std::string>& columns) {
   std::vector<bool> used(columns.size(), false);
   for (size_t i = 0; i < columns.size(); ++i)
     if (columns[i] == "step" || columns[i] == "condition") used[i] = true;
+  PlotGroup by_condition{"l_fm_by_condition", "L_FM per condition", "L_FM", {}, true};  // train-flow's log_conditions.csv
+  for (size_t i = 0; i < columns.size(); ++i)
+    if (!used[i] && columns[i].rfind("l_fm:", 0) == 0) by_condition.columns.push_back(columns[i]), used[i] = true;
+  if (!by_condition.columns.empty()) groups.push_back(by_condition);
   PlotGroup losses{"losses", "losses", "loss", {}, true};
   for (size_t i = 0; i < columns.size(); ++i)
     if (!used[i] && is_loss_column(columns[i])) losses.columns.push_back(columns[i]), used[i] = true;

@@ -1,7 +1,8 @@
 // `moreflow plot`: a run's log.csv (training_log.h) as SVG charts (svg_plot.h), one file per
 // group of columns:
-//   losses.svg      loss and its parts (recon, commit, position; l_fm, l_feat; any column whose
-//                   name contains "loss" or starts with "l_"), log y axis on request
+//   l_fm_by_condition.svg  train-flow's per-condition L_FM (log_conditions.csv: l_fm:NAME columns)
+//   losses.svg      loss and its parts (recon, commit, position, acceleration; l_fm, l_feat; any
+//                   column whose name contains "loss" or starts with "l_"), log y axis on request
 //   perplexity.svg, codes_used.svg, lr.svg, grad_norm.svg, coupling_cost.svg  when present
 //   <column>.svg    every other numeric column
 // against the `step` column (the row number when there is none). `condition` (train-flow's

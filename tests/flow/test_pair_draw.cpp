@@ -140,3 +140,51 @@ TEST_CASE("flow pair draw: coupling segments couple on the segment features and 
   CHECK(std::isfinite(st.coupling_cost));
   CHECK(std::isfinite(st.pair_vx_corr));      // still measured on the whole-window features
 }
+
+TEST_CASE("flow pair draw: condition weights set how often each condition is drawn") {
+  const FlowTrainData d = speed_data();
+  FlowConfig cfg = speed_config("nn");  // NN coupling draws nothing after the rows
+  FlowTrainer tr(cfg, d);
+  // no weights: the uniform draw below(C), as before
+  {
+    FlowPairDraw draw(cfg.train, d);
+    CHECK(draw.condition_probabilities() == std::vector<double>{1.0 / 3, 1.0 / 3, 1.0 / 3});
+    Rng a(9), b(9);
+    for (int i = 0; i < 50; ++i) {
+      FlowStepStats st;
+      const int64_t c = draw.draw(a, d, *tr.model, st);
+      CHECK(c == int64_t(b.below(3)));
+      for (int64_t k = 0; k < 2 * cfg.train.coupling_k; ++k) b.below(kPool);  // the rows drawn after c
+    }
+  }
+  cfg.train.condition_weights = {{"null", 0.0}, {"root-vel", 3.0}};  // "other" keeps weight 1
+  FlowPairDraw draw(cfg.train, d);
+  const std::vector<double> p = draw.condition_probabilities();
+  CHECK(p[0] == 0.0);
+  CHECK(p[1] == doctest::Approx(0.75));
+  CHECK(p[2] == doctest::Approx(0.25));
+  Rng rng(3);
+  int counts[3] = {0, 0, 0};
+  const int n = 2000;
+  for (int i = 0; i < n; ++i) {
+    FlowStepStats st;
+    ++counts[draw.draw(rng, d, *tr.model, st)];
+  }
+  CHECK(counts[0] == 0);
+  CHECK(std::fabs(counts[1] / double(n) - 0.75) < 0.04);  // binomial sd 0.0097
+  cfg.train.condition_weights = {{"root-vell", 1.0}};
+  CHECK_THROWS_WITH_AS(FlowPairDraw(cfg.train, d), doctest::Contains("'root-vell' is not in the run's condition set"),
+                       std::invalid_argument);
+  cfg.train.condition_weights = {{"null", 0.0}, {"root-vel", 0.0}, {"other", 0.0}};
+  CHECK_THROWS_WITH_AS(FlowPairDraw(cfg.train, d), doctest::Contains("weight 0"), std::invalid_argument);
+  cfg.train.condition_weights = {{"null", -1.0}};
+  CHECK_THROWS_WITH_AS(cfg.train.validate("cfg"), doctest::Contains("condition_weights"), std::invalid_argument);
+  // written to the run's config only when set
+  cfg.train.condition_weights.clear();
+  CHECK_FALSE(cfg.train.to_json().contains("condition_weights"));
+  cfg.train.condition_weights = {{"root-vel", 2.0}};
+  const nlohmann::json j = cfg.train.to_json();
+  CHECK(j.at("condition_weights").at("root-vel") == 2.0);
+  nlohmann::json doc = {{"name", "w"}, {"train", j}};
+  CHECK(parse_flow_config(doc, "w.json").train.condition_weights == cfg.train.condition_weights);
+}

@@ -44,6 +44,15 @@ Tensor random_windows(int64_t n, int64_t D, uint64_t seed) {
   return w;
 }
 
+// root-vel at guidance 2 with `steps` Euler steps.
+RetargetOptions root_vel_options(int steps) {
+  RetargetOptions o;
+  o.condition = "root-vel";
+  o.guidance = 2.0;
+  o.steps = steps;
+  return o;
+}
+
 kin::Motion walk(const kin::Character& c, int frames) {
   kin::Motion m;
   m.fps = 30;
@@ -94,10 +103,7 @@ TEST_CASE("the feature decoder passes gradients to z and none to the frozen deco
 
 TEST_CASE("retarget_motion keeps the clip length, starts on the input's trajectory, pads short clips") {
   FlowRun run = random_run();
-  RetargetOptions o;
-  o.condition = "root-vel";
-  o.guidance = 2.0;
-  o.steps = 4;
+  RetargetOptions o = root_vel_options(4);
   for (Stitching st : {Stitching::tokens, Stitching::crossfade})
     for (int frames : {1, 20, 32, 75}) {
       INFO("frames " << frames << " stitching " << stitching_name(st));
@@ -124,10 +130,7 @@ TEST_CASE("candidates: every window keeps the proposal closest to the condition,
   FlowRun run = random_run();
   const int64_t D = kin::make_feature_layout(*run.pair.source_lc.character).dim;
   const Tensor windows = random_windows(6, D, 17);
-  RetargetOptions o;
-  o.condition = "root-vel";
-  o.guidance = 2.0;
-  o.steps = 4;
+  RetargetOptions o = root_vel_options(4);
   const WindowResult plain = retarget_windows(run, windows, o);
   o.candidates = 8;
   const WindowResult best = retarget_windows(run, windows, o);
@@ -233,10 +236,7 @@ IndexTensor output_tokens_of_windows(FlowRun& run, const kin::Motion& in, const 
 
 TEST_CASE("token stitching: each window's new tokens follow the last window's, held where they overlap") {
   FlowRun run = random_run();
-  RetargetOptions o;
-  o.condition = "root-vel";
-  o.guidance = 2.0;
-  o.steps = 8;
+  RetargetOptions o = root_vel_options(8);
   const kin::Motion in = varied_walk(*run.pair.source_lc.character, 32 + 16 * 5);
   // 6 windows at stride 16 (4 tokens): 8 + 5 * 4 tokens
   const IndexTensor chained = output_tokens_of_windows(run, in, o, 6);
@@ -290,10 +290,7 @@ TEST_CASE("token stitching: each window's new tokens follow the last window's, h
 
 TEST_CASE("token stitching: window boundaries are no jerkier than window interiors") {
   FlowRun run = random_run();
-  RetargetOptions o;
-  o.condition = "root-vel";
-  o.guidance = 2.0;
-  o.steps = 8;
+  RetargetOptions o = root_vel_options(8);
   const int frames = 32 + 16 * 20;
   const kin::Motion in = varied_walk(*run.pair.source_lc.character, frames);
   // per-frame largest body jerk; boundary frames: within 2 of the first frame of a window's new tokens
@@ -327,10 +324,7 @@ TEST_CASE("token stitching: window boundaries are no jerkier than window interio
 
 TEST_CASE("stream: frame by frame gives retarget_motion's frames, at most W + 1 frames behind") {
   FlowRun run = random_run();
-  RetargetOptions o;
-  o.condition = "root-vel";
-  o.guidance = 2.0;
-  o.steps = 8;
+  RetargetOptions o = root_vel_options(8);
   for (Stitching st : {Stitching::tokens, Stitching::tokens_one_pass})
     for (int frames : {0, 1, 20, 32, 33, 48, 150}) {
       INFO("frames " << frames << " " << stitching_name(st));

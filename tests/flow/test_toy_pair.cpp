@@ -11,6 +11,8 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <fstream>
+#include <sstream>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -223,6 +225,20 @@ TEST_CASE("train_flow resumed at step k ends bit-identical to an uninterrupted r
     if (ref.empty()) ref = pf;
     else CHECK(std::memcmp(ref.data(), pf.data(), pf.size() * sizeof(float)) == 0);
     CHECK(fs::exists(fs::path(b) / "log.csv"));
+    // per-condition L_FM beside it: one row per log row (the resumed run's first part stopped at
+    // step 4 and logged there), the last at step 8
+    auto read_all = [](const fs::path& p) {
+      std::ifstream in(p);
+      std::stringstream ss;
+      ss << in.rdbuf();
+      return ss.str();
+    };
+    const std::string cond_full = read_all(fs::path(a) / "log_conditions.csv");
+    CHECK(cond_full.rfind("step,l_fm:null,", 0) == 0);
+    const std::string cond_resumed = read_all(fs::path(b) / "log_conditions.csv");
+    CHECK(std::count(cond_full.begin(), cond_full.end(), '\n') == 2);
+    CHECK(std::count(cond_resumed.begin(), cond_resumed.end(), '\n') == 3);
+    CHECK(cond_resumed.find("\n8,") != std::string::npos);
     fs::remove_all(a);
     fs::remove_all(b);
   }

@@ -209,6 +209,12 @@ TEST_CASE("plot: train-flow log groups its columns and leaves out the condition 
   const auto written = write_training_plots(read_training_log(dir.file("log.csv")), dir.file("plots"));
   CHECK(written.size() == 4);
   CHECK(read_series(dir.file("plots/losses.svg"), "l_feat").points.size() == 9);
+  // train-flow's log_conditions.csv: the per-condition L_FM columns in one file of their own
+  const auto by = plot_groups({"step", "l_fm:null", "l_fm:root-vel"});
+  REQUIRE(by.size() == 1);
+  CHECK(by[0].stem == "l_fm_by_condition");
+  CHECK(by[0].columns == std::vector<std::string>{"l_fm:null", "l_fm:root-vel"});
+  CHECK(plot_groups({"step", "loss", "acceleration"}).front().columns == std::vector<std::string>{"loss", "acceleration"});
   // An unknown column gets its own file.
   CHECK(plot_groups({"step", "loss", "accuracy"}).back().stem == "accuracy");
   CHECK(plot_groups({"step", "../x y"}).back().stem == "_.._x_y");
