@@ -9,7 +9,9 @@
 // --verify N loads the written file through the C API and retargets N random windows per
 // condition (guidance 1 and 2, both directions when present), comparing with the C++ path
 // (flow::retarget_windows, most-likely sampling) on the same normalised input and condition
-// features: the codes must be equal and the de-normalised features within 1e-4 + 1e-4 |x|.
+// features: the codes must be equal and the de-normalised features within 1e-4 + 1e-4 |x|; and
+// with the first half of the positions held at random tokens (mf_retarget_window_held against
+// flow::retarget_tokens, token stitching): the codes must be equal.
 // --write-window FILE writes the first verification window (de-normalised features, CSV) for
 // `moreflow infer` / examples/embed.c.
 #include <algorithm>
@@ -122,6 +124,29 @@ void verify(flow::FlowRun& run, const std::string& path, int n, uint64_t seed, c
             std::fprintf(stderr, "export-model --verify: window %d, condition %s, guidance %g, %s: codes differ\n", i,
                          o.condition.c_str(), g, rev ? "reverse" : "forward");
             continue;
+          }
+          // token stitching: the first half of the positions held at random output tokens
+          {
+            const int64_t L = ref.input_codes.numel(), V = rev ? run.model->arch.source_vocab : run.model->arch.target_vocab;
+            IndexTensor held = IndexTensor::full({1, L}, -1);
+            for (int64_t l = 0; l < L / 2; ++l) held.data()[l] = static_cast<int32_t>(rng.below(static_cast<uint64_t>(V)));
+            const IndexTensor want = flow::retarget_tokens(run, ref.input_codes, phi, o, &held,
+                                                           flow::first_step_for_held(double(L / 2) / double(L), run.kappa, o.steps));
+            std::vector<int32_t> hc(held.data(), held.data() + L), got(static_cast<size_t>(L));
+            check(mf_retarget_window_held(r, &ro, frames.data(), int32_t(W), int32_t(D), out.data(), int64_t(out.size()),
+                                          hc.data(), nullptr, got.data()),
+                  "verify");
+            for (int64_t l = 0; l < L; ++l) same &= got[l] == want.data()[l];
+            if (!same) {
+              std::fprintf(stderr, "export-model --verify: window %d, condition %s, guidance %g, %s: held-token codes differ\n",
+                           i, o.condition.c_str(), g, rev ? "reverse" : "forward");
+              --codes_equal;
+              continue;
+            }
+            // the plain window's output again (out was overwritten)
+            check(mf_retarget_window(r, &ro, frames.data(), int32_t(W), int32_t(D), out.data(), int64_t(out.size()), nullptr,
+                                     nullptr),
+                  "verify");
           }
           const Tensor ref_frames = kin::denormalize_features(ref.output.reshape({Do, W}).transpose_last2().contiguous(), out_stats);
           for (int64_t k = 0; k < W * Do; ++k) {

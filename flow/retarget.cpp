@@ -246,9 +246,7 @@ TokenChain::TokenChain(FlowRun& run, const RetargetOptions& o) : run_(&run), o_(
                                 std::to_string(stride_) + ")");
   new_tokens_ = stride_ / f;
   // the held share (L - S) / L of positions is the share the path has jumped at q = kappa^-1(share)
-  const double share = double(L_ - new_tokens_) / double(L_);
-  const double q0 = share <= 0 ? 0.0 : std::pow(share, 1.0 / run.kappa.exponent);
-  first_step_ = static_cast<int>(std::clamp<long long>(std::llround(q0 * o.steps), 0, std::max(0, o.steps - 1)));
+  first_step_ = first_step_for_held(double(L_ - new_tokens_) / double(L_), run.kappa, o.steps);
 }
 
 void TokenChain::push(const IndexTensor& codes, const Tensor& phi) {

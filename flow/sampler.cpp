@@ -98,6 +98,11 @@ IndexTensor euler_sample(const PosteriorFn& posterior, const IndexTensor& x0, in
   return out;
 }
 
+int first_step_for_held(double share, const KappaScheduler& kappa, int steps) {
+  const double q0 = share <= 0 ? 0.0 : std::pow(std::min(share, 1.0), 1.0 / kappa.exponent);
+  return static_cast<int>(std::clamp<long long>(std::llround(q0 * steps), 0, std::max(0, steps - 1)));
+}
+
 Tensor guided_posterior(const Tensor& p_null_in, const Tensor& p_cond_in, double g) {
   Tensor pn = p_null_in.contiguous(), pc = p_cond_in.contiguous();
   if (pn.shape() != pc.shape()) throw_shape_error("guided_posterior", "p_null and p_cond differ", pn.shape(), pc.shape());

@@ -52,6 +52,11 @@ IndexTensor euler_sample(const PosteriorFn& posterior, const IndexTensor& x0, in
                          const SamplerOptions& options, std::vector<double>* still_input = nullptr,
                          const IndexTensor* fixed = nullptr);
 
+// The first step for a state whose held (fixed) positions are the share `held_share` of all:
+// round(kappa^-1(held_share) steps), where the path has jumped that share, capped to
+// [0, steps - 1] (token stitching; infer/engine.cpp computes the same).
+int first_step_for_held(double held_share, const KappaScheduler& kappa, int steps);
+
 // p = (1 - g) p_null + g p_cond, clipped at 0 and renormalised per row of the last axis when any
 // entry is negative. p_null, p_cond [..., V] contiguous, same shape.
 Tensor guided_posterior(const Tensor& p_null, const Tensor& p_cond, double guidance);

@@ -36,6 +36,11 @@ struct mf_stream {
   std::vector<float> window_out;  // [W, Dout] normalised decoded window
   std::vector<float> window_in;   // [W, Din] (padded copy for short streams)
   bool flushed = false;
+  // token stitching (stride a whole number of tokens): window n holds window n-1's last L - S tokens
+  bool chain = false;
+  int64_t L = 0, new_tokens = 0, windows_run = 0;
+  std::vector<int32_t> codes;     // [L] the last window's output tokens
+  std::vector<int32_t> held;      // [L] the next window's held tokens (-1: free)
 };
 
 namespace {
@@ -241,9 +246,11 @@ mf_status mf_retargeter_memory(const mf_retargeter* r, int64_t* weight_bytes, in
   return MF_OK;
 }
 
-mf_status mf_retarget_window(mf_retargeter* r, const mf_retarget_options* options, const float* input, int32_t frames,
-                             int32_t frame_floats, float* out, int64_t out_floats, int32_t* codes_in, int32_t* codes_out) {
-  const char* fn = "mf_retarget_window";
+namespace {
+
+mf_status retarget_one_window(const char* fn, mf_retargeter* r, const mf_retarget_options* options, const float* input,
+                              int32_t frames, int32_t frame_floats, float* out, int64_t out_floats, const int32_t* held,
+                              int32_t* codes_in, int32_t* codes_out) {
   if (!r || !input || !out) return fail(MF_ERR_ARGUMENT, fn, "retargeter, input and out must not be NULL");
   mf::infer::RetargetRequest req;
   if (const mf_status st = make_request(fn, r, options, &req)) return st;
@@ -261,10 +268,26 @@ mf_status mf_retarget_window(mf_retargeter* r, const mf_retarget_options* option
                   static_cast<long long>(e.window()), static_cast<long long>(Dout));
     return MF_ERR_FRAME_SIZE;
   }
+  req.held = held;
   return guard(fn, [&] {
     r->engine.retarget(req, input, out, codes_in, codes_out);
     return MF_OK;
   });
+}
+
+}  // namespace
+
+mf_status mf_retarget_window(mf_retargeter* r, const mf_retarget_options* options, const float* input, int32_t frames,
+                             int32_t frame_floats, float* out, int64_t out_floats, int32_t* codes_in, int32_t* codes_out) {
+  return retarget_one_window("mf_retarget_window", r, options, input, frames, frame_floats, out, out_floats, nullptr,
+                             codes_in, codes_out);
+}
+
+mf_status mf_retarget_window_held(mf_retargeter* r, const mf_retarget_options* options, const float* input,
+                                  int32_t frames, int32_t frame_floats, float* out, int64_t out_floats,
+                                  const int32_t* held_codes, int32_t* codes_in, int32_t* codes_out) {
+  return retarget_one_window("mf_retarget_window_held", r, options, input, frames, frame_floats, out, out_floats,
+                             held_codes, codes_in, codes_out);
 }
 
 mf_status mf_stream_create(mf_retargeter* r, const mf_retarget_options* options, int32_t stride, mf_stream** out) {
@@ -290,6 +313,12 @@ mf_status mf_stream_create(mf_retargeter* r, const mf_retarget_options* options,
     s->window_out.assign(static_cast<size_t>(W * s->Dout), 0.0f);
     s->acc.assign(static_cast<size_t>(W * s->Dout), 0.0);
     s->wsum.assign(static_cast<size_t>(W), 0.0);
+    s->L = r->engine.tokens_per_window();
+    const int64_t f = W / s->L;  // frames per token
+    s->chain = s->stride % f == 0;
+    s->new_tokens = s->stride / f;
+    s->codes.assign(static_cast<size_t>(s->L), 0);
+    s->held.assign(static_cast<size_t>(s->L), -1);
     *out = s;
     return MF_OK;
   });
@@ -299,7 +328,7 @@ void mf_stream_destroy(mf_stream* s) { delete s; }
 
 mf_status mf_stream_reset(mf_stream* s) {
   if (!s) return fail(MF_ERR_ARGUMENT, "mf_stream_reset", "NULL stream");
-  s->pushed = s->next_start = s->emitted = 0;
+  s->pushed = s->next_start = s->emitted = s->windows_run = 0;
   s->flushed = false;
   std::fill(s->acc.begin(), s->acc.end(), 0.0);
   std::fill(s->wsum.begin(), s->wsum.end(), 0.0);
@@ -307,6 +336,21 @@ mf_status mf_stream_reset(mf_stream* s) {
 }
 
 namespace {
+
+// Retargets one window (frame-major [W, Din]) into s->window_out; with token stitching the
+// window holds the last one's overlapping tokens.
+void run_window(mf_stream* s, const float* window) {
+  const mf::infer::RetargetRequest* req = &s->req;
+  mf::infer::RetargetRequest held_req;
+  if (s->chain && s->windows_run > 0) {
+    for (int64_t j = 0; j < s->L; ++j) s->held[j] = j < s->L - s->new_tokens ? s->codes[j + s->new_tokens] : -1;
+    held_req = s->req;
+    held_req.held = s->held.data();
+    req = &held_req;
+  }
+  s->r->engine.retarget(*req, window, nullptr, nullptr, s->chain ? s->codes.data() : nullptr, s->window_out.data());
+  ++s->windows_run;
+}
 
 // Blends the decoded window starting at frame `start` into the accumulator (frames >= emitted).
 void blend_window(mf_stream* s, int64_t start) {
@@ -371,7 +415,7 @@ mf_status mf_stream_push(mf_stream* s, const float* frames, int32_t count, int32
       std::copy(frames + int64_t(i) * D, frames + int64_t(i + 1) * D, s->history.end() - D);
       ++s->pushed;
       if (s->pushed == s->next_start + W) {
-        s->r->engine.retarget(s->req, s->history.data(), nullptr, nullptr, nullptr, s->window_out.data());
+        run_window(s, s->history.data());
         blend_window(s, s->next_start);
         s->next_start += s->stride;
         n_out += emit(s, s->next_start, out + n_out * s->Dout);
@@ -399,15 +443,28 @@ mf_status mf_stream_flush(mf_stream* s, float* out, int32_t out_capacity, int32_
   return guard(fn, [&] {
     const int64_t W = s->W, D = s->Din, T = s->pushed;
     const int64_t last_end = s->next_start - s->stride + W;  // end of the last window run (if any)
-    if (T < W) {  // a short stream: its frames, then the last one repeated (retarget_motion's padding)
+    if (s->chain) {
+      // windows stay on the stride grid (as flow::TokenChain): until one covers the last frame,
+      // frames past the end repeating the last (history holds the last min(T, W) frames at its end)
+      while (s->windows_run == 0 || s->next_start - s->stride + W < T) {
+        for (int64_t t = 0; t < W; ++t) {
+          const int64_t f = std::min(s->next_start + t, T - 1);
+          const int64_t src = W - (T - f);
+          std::copy(s->history.begin() + src * D, s->history.begin() + (src + 1) * D, s->window_in.begin() + t * D);
+        }
+        run_window(s, s->window_in.data());
+        blend_window(s, s->next_start);
+        s->next_start += s->stride;
+      }
+    } else if (T < W) {  // a short stream: its frames, then the last one repeated (retarget_motion's padding)
       for (int64_t t = 0; t < W; ++t) {
         const int64_t src = std::min(t, T - 1) + (W - T);  // history holds the T frames at its end
         std::copy(s->history.begin() + src * D, s->history.begin() + (src + 1) * D, s->window_in.begin() + t * D);
       }
-      s->r->engine.retarget(s->req, s->window_in.data(), nullptr, nullptr, nullptr, s->window_out.data());
+      run_window(s, s->window_in.data());
       blend_window(s, 0);
     } else if (s->next_start == 0 || last_end < T) {  // a window aligned to the end
-      s->r->engine.retarget(s->req, s->history.data(), nullptr, nullptr, nullptr, s->window_out.data());
+      run_window(s, s->history.data());
       blend_window(s, T - W);
     }
     *written = static_cast<int32_t>(emit(s, T, out));

@@ -529,7 +529,20 @@ void Engine::retarget(const RetargetRequest& req, const float* input, float* out
   const double h = 1.0 / req.steps;
   auto is_output = [&](int32_t id) { return id >= out_offset && id < out_offset + V; };
   auto argmax_row = [V](const float* p) { return static_cast<int32_t>(std::max_element(p, p + V) - p); };
-  for (int s = 0; s < req.steps; ++s) {
+  int first_step = 0;
+  if (req.held) {  // token stitching: held positions take their output tokens from the start
+    int64_t held = 0;
+    for (int64_t l = 0; l < L_; ++l) {
+      const int32_t v = req.held[l];
+      if (v < -1 || v >= V)
+        throw EngineError(EngineError::Argument, "held token " + std::to_string(v) + " outside [-1, " + std::to_string(V) + ")");
+      if (v >= 0) x_[l] = static_cast<int32_t>(out_offset + v), ++held;
+    }
+    const double share = double(held) / double(L_);
+    const double q0 = share <= 0 ? 0.0 : std::pow(share, 1.0 / kappa_exponent_);
+    first_step = static_cast<int>(std::clamp<long long>(std::llround(q0 * req.steps), 0, std::max(0, req.steps - 1)));
+  }
+  for (int s = first_step; s < req.steps; ++s) {
     const double q = s * h;
     const bool last = s + 1 == req.steps;
     const float* p = posterior(req, q, copies, need_null, V);
@@ -540,7 +553,8 @@ void Engine::retarget(const RetargetRequest& req, const float* input, float* out
       lambda = k0 >= 1.0 ? 1.0 : std::clamp((k1 - k0) / (1.0 - k0), 0.0, 1.0);
     }
     if (last) {
-      for (int64_t l = 0; l < L_; ++l) x_[l] = static_cast<int32_t>(out_offset + argmax_row(p + l * V));
+      for (int64_t l = 0; l < L_; ++l)
+        if (!req.held || req.held[l] < 0) x_[l] = static_cast<int32_t>(out_offset + argmax_row(p + l * V));
       continue;
     }
     // the round(lambda m) most confident of the m positions still holding input tokens jump

@@ -110,13 +110,26 @@ MF_API mf_status mf_retarget_window(mf_retargeter* r, const mf_retarget_options*
                                     int32_t frames, int32_t frame_floats, float* out, int64_t out_floats,
                                     int32_t* codes_in, int32_t* codes_out);
 
+/* One window as mf_retarget_window, with token stitching: held_codes [frames / downsampling]
+ * holds output tokens (>= 0, e.g. the previous window's last ones) that the sampler keeps, -1
+ * where it samples (NULL: none held). Chaining windows this way is what `moreflow retarget`'s
+ * default stitching and mf_stream do. */
+MF_API mf_status mf_retarget_window_held(mf_retargeter* r, const mf_retarget_options* options, const float* input,
+                                         int32_t frames, int32_t frame_floats, float* out, int64_t out_floats,
+                                         const int32_t* held_codes, int32_t* codes_in, int32_t* codes_out);
+
 /* Streaming: frames are pushed in any number; every `stride` frames (0: window / 2) once a
  * window is full, the last window is retargeted and cross-faded into the pending output with
- * triangular weights min(t + 1, W - t) (as `moreflow retarget` stitches a clip), and the frames
- * no later window covers are written to out. flush retargets a last window aligned to the end
- * of the stream (a stream shorter than a window is padded with its last frame) and writes every
- * pending frame; frames already written are not revisited, so output equals the CLI's stitching
- * except where that end-aligned window overlaps frames written before the flush. The options
+ * triangular weights min(t + 1, W - t), and the frames no later window covers are written to out.
+ * When the stride is a whole number of tokens (the default is), windows are chained in token
+ * space as `moreflow retarget` does by default (--stitch tokens): each window holds the previous
+ * window's overlapping output tokens (mf_retarget_window_held); flush then runs windows on the
+ * stride grid until the last frame is covered (frames past the end repeat the last) and writes
+ * every pending frame, so the output equals the CLI's stitching of the same feature frames.
+ * Other strides retarget windows independently (--stitch crossfade): flush retargets a last
+ * window aligned to the end of the stream (a stream shorter than a window is padded with its
+ * last frame); frames already written are not revisited, so the output equals that stitching
+ * except where the end-aligned window overlaps frames written before the flush. The options
  * (condition, phi) hold for the whole stream; phi is copied. */
 MF_API mf_status mf_stream_create(mf_retargeter* r, const mf_retarget_options* options, int32_t stride,
                                   mf_stream** out);
