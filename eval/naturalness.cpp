@@ -78,11 +78,17 @@ NaturalnessReport naturalness(const kin::Character& character, const kin::Motion
         break;
       }
   // jerk: third difference over t-1 .. t+2
-  r.jerk_per_frame = largest_body_jerk(x, T, B, fps);
   std::vector<uint8_t> distal = distal_bodies(character), proximal(distal.size());
   for (size_t b = 0; b < distal.size(); ++b) proximal[b] = !distal[b];
   r.jerk_per_frame_distal = largest_body_jerk(x, T, B, fps, distal);
   r.jerk_per_frame_proximal = largest_body_jerk(x, T, B, fps, proximal);
+  // every body's largest: the larger of the two groups' (they partition the bodies; NaN at the
+  // same frames in both, or one group empty: the other's)
+  r.jerk_per_frame.resize(r.jerk_per_frame_distal.size());
+  for (size_t t = 0; t < r.jerk_per_frame.size(); ++t) {
+    const double a = r.jerk_per_frame_distal[t], b = r.jerk_per_frame_proximal[t];
+    r.jerk_per_frame[t] = std::isnan(a) ? b : std::isnan(b) ? a : std::max(a, b);
+  }
   for (int t = 0; t < T; ++t)
     if (r.jerk_per_frame[t] > th.jerk) r.flags[t] |= kJerk;
   // joint limits

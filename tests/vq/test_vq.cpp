@@ -494,7 +494,8 @@ TEST_CASE("vq_loss: the acceleration term is smooth-L1 of second time difference
   }
   // configs: read, validated, written only when set
   nlohmann::json j = nlohmann::json::parse(builtin_vq_config_text("cpu"));
-  CHECK_FALSE(load_vq_config("cpu", "human").train.to_json().contains("acceleration_loss_weight"));
+  CHECK_FALSE(load_vq_config("paper", "human").train.to_json().contains("acceleration_loss_weight"));  // the paper's loss
+  CHECK(load_vq_config("cpu", "human").train.acceleration_loss_weight == 10.0);  // measured: docs/vq.md
   j["train"]["acceleration_loss_weight"] = 2.0;
   VqConfig c = parse_vq_config(j, "human", "test.json");
   CHECK(c.train.acceleration_loss_weight == 2.0);

@@ -319,6 +319,18 @@ TEST_CASE("train_vq: log.csv has one row per log step with perplexity and codes 
   CHECK(rows == 3);
   CHECK(r.last_codes_used >= 1);
   fs::remove_all(o.run_dir);
+  // with the acceleration term on: its column after position, "acc" in the progress line
+  cfg.train.acceleration_loss_weight = 10.0;
+  o.progress_out = nullptr;
+  const VqTrainResult ra = train_vq(cfg, data, o);
+  std::istringstream csv2(read_text((fs::path(o.run_dir) / "log.csv").string()));
+  REQUIRE(std::getline(csv2, line));
+  CHECK(line == "step,lr,loss,recon,commit,position,acceleration,perplexity,codes_used,grad_norm");
+  CHECK(ra.last_acceleration > 0);
+  CHECK(ra.last_loss == doctest::Approx(ra.last_recon + cfg.train.commit_beta * ra.last_commit +
+                                        cfg.train.position_loss_weight * ra.last_position + 10.0 * ra.last_acceleration)
+                           .epsilon(1e-4));
+  fs::remove_all(o.run_dir);
 }
 
 TEST_CASE("FastTokenizer: graph-free batch-1 encode and decode equal the model's, any clip length") {
