@@ -9,7 +9,8 @@
 // character's channel order; MJCF inputs: one qpos row per line, comma-separated, optionally
 // preceded by a time column as in qpos CSV files; lines that do not start with a number skipped) and writes output
 // frames the same way on stdout. With token stitching (the default; flow/retarget_stream.h) frames come out as
-// they become final, at most W + 1 input frames behind, continuous across windows; with --stitch crossfade
+// they become final, at most W + 1 input frames behind per hop (--via adds a hop), continuous across windows;
+// with --stitch crossfade
 // (and for continuous-latent runs) each block of W frames is retargeted on its own, one window of latency.
 #include <cstdio>
 #include <filesystem>
@@ -142,7 +143,7 @@ void add_retarget(CLI::App& app) {
                   "retargeted independently, frames blended)")
       ->default_val("tokens")
       ->check(CLI::IsMember({"tokens", "tokens-one-pass", "crossfade"}));
-  cmd->add_flag("--stream", stream, "frames on stdin -> frames on stdout, one window at a time");
+  cmd->add_flag("--stream", stream, "frames on stdin -> frames on stdout as they become final (token stitching: at most W + 1 frames behind per hop)");
   cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
   cmd->callback([] {
     if (threads > 0) set_num_threads(threads);

@@ -49,7 +49,7 @@ struct EvalOptions {
   double guidance = 2.0;       // gamma of Eq. 10 (flow rows)
   int steps = 16;              // Euler steps (flow rows)
   int candidates = 1;          // flow rows: RetargetOptions::candidates (best of K by the condition's features)
-  std::string stitching = "tokens";  // flow rows: RetargetOptions::stitching
+  std::string stitching = "tokens";  // flow rows: RetargetOptions::stitching (tokens, tokens-one-pass, crossfade)
   bool sample = false;         // flow rows: draw jumps and tokens from the posterior (seeded) instead of the most likely
   uint64_t seed = 0;           // DIV pairs and flow sampling
   int max_clips = 0;           // per category, first N eval clips (0: all)

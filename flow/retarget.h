@@ -7,7 +7,8 @@
 //     S = stride / f new tokens per window, window n's first L - S output tokens are window
 //     n-1's last ones, held fixed while the sampler fills the other S given them (inpainting;
 //     sampling starts at q = kappa^-1((L - S) / L), where the path's state has that share of
-//     output tokens; in most-likely mode this only skips steps in which nothing would jump), so
+//     output tokens; in most-likely mode with a linear kappa and steps >= 2L this only skips
+//     steps in which nothing would jump, otherwise the skipped steps might have), so
 //     consecutive windows agree in token space. Each window's L tokens are then decoded on their
 //     own (the context the tokenizer was trained on) and the decoded normalised frames are
 //     cross-faded where windows overlap with triangular weights w(t) = min(t + 1, W - t).

@@ -17,6 +17,7 @@ StreamRetargeter::StreamRetargeter(FlowRun& run, const RetargetOptions& o)
 }
 
 kin::Motion StreamRetargeter::push(const kin::Pose& frame) {
+  if (finished_) throw std::logic_error("StreamRetargeter::push after finish()");
   if (frames_in_ == 0) {
     kin::Motion first;
     first.fps = run_->pair.fps;
@@ -43,6 +44,7 @@ kin::Motion StreamRetargeter::push(const kin::Pose& frame) {
 kin::Motion StreamRetargeter::finish() {
   kin::Motion out;
   out.fps = run_->pair.fps;
+  finished_ = true;
   if (frames_in_ == 0) return out;
   // the windows retarget_motion cuts from a clip of frames_in_ frames
   const int64_t S = chain_.stride();

@@ -15,7 +15,9 @@
 // (windows until the last frame is covered, rows past the end repeating the last) and emits the
 // rest, so the stream gives as many frames as it was fed. The root trajectory continues from
 // piece to piece (kin::trajectory_after). Memory stays bounded: input frames, tokens and blend
-// sums no longer needed are dropped.
+// sums no longer needed are dropped. Frames are taken at the run's frame rate (run.pair.fps, as
+// the CLI reads them); push() after finish() throws std::logic_error. In tokens-one-pass mode with
+// stride = W nothing is held back: the decoder's right edge sees padding at every window end.
 #pragma once
 #include <cstdint>
 #include <deque>
@@ -45,6 +47,7 @@ class StreamRetargeter {
   RetargetOptions o_;
   TokenChain chain_;
   int64_t W_, frames_in_ = 0, frames_out_ = 0, buffer_first_ = 0;
+  bool finished_ = false;
   std::deque<kin::Pose> buffer_;  // input frames [buffer_first_, frames_in_)
   int64_t out_dim_;
   std::vector<double> blend_, weight_;  // tokens: cross-fade sums of frames [frames_out_, ...), out_dim_ per frame

@@ -268,6 +268,15 @@ mf_status retarget_one_window(const char* fn, mf_retargeter* r, const mf_retarge
                   static_cast<long long>(e.window()), static_cast<long long>(Dout));
     return MF_ERR_FRAME_SIZE;
   }
+  if (held) {  // checked before anything is written; the message without allocating
+    const int64_t L = r->engine.tokens_per_window(), V = r->engine.output_vocab(req.reverse);
+    for (int64_t l = 0; l < L; ++l)
+      if (held[l] < -1 || held[l] >= V) {
+        std::snprintf(g_error, sizeof g_error, "%s: held token %d at position %lld is outside [-1, %lld)", fn, held[l],
+                      static_cast<long long>(l), static_cast<long long>(V));
+        return MF_ERR_ARGUMENT;
+      }
+  }
   req.held = held;
   return guard(fn, [&] {
     r->engine.retarget(req, input, out, codes_in, codes_out);

@@ -532,11 +532,9 @@ void Engine::retarget(const RetargetRequest& req, const float* input, float* out
   int first_step = 0;
   if (req.held) {  // token stitching: held positions take their output tokens from the start
     int64_t held = 0;
-    for (int64_t l = 0; l < L_; ++l) {
+    for (int64_t l = 0; l < L_; ++l) {  // values checked by the caller (api.cpp: [-1, V))
       const int32_t v = req.held[l];
-      if (v < -1 || v >= V)
-        throw EngineError(EngineError::Argument, "held token " + std::to_string(v) + " outside [-1, " + std::to_string(V) + ")");
-      if (v >= 0) x_[l] = static_cast<int32_t>(out_offset + v), ++held;
+      if (v >= 0 && v < V) x_[l] = static_cast<int32_t>(out_offset + v), ++held;
     }
     const double share = double(held) / double(L_);
     const double q0 = share <= 0 ? 0.0 : std::pow(share, 1.0 / kappa_exponent_);
@@ -554,7 +552,7 @@ void Engine::retarget(const RetargetRequest& req, const float* input, float* out
     }
     if (last) {
       for (int64_t l = 0; l < L_; ++l)
-        if (!req.held || req.held[l] < 0) x_[l] = static_cast<int32_t>(out_offset + argmax_row(p + l * V));
+        if (!req.held || req.held[l] < 0 || req.held[l] >= V) x_[l] = static_cast<int32_t>(out_offset + argmax_row(p + l * V));
       continue;
     }
     // the round(lambda m) most confident of the m positions still holding input tokens jump

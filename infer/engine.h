@@ -89,8 +89,8 @@ struct RetargetRequest {
   double guidance = 1.0;
   int steps = 16;
   bool reverse = false;
-  // [L] output tokens held (>= 0) or free (-1), or null: token stitching (flow/retarget.h's
-  // TokenChain). Held positions start as those output tokens and keep them; the sampler starts at
+  // [L] output tokens held (in [0, V_out)) or free (-1), or null: token stitching (flow/retarget.h's
+  // TokenChain); the caller checks the values (others count as free). Held positions start as those output tokens and keep them; the sampler starts at
   // step round(kappa^-1(h / L) steps) for h held (capped at steps - 1), as flow::TokenChain does.
   const int32_t* held = nullptr;
 };
@@ -110,6 +110,7 @@ class Engine {
   const std::vector<ConditionInfo>& conditions() const { return conditions_; }
   int64_t window() const { return window_; }
   int64_t tokens_per_window() const { return L_; }
+  int64_t output_vocab(bool reverse) const { return reverse ? Vs_ : Vt_; }  // tokens of the output side
   double fps() const { return fps_; }
   bool has_reverse() const { return sides_[1].encoder.present && sides_[0].decoder.present; }
   int64_t arena_bytes() const { return static_cast<int64_t>(arena_.size() * sizeof(float)); }

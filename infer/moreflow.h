@@ -125,7 +125,9 @@ MF_API mf_status mf_retarget_window_held(mf_retargeter* r, const mf_retarget_opt
  * space as `moreflow retarget` does by default (--stitch tokens): each window holds the previous
  * window's overlapping output tokens (mf_retarget_window_held); flush then runs windows on the
  * stride grid until the last frame is covered (frames past the end repeat the last) and writes
- * every pending frame, so the output equals the CLI's stitching of the same feature frames.
+ * every pending frame, so the output equals the CLI's stitching of the same feature frames where
+ * Phi is the same for every window (the null condition, or a condition whose Phi the CLI would
+ * compute the same per window; the stream takes one Phi for all its windows).
  * Other strides retarget windows independently (--stitch crossfade): flush retargets a last
  * window aligned to the end of the stream (a stream shorter than a window is padded with its
  * last frame); frames already written are not revisited, so the output equals that stitching

@@ -154,7 +154,6 @@ std::vector<double> to_double_rows(const BasicTensor<T>& f, const FeatureLayout&
   return v;
 }
 
-// The integrated root trajectory: yaw and xy per frame.
 // One frame of the root's Euler integration: the state after a frame with feature row r.
 void advance_root(const double* r, const FeatureLayout& L, double fps, double& yaw, Eigen::Vector2d& xy) {
   const double c = std::cos(yaw), sn = std::sin(yaw);
@@ -163,6 +162,7 @@ void advance_root(const double* r, const FeatureLayout& L, double fps, double& y
   yaw += r[L.yaw_rate_offset] / fps;
 }
 
+// The integrated root trajectory: yaw and xy per frame.
 void integrate_root(const std::vector<double>& x, const FeatureLayout& L, int T, double fps, const TrajectoryStart& s,
                     std::vector<double>& yaw, std::vector<Eigen::Vector2d>& xy) {
   yaw.resize(T);

@@ -341,6 +341,7 @@ TEST_CASE("stream: frame by frame gives retarget_motion's frames, at most W + 1 
       kin::Motion rest = s.finish();
       got.frames.insert(got.frames.end(), rest.frames.begin(), rest.frames.end());
       REQUIRE(got.frames.size() == size_t(frames));
+      CHECK_THROWS_AS(s.push(run.pair.source_lc.character->rest_pose()), std::logic_error);  // the stream has ended
       if (frames == 0) continue;
       const kin::Motion offline = retarget_motion(run, in, o);
       double worst = 0, joints = 0;

@@ -126,6 +126,11 @@ TEST_CASE("stream: equals the offline stitching and does not depend on how frame
   CHECK(mf_retarget_window_held(r, nullptr, in.data(), W, DI, y.data(), int64_t(y.size()), bad.data(), nullptr, nullptr) ==
         MF_ERR_ARGUMENT);
   CHECK(std::string(mf_last_error()).find("held token") != std::string::npos);
+  std::vector<int32_t> ci(8, -7);
+  bad[2] = -2;
+  CHECK(mf_retarget_window_held(r, nullptr, in.data(), W, DI, y.data(), int64_t(y.size()), bad.data(), ci.data(), nullptr) ==
+        MF_ERR_ARGUMENT);
+  CHECK(ci[0] == -7);  // refused before anything is written
   mf_retargeter_close(r);
   std::filesystem::remove(path);
 }
