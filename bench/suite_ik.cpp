@@ -21,7 +21,6 @@
 #include <vector>
 
 #include "bench/suite_registry.h"
-#include "kinematics/bvh.h"
 #include "kinematics/ik.h"
 #include "kinematics/skeleton_character.h"
 #include "kinematics/spec.h"
@@ -78,7 +77,7 @@ int run_ik(const mf::bench::Args& args) {
     const fs::path walk = shared / "mocap/bandai_namco/locomotion/dataset-1_walk_normal_001.bvh";
     if (fs::exists(walk)) {
       bandai = load_character_by_name("bandai-human", roots);
-      real.push_back(dynamic_cast<const SkeletonCharacter&>(*bandai.character).motion_from_bvh(read_bvh(walk.string())));
+      real.push_back(bandai.character->read_motion_file(walk.string()));
       add("t1-bandai-walk", load_character_by_name("t1", roots), &bandai, &real);
     }
   } else {

@@ -26,7 +26,6 @@
 
 #include "cli/command_registry.h"
 #include "kinematics/embedded_assets.h"
-#include "kinematics/skeleton_character.h"
 #include "kinematics/spec.h"
 
 namespace {
@@ -88,7 +87,7 @@ std::vector<std::string> with_roots(std::vector<std::string> args, const DemoOpt
 std::string motion_ext(const std::string& character, const DemoOptions& o) {
   const mf::kin::LoadedCharacter lc =
       mf::kin::load_character_by_name(character, mf::kin::search_paths_with_env({o.roots.begin(), o.roots.end()}));
-  return dynamic_cast<const mf::kin::SkeletonCharacter*>(lc.character.get()) ? ".bvh" : ".csv";
+  return mf::kin::motion_file_extension(lc.character->motion_file_format());
 }
 
 void run_demo(const DemoOptions& o) {

@@ -11,7 +11,6 @@
 
 #include "cli/command_registry.h"
 #include "kinematics/dataset.h"
-#include "kinematics/skeleton_character.h"
 #include "vq/motion_io.h"
 
 namespace {
@@ -37,15 +36,15 @@ void add_export(CLI::App& app) {
     const Dataset d = Dataset::load(dataset);
     if (!motions_dir.empty()) {
       const LoadedCharacter lc = load_character_by_name(d.character(), search_paths_with_env({roots.begin(), roots.end()}));
-      const bool skeleton = dynamic_cast<const SkeletonCharacter*>(lc.character.get()) != nullptr;
+      const MotionFileFormat format = lc.character->motion_file_format();
       std::filesystem::create_directories(motions_dir);
       int written = 0;
       for (int i : d.clip_indices(parse_split_part(part), category)) {
-        const std::string path = (std::filesystem::path(motions_dir) / (d.clips()[i].name + (skeleton ? ".bvh" : ".csv"))).string();
+        const std::string path = (std::filesystem::path(motions_dir) / (d.clips()[i].name + motion_file_extension(format))).string();
         mf::vq::write_character_motion(lc, motion_from_raw_track(*lc.character, d, i), path);
         ++written;
       }
-      std::printf("wrote %d %s motion files of %s to %s\n", written, skeleton ? "BVH" : "qpos CSV", d.character().c_str(),
+      std::printf("wrote %d %s motion files of %s to %s\n", written, motion_file_format_name(format), d.character().c_str(),
                   motions_dir.c_str());
       if (npz.empty()) return;
     }

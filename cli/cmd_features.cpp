@@ -13,32 +13,14 @@
 #include <vector>
 
 #include "cli/command_registry.h"
-#include "kinematics/bvh.h"
 #include "kinematics/conditions.h"
 #include "kinematics/resample.h"
-#include "kinematics/skeleton_character.h"
 #include "kinematics/spec.h"
-
-#if __has_include("kinematics/qpos_csv.h") && __has_include("kinematics/mjcf_character.h")
-#include "kinematics/mjcf_character.h"
-#include "kinematics/qpos_csv.h"
-#define MF_FEATURES_MJCF 1
-#else
-#define MF_FEATURES_MJCF 0
-#endif
 
 namespace {
 
 using namespace mf::kin;
 namespace fs = std::filesystem;
-
-Motion load_motion(const LoadedCharacter& lc, const std::string& path) {
-  if (const auto* sc = dynamic_cast<const SkeletonCharacter*>(lc.character.get())) return sc->motion_from_bvh(read_bvh(path));
-#if MF_FEATURES_MJCF
-  if (const auto* mc = dynamic_cast<const MjcfCharacter*>(lc.character.get())) return read_motion_qpos_csv(path, *mc);
-#endif
-  throw std::runtime_error(path + ": cannot read motions for character '" + lc.character->name() + "'");
-}
 
 void add_features(CLI::App& app) {
   auto* cmd = app.add_subcommand("features", "Print the windowed condition features of a motion as CSV");
@@ -61,7 +43,7 @@ void add_features(CLI::App& app) {
     const SpecSearchPaths search = search_paths_with_env(std::vector<fs::path>(roots.begin(), roots.end()));
     const LoadedCharacter lc = load_character_by_name(character, search);
     const ConditionTerm term = resolve_condition(lc, condition);
-    Motion m = load_motion(lc, motion_path);
+    Motion m = lc.character->read_motion_file(motion_path);
     if (fps < 0) throw std::runtime_error("--fps must be positive or 0");
     if (fps > 0 && std::fabs(fps - m.fps) > 1e-6 * fps) m = resample_motion(*lc.character, m, fps);
     if (window < 1 || stride < 1) throw std::runtime_error("--window and --stride must be at least 1");

@@ -23,9 +23,6 @@
 #include "core/parallel.h"
 #include "flow/retarget.h"
 #include "flow/retarget_stream.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/qpos_csv.h"
-#include "kinematics/skeleton_character.h"
 #include "vq/motion_io.h"
 
 namespace {
@@ -52,7 +49,8 @@ std::string variation_path(const std::string& out, int i, int n) {
   return (p.parent_path() / (p.stem().string() + "_" + std::to_string(i) + p.extension().string())).string();
 }
 
-// One input frame line -> a pose of `lc`'s character.
+// One input frame line -> a pose of `lc`'s character: the numbers of one row of its motion file
+// (MotionRows::File; a qpos CSV row may keep its leading time column).
 kin::Pose parse_frame(const kin::LoadedCharacter& lc, const std::string& line, int64_t lineno) {
   std::string s = line;
   for (char& ch : s)
@@ -61,24 +59,20 @@ kin::Pose parse_frame(const kin::LoadedCharacter& lc, const std::string& line, i
   std::vector<double> v;
   double x;
   while (is >> x) v.push_back(x);
-  if (const auto* sc = dynamic_cast<const kin::SkeletonCharacter*>(lc.character.get())) {
-    kin::Bvh b = sc->file_skeleton();  // rows as motion_to_bvh writes them (true size)
-    if (int(v.size()) != b.num_channels)
-      throw std::runtime_error("stdin line " + std::to_string(lineno) + ": " + std::to_string(v.size()) +
-                               " values, expected " + std::to_string(b.num_channels) + " BVH channels");
-    b.num_frames = 1;
-    b.values = v;
-    return sc->motion_from_bvh(b).frames.at(0);
+  const kin::Character& c = *lc.character;
+  const int width = static_cast<int>(c.motion_row_columns().size());
+  const std::string where = "stdin line " + std::to_string(lineno);
+  if (c.motion_file_format() == kin::MotionFileFormat::Bvh) {
+    if (int(v.size()) != width)
+      throw std::runtime_error(where + ": " + std::to_string(v.size()) + " values, expected " + std::to_string(width) +
+                               " BVH channels");
+  } else {
+    if (int(v.size()) == width + 1) v.erase(v.begin());  // a qpos CSV row with its leading time column
+    if (int(v.size()) != width)
+      throw std::runtime_error(where + ": " + std::to_string(v.size()) + " values, expected nq = " + std::to_string(width) +
+                               " (or time + nq)");
   }
-  if (const auto* mc = dynamic_cast<const kin::MjcfCharacter*>(lc.character.get())) {
-    const int nq = static_cast<int>(kin::qpos_column_names(mc->model()).size());
-    if (int(v.size()) == nq + 1) v.erase(v.begin());  // a qpos CSV row with its leading time column
-    if (int(v.size()) != nq)
-      throw std::runtime_error("stdin line " + std::to_string(lineno) + ": " + std::to_string(v.size()) +
-                               " values, expected nq = " + std::to_string(nq) + " (or time + nq)");
-    return mc->qpos_to_pose(v.data());
-  }
-  throw std::runtime_error("--stream: unsupported input character " + lc.character->name());
+  return c.motion_from_rows(v.data(), 1, /*fps, unused for one pose=*/30.0, kin::MotionRows::File, where).frames.at(0);
 }
 
 // Lines that do not start with a number (headers, comments, blank lines) are skipped.
@@ -87,21 +81,16 @@ bool is_frame_line(const std::string& line) {
   return p != std::string::npos && (std::isdigit(static_cast<unsigned char>(line[p])) || line[p] == '-' || line[p] == '.');
 }
 
+// Frames as rows of the character's motion file (MotionRows::File), one line each: BVH rows
+// space-separated, qpos rows comma-separated (no time column).
 void write_frames(const kin::LoadedCharacter& lc, const kin::Motion& m, std::ostream& out) {
-  if (const auto* sc = dynamic_cast<const kin::SkeletonCharacter*>(lc.character.get())) {
-    kin::Bvh b = sc->motion_to_bvh(m);
-    for (int t = 0; t < b.num_frames; ++t) {
-      for (int c = 0; c < b.num_channels; ++c) out << (c ? " " : "") << b.frame(t)[c];
-      out << "\n";
-    }
-  } else if (const auto* mc = dynamic_cast<const kin::MjcfCharacter*>(lc.character.get())) {
-    const int nq = static_cast<int>(kin::qpos_column_names(mc->model()).size());
-    std::vector<double> q(static_cast<size_t>(nq));
-    for (const kin::Pose& p : m.frames) {
-      mc->pose_to_qpos(p, q.data());
-      for (int c = 0; c < nq; ++c) out << (c ? "," : "") << q[c];
-      out << "\n";
-    }
+  const kin::Character& c = *lc.character;
+  const size_t width = c.motion_row_columns().size();
+  const char* sep = c.motion_file_format() == kin::MotionFileFormat::Bvh ? " " : ",";
+  const std::vector<double> rows = c.motion_to_rows(m, kin::MotionRows::File);
+  for (size_t t = 0; t < m.frames.size(); ++t) {
+    for (size_t k = 0; k < width; ++k) out << (k ? sep : "") << rows[t * width + k];
+    out << "\n";
   }
   out.flush();
 }

@@ -7,4 +7,13 @@ int Character::body_index(const std::string& name) const {
     if (names[i] == name) return static_cast<int>(i);
   return -1;
 }
+
+const char* motion_file_extension(MotionFileFormat format) {
+  return format == MotionFileFormat::Bvh ? ".bvh" : ".csv";
+}
+
+const char* motion_file_format_name(MotionFileFormat format) {
+  return format == MotionFileFormat::Bvh ? "BVH" : "qpos CSV";
+}
+
 }  // namespace mf::kin

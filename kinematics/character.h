@@ -1,7 +1,9 @@
 // A character: the kinematic model the retargeter sees, whatever its source (a BVH skeleton or
 // an MJCF robot), plus what its spec file says about it (end-effectors, anchors, limb lengths,
 // feet, correspondence to the human). Everything downstream (motion features, condition
-// features, IK, metrics) works through this interface.
+// features, IK, metrics) works through this interface, and so does reading and writing its
+// motions: each character kind has a native motion file (BVH for skeletons, qpos CSV for MJCF
+// robots) whose frames are rows of numbers.
 //
 // Conventions (stated once): world frame is Z up, X forward, metres, right-handed. BVH data in
 // Y-up centimetres is converted on load. Eigen types here are small fixed-size (no storage-order
@@ -34,6 +36,21 @@ struct Pose {
   Eigen::Quaterniond root_rotation = Eigen::Quaterniond::Identity();      // world
   std::vector<double> joint_values;                                       // layout: JointInfo::value_offset
 };
+
+// A character's native motion file. BVH: one MOTION line per frame, the skeleton's channels;
+// qpos CSV (kinematics/qpos_csv.h): a `time` column then the model's qpos in MuJoCo order.
+enum class MotionFileFormat { Bvh, QposCsv };
+const char* motion_file_extension(MotionFileFormat format);  // ".bvh", ".csv"
+const char* motion_file_format_name(MotionFileFormat format);  // "BVH", "qpos CSV"
+
+// Which frame rows motion_to_rows / motion_from_rows mean (one row of numbers per frame, the
+// columns of Character::motion_row_columns):
+//   File:     the rows of the native file (BVH: the MOTION lines write_motion_file writes, at
+//             the character's true size; qpos CSV: the qpos without the time column);
+//   RawTrack: a dataset's raw track (kinematics/dataset.h). BVH: the channels at the skeleton
+//             file's own size (lengths before the spec's scale, so a half-human's root
+//             translation is twice its File value); qpos: the same as File.
+enum class MotionRows { File, RawTrack };
 
 // A clip of poses at a fixed frame rate.
 struct Motion {
@@ -81,6 +98,21 @@ class Character {
   // axes are already X forward, Z up (MJCF robots); BVH skeletons set it from the spec's
   // root_forward / root_up.
   virtual Eigen::Quaterniond root_reference() const { return Eigen::Quaterniond::Identity(); }
+
+  // Motion files in the character's native format (see MotionFileFormat).
+  virtual MotionFileFormat motion_file_format() const = 0;
+  // Reads a motion file; throws naming the file, and the line for a malformed one.
+  virtual Motion read_motion_file(const std::string& path) const = 0;
+  // Writes `motion` (read_motion_file reads it back up to rounding); throws naming the file.
+  virtual void write_motion_file(const Motion& motion, const std::string& path) const = 0;
+  // [columns] names of a frame row's numbers: "<joint>.<channel>" ("Hips.Xposition") for BVH,
+  // qpos_column_names (kinematics/qpos_csv.h) for qpos.
+  virtual std::vector<std::string> motion_row_columns() const = 0;
+  // [frames, columns] row-major: `motion` as frame rows of `encoding`.
+  virtual std::vector<double> motion_to_rows(const Motion& motion, MotionRows encoding) const = 0;
+  // The motion of `frames` rows [frames, columns] at `fps`; `source` names them in errors.
+  virtual Motion motion_from_rows(const double* rows, int frames, double fps, MotionRows encoding,
+                                  const std::string& source) const = 0;
 
   int body_index(const std::string& name) const;  // -1 if absent
   int num_bodies() const { return static_cast<int>(body_names().size()); }

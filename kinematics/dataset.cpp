@@ -17,12 +17,8 @@
 
 #include "core/parallel.h"
 #include "kinematics/binary_io.h"
-#include "kinematics/bvh.h"
-#include "kinematics/mjcf_character.h"
 #include "kinematics/npz.h"
-#include "kinematics/qpos_csv.h"
 #include "kinematics/resample.h"
-#include "kinematics/skeleton_character.h"
 
 namespace mf::kin {
 
@@ -199,17 +195,8 @@ const char* raw_track_kind_name(RawTrackKind kind) {
 
 RawTrackLayout raw_track_layout_of(const Character& character) {
   RawTrackLayout r;
-  if (const auto* sc = dynamic_cast<const SkeletonCharacter*>(&character)) {
-    r.kind = RawTrackKind::BvhChannels;
-    const Bvh& b = sc->skeleton();
-    r.columns.resize(static_cast<size_t>(b.num_channels));
-    for (const BvhJoint& j : b.joints)
-      for (size_t c = 0; c < j.channels.size(); ++c)
-        r.columns[static_cast<size_t>(j.channel_offset) + c] = j.name + "." + bvh_channel_name(j.channels[c]);
-  } else if (const auto* mc = dynamic_cast<const MjcfCharacter*>(&character)) {
-    r.kind = RawTrackKind::Qpos;
-    r.columns = qpos_column_names(mc->model());
-  }
+  r.kind = character.motion_file_format() == MotionFileFormat::Bvh ? RawTrackKind::BvhChannels : RawTrackKind::Qpos;
+  r.columns = character.motion_row_columns();
   return r;
 }
 
@@ -541,8 +528,8 @@ Dataset DatasetBuilder::finish(SplitPart stats_from, double min_std) {
 Dataset build_skeleton_dataset(const LoadedCharacter& lc, const std::vector<std::string>& files,
                                const SkeletonDatasetOptions& opt) {
   const std::string fn = "build_skeleton_dataset";
-  const auto* sc = dynamic_cast<const SkeletonCharacter*>(lc.character.get());
-  if (!sc)
+  const Character& character = *lc.character;
+  if (character.motion_file_format() != MotionFileFormat::Bvh)
     throw std::invalid_argument(fn + ": character '" + lc.character->name() +
                                 "' is not a BVH skeleton (MJCF characters need IK: moreflow prepare)");
   if (opt.fps < 0) throw std::invalid_argument(fn + ": fps must be positive, or 0 to keep each clip's own");
@@ -567,13 +554,13 @@ Dataset build_skeleton_dataset(const LoadedCharacter& lc, const std::vector<std:
       Encoded& e = enc[static_cast<size_t>(i - begin)];
       e = Encoded{};
       try {
-        Motion m = sc->motion_from_bvh(read_bvh(files[static_cast<size_t>(i)]));
+        Motion m = character.read_motion_file(files[static_cast<size_t>(i)]);
         // A BVH frame time is rounded text (0.0333333): within 1e-6 relative, the clip is at the nominal rate.
-        if (opt.fps > 0 && std::fabs(m.fps - opt.fps) > 1e-6 * opt.fps) m = resample_motion(*sc, m, opt.fps);
+        if (opt.fps > 0 && std::fabs(m.fps - opt.fps) > 1e-6 * opt.fps) m = resample_motion(character, m, opt.fps);
         if (opt.fps > 0) m.fps = opt.fps;
         e.fps = m.fps;
-        e.features = encode_motion(*sc, m, lc.contact);
-        if (opt.keep_raw) e.raw = sc->motion_to_skeleton_channels(m);
+        e.features = encode_motion(character, m, lc.contact);
+        if (opt.keep_raw) e.raw = character.motion_to_rows(m, MotionRows::RawTrack);
       } catch (...) {
         e.error = std::current_exception();
       }
@@ -648,24 +635,8 @@ Motion motion_from_raw_track(const Character& character, const Dataset& d, int c
                                 raw_track_kind_name(d.raw_layout().kind) + ", " + std::to_string(d.raw_layout().width()) +
                                 " columns) does not match character '" + character.name() + "' (" +
                                 raw_track_kind_name(want.kind) + ", " + std::to_string(want.width()) + " columns)");
-  const int T = c.num_frames();
-  if (const auto* sc = dynamic_cast<const SkeletonCharacter*>(&character)) {
-    Bvh b = sc->skeleton();
-    b.source = d.source_path() + ":" + c.name;
-    b.num_frames = T;
-    b.frame_time = 1.0 / c.fps;
-    b.values = c.raw;
-    Motion m = sc->motion_from_bvh(b);
-    m.fps = c.fps;
-    return m;
-  }
-  const auto& mc = dynamic_cast<const MjcfCharacter&>(character);
-  Motion m;
-  m.fps = c.fps;
-  m.frames.reserve(static_cast<size_t>(T));
-  const size_t nq = static_cast<size_t>(want.width());
-  for (int t = 0; t < T; ++t) m.frames.push_back(mc.qpos_to_pose(c.raw.data() + static_cast<size_t>(t) * nq));
-  return m;
+  return character.motion_from_rows(c.raw.data(), c.num_frames(), c.fps, MotionRows::RawTrack,
+                                    d.source_path() + ":" + c.name);
 }
 
 // --- summaries ---

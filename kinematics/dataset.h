@@ -81,8 +81,8 @@ struct RawTrackLayout {
   std::vector<std::string> columns;
   int width() const { return static_cast<int>(columns.size()); }
 };
-// The raw layout a character's clips have: BVH channels of a SkeletonCharacter's skeleton, the
-// qpos columns of an MjcfCharacter, None for other characters.
+// The raw layout a character's clips have: its frame rows (Character::motion_row_columns), BVH
+// channels for a character whose motion files are BVH, qpos columns for qpos CSV ones.
 RawTrackLayout raw_track_layout_of(const Character& character);
 
 struct DatasetClip {
@@ -218,8 +218,8 @@ Dataset build_skeleton_dataset(const LoadedCharacter& character, const std::vect
 // Throws std::runtime_error naming the path when nothing is found.
 std::vector<std::string> collect_motion_files(const std::string& dir_list_or_file, const std::string& extension = ".bvh");
 
-// The clip's motion rebuilt from its raw track: BVH channels through the character's skeleton
-// (SkeletonCharacter::motion_from_bvh), qpos rows through MjcfCharacter::qpos_to_pose. Throws
+// The clip's motion rebuilt from its raw track (Character::motion_from_rows, MotionRows::RawTrack:
+// BVH channels through the character's skeleton, qpos rows through the MJCF pose map). Throws
 // std::invalid_argument when the clip has no raw track or the character's raw layout differs.
 Motion motion_from_raw_track(const Character& character, const Dataset& dataset, int clip);
 

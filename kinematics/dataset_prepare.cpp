@@ -13,8 +13,6 @@
 #include <memory>
 #include <stdexcept>
 
-#include "kinematics/bvh.h"
-#include "kinematics/mjcf_character.h"
 #include "kinematics/motion_features.h"
 #include "kinematics/resample.h"
 #include "kinematics/skeleton_character.h"
@@ -32,7 +30,7 @@ const char* prepare_route_name(PrepareRoute r) {
 
 PrepareRoute choose_prepare_route(const LoadedCharacter& source, const LoadedCharacter& target) {
   if (!source.character || !target.character) throw std::invalid_argument("prepare_dataset: character not loaded");
-  if (!dynamic_cast<const SkeletonCharacter*>(source.character.get()))
+  if (source.character->motion_file_format() != MotionFileFormat::Bvh)
     throw std::invalid_argument("prepare_dataset: the source character '" + source.character->name() +
                                 "' is not a BVH skeleton (the source clips are human BVH files)");
   if (&source == &target || character_spec_hash(source.spec) == character_spec_hash(target.spec)) return PrepareRoute::Same;
@@ -90,7 +88,7 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
   const std::string fn = "prepare_dataset";
   const auto wall0 = std::chrono::steady_clock::now();
   const PrepareRoute route = choose_prepare_route(source, target);
-  const auto& src = dynamic_cast<const SkeletonCharacter&>(*source.character);
+  const Character& src = *source.character;  // reads the BVH clips (choose_prepare_route checked)
   if (files.empty()) throw std::invalid_argument(fn + ": no BVH files");
   if (opt.fps < 0 || !std::isfinite(opt.fps))
     throw std::invalid_argument(fn + ": fps must be positive, or 0 to keep each clip's own");
@@ -115,7 +113,6 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
     const IkConfig cfg = make_ik_config(source, target);
     for (int k = 0; k < nthreads; ++k) retargeters.push_back(std::make_unique<IkRetargeter>(source, target, cfg));
   }
-  const auto* tgt_skel = dynamic_cast<const SkeletonCharacter*>(target.character.get());
 
   DatasetBuilder builder(target);
   const int64_t total = static_cast<int64_t>(kept.size());
@@ -130,14 +127,14 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
       p = Prepared{};
       try {
         const std::string& file = files[kept[static_cast<size_t>(i)]];
-        Motion m = src.motion_from_bvh(read_bvh(file));
+        Motion m = src.read_motion_file(file);
         // A BVH frame time is rounded text (0.0333333): within 1e-6 relative, the clip is at the nominal rate.
         if (opt.fps > 0 && std::fabs(m.fps - opt.fps) > 1e-6 * opt.fps) m = resample_motion(src, m, opt.fps);
         if (opt.fps > 0) m.fps = opt.fps;
         p.fps = m.fps;
         if (route == PrepareRoute::Same) {
           p.features = encode_motion(src, m, target.contact);
-          if (opt.keep_raw) p.raw = src.motion_to_skeleton_channels(m);
+          if (opt.keep_raw) p.raw = src.motion_to_rows(m, MotionRows::RawTrack);
           p.jerk = largest_body_jerk(body_positions(src, m), int(m.frames.size()), src.num_bodies(), m.fps);
         } else {
           IkRetargeter& r = *retargeters[static_cast<size_t>(omp_get_thread_num())];
@@ -146,7 +143,9 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
           p.features = encode_motion(*target.character, res.motion, target.contact);
           const Character& tc = *target.character;
           p.jerk = largest_body_jerk(body_positions(tc, res.motion), int(res.motion.frames.size()), tc.num_bodies(), m.fps);
-          if (opt.keep_raw) p.raw = tgt_skel ? tgt_skel->motion_to_skeleton_channels(res.motion) : std::move(res.qpos);
+          // MJCF targets: the solver's own qpos rows (exact); skeleton targets have none.
+          if (opt.keep_raw)
+            p.raw = res.qpos.empty() ? tc.motion_to_rows(res.motion, MotionRows::RawTrack) : std::move(res.qpos);
           p.ik = std::move(res.report);
         }
       } catch (...) {

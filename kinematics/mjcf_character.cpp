@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "kinematics/embedded_assets.h"
+#include "kinematics/qpos_csv.h"
 #include "kinematics/spec.h"
 
 namespace mf::kin {
@@ -129,6 +130,30 @@ Pose MjcfCharacter::qpos_to_pose(const double* qpos) const {
   Pose p;
   mf::kin::qpos_to_pose(map_, qpos, p);
   return p;
+}
+
+Motion MjcfCharacter::read_motion_file(const std::string& path) const { return read_motion_qpos_csv(path, *this); }
+
+void MjcfCharacter::write_motion_file(const Motion& motion, const std::string& path) const {
+  write_motion_qpos_csv(path, *this, motion);
+}
+
+std::vector<std::string> MjcfCharacter::motion_row_columns() const { return qpos_column_names(model_); }
+
+std::vector<double> MjcfCharacter::motion_to_rows(const Motion& motion, MotionRows) const {
+  const size_t nq = static_cast<size_t>(model_.nq());
+  std::vector<double> rows(motion.frames.size() * nq);
+  for (size_t f = 0; f < motion.frames.size(); ++f) pose_to_qpos(motion.frames[f], rows.data() + f * nq);
+  return rows;
+}
+
+Motion MjcfCharacter::motion_from_rows(const double* rows, int frames, double fps, MotionRows, const std::string&) const {
+  const size_t nq = static_cast<size_t>(model_.nq());
+  Motion m;
+  m.fps = fps;
+  m.frames.reserve(static_cast<size_t>(frames));
+  for (int f = 0; f < frames; ++f) m.frames.push_back(qpos_to_pose(rows + static_cast<size_t>(f) * nq));
+  return m;
 }
 
 std::unique_ptr<MjcfData> MjcfCharacter::take_data() const {

@@ -66,6 +66,15 @@ class MjcfCharacter final : public Character {
   double standing_root_height() const override { return standing_root_height_; }
   double leg_length() const override { return leg_length_; }
   Eigen::Quaterniond root_reference() const override { return root_reference_; }
+  // Motion files: qpos CSV (read_motion_qpos_csv / write_motion_qpos_csv, qpos_csv.h). Frame
+  // rows: qpos [nq] in MuJoCo order, File and RawTrack alike.
+  MotionFileFormat motion_file_format() const override { return MotionFileFormat::QposCsv; }
+  Motion read_motion_file(const std::string& path) const override;
+  void write_motion_file(const Motion& motion, const std::string& path) const override;
+  std::vector<std::string> motion_row_columns() const override;
+  std::vector<double> motion_to_rows(const Motion& motion, MotionRows encoding) const override;
+  Motion motion_from_rows(const double* rows, int frames, double fps, MotionRows encoding,
+                          const std::string& source) const override;
 
   // Filled in by the loader once names are resolved against this character.
   void set_end_effectors(std::vector<EndEffector> ees) { end_effectors_ = std::move(ees); }

@@ -232,6 +232,38 @@ std::vector<double> SkeletonCharacter::motion_to_skeleton_channels(const Motion&
   return encode_bvh(motion, skeleton_, length_scale_).values;
 }
 
+Motion SkeletonCharacter::read_motion_file(const std::string& path) const { return motion_from_bvh(read_bvh(path)); }
+
+void SkeletonCharacter::write_motion_file(const Motion& motion, const std::string& path) const {
+  write_bvh(motion_to_bvh(motion), path);
+}
+
+std::vector<std::string> SkeletonCharacter::motion_row_columns() const {
+  std::vector<std::string> columns(static_cast<size_t>(skeleton_.num_channels));
+  for (const BvhJoint& j : skeleton_.joints)
+    for (size_t c = 0; c < j.channels.size(); ++c)
+      columns[static_cast<size_t>(j.channel_offset) + c] = j.name + "." + bvh_channel_name(j.channels[c]);
+  return columns;
+}
+
+std::vector<double> SkeletonCharacter::motion_to_rows(const Motion& motion, MotionRows encoding) const {
+  return encoding == MotionRows::File ? motion_to_bvh(motion).values : motion_to_skeleton_channels(motion);
+}
+
+// The rows under the hierarchy they were written with (the header's size tells motion_from_bvh
+// how to read the root translation).
+Motion SkeletonCharacter::motion_from_rows(const double* rows, int frames, double fps, MotionRows encoding,
+                                           const std::string& source) const {
+  Bvh b = encoding == MotionRows::File ? file_skeleton_ : skeleton_;
+  b.source = source;
+  b.num_frames = frames;
+  b.frame_time = 1.0 / fps;
+  b.values.assign(rows, rows + static_cast<size_t>(frames) * b.num_channels);
+  Motion m = motion_from_bvh(b);
+  m.fps = fps;
+  return m;
+}
+
 // Channel rows for `header` (skeleton_ or file_skeleton_), whose lengths are in units of
 // `metres_per_header_unit`: root position = P^T p_root / units - (offsets above the root).
 Bvh SkeletonCharacter::encode_bvh(const Motion& motion, const Bvh& header, double metres_per_header_unit) const {

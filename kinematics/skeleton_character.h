@@ -53,6 +53,15 @@ class SkeletonCharacter final : public Character {
   double standing_root_height() const override { return standing_root_height_; }
   double leg_length() const override { return leg_length_; }
   Eigen::Quaterniond root_reference() const override { return root_reference_; }
+  // Motion files: BVH (read_bvh + motion_from_bvh, motion_to_bvh + write_bvh). Frame rows: the
+  // BVH channels, File = motion_to_bvh's, RawTrack = motion_to_skeleton_channels'.
+  MotionFileFormat motion_file_format() const override { return MotionFileFormat::Bvh; }
+  Motion read_motion_file(const std::string& path) const override;
+  void write_motion_file(const Motion& motion, const std::string& path) const override;
+  std::vector<std::string> motion_row_columns() const override;
+  std::vector<double> motion_to_rows(const Motion& motion, MotionRows encoding) const override;
+  Motion motion_from_rows(const double* rows, int frames, double fps, MotionRows encoding,
+                          const std::string& source) const override;
 
   // Filled from the spec (kinematics/spec.cpp).
   void set_end_effectors(std::vector<EndEffector> ees) { end_effectors_ = std::move(ees); }

@@ -9,11 +9,6 @@
 #include <stdexcept>
 #include <vector>
 
-#include "kinematics/bvh.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/qpos_csv.h"
-#include "kinematics/skeleton_character.h"
-
 namespace mf::viz {
 
 namespace fs = std::filesystem;
@@ -44,18 +39,12 @@ std::vector<std::string> csv_header_columns(const std::string& path) {
 }  // namespace
 
 kin::Motion read_view_motion(const kin::LoadedCharacter& lc, const std::string& path) {
-  const std::string ext = extension_lower(path);
-  if (const auto* sc = dynamic_cast<const kin::SkeletonCharacter*>(lc.character.get())) {
-    if (ext != ".bvh")
-      throw std::runtime_error(path + ": character '" + lc.character->name() + "' is a BVH skeleton, expected a .bvh motion");
-    return sc->motion_from_bvh(kin::read_bvh(path));
-  }
-  if (const auto* mc = dynamic_cast<const kin::MjcfCharacter*>(lc.character.get())) {
-    if (ext != ".csv")
-      throw std::runtime_error(path + ": character '" + lc.character->name() + "' is an MJCF model, expected a qpos .csv motion");
-    return kin::read_motion_qpos_csv(path, *mc);
-  }
-  throw std::runtime_error(path + ": cannot read motions for character '" + lc.character->name() + "'");
+  const kin::MotionFileFormat format = lc.character->motion_file_format();
+  if (extension_lower(path) != kin::motion_file_extension(format))
+    throw std::runtime_error(path + ": character '" + lc.character->name() +
+                             (format == kin::MotionFileFormat::Bvh ? "' is a BVH skeleton, expected a .bvh motion"
+                                                                   : "' is an MJCF model, expected a qpos .csv motion"));
+  return lc.character->read_motion_file(path);
 }
 
 std::string infer_motion_character(const std::string& path, const kin::SpecSearchPaths& search) {
@@ -70,9 +59,8 @@ std::string infer_motion_character(const std::string& path, const kin::SpecSearc
   for (const char* name : {"small-humanoid", "quadruped-arm", "t1", "spot"}) {
     try {
       const kin::LoadedCharacter lc = kin::load_character_by_name(name, search);
-      const auto* mc = dynamic_cast<const kin::MjcfCharacter*>(lc.character.get());
-      if (!mc) continue;
-      std::vector<std::string> cols = kin::qpos_column_names(mc->model());
+      if (lc.character->motion_file_format() != kin::MotionFileFormat::QposCsv) continue;
+      std::vector<std::string> cols = lc.character->motion_row_columns();
       std::sort(cols.begin(), cols.end());
       if (cols == sorted_header) return name;
     } catch (const std::exception&) {

@@ -4,11 +4,7 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "kinematics/bvh.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/qpos_csv.h"
 #include "kinematics/resample.h"
-#include "kinematics/skeleton_character.h"
 
 namespace mf::vq {
 
@@ -32,28 +28,17 @@ kin::FeatureStats tokenizer_stats(const LoadedTokenizer& tok) {
 double tokenizer_fps(const LoadedTokenizer& tok) { return tok.config.at("identity").value("fps", 30.0); }
 
 kin::Motion read_character_motion(const kin::LoadedCharacter& lc, const std::string& path, double fps) {
-  kin::Motion m;
-  if (const auto* sc = dynamic_cast<const kin::SkeletonCharacter*>(lc.character.get())) {
-    m = sc->motion_from_bvh(kin::read_bvh(path));
-  } else if (const auto* mc = dynamic_cast<const kin::MjcfCharacter*>(lc.character.get())) {
-    m = kin::read_motion_qpos_csv(path, *mc);
-  } else {
-    throw std::runtime_error(path + ": cannot read motions for character '" + lc.character->name() + "'");
-  }
+  kin::Motion m = lc.character->read_motion_file(path);
   if (fps > 0 && std::fabs(fps - m.fps) > 1e-6 * fps) m = kin::resample_motion(*lc.character, m, fps);
   return m;
 }
 
 void write_character_motion(const kin::LoadedCharacter& lc, const kin::Motion& motion, const std::string& path) {
-  if (const auto* sc = dynamic_cast<const kin::SkeletonCharacter*>(lc.character.get())) {
-    if (!ends_with(path, ".bvh")) throw std::runtime_error(path + ": skeleton characters write .bvh files");
-    kin::write_bvh(sc->motion_to_bvh(motion), path);
-  } else if (const auto* mc = dynamic_cast<const kin::MjcfCharacter*>(lc.character.get())) {
-    if (!ends_with(path, ".csv")) throw std::runtime_error(path + ": MJCF characters write qpos .csv files");
-    kin::write_motion_qpos_csv(path, *mc, motion);
-  } else {
-    throw std::runtime_error(path + ": cannot write motions for character '" + lc.character->name() + "'");
-  }
+  const kin::MotionFileFormat format = lc.character->motion_file_format();
+  if (!ends_with(path, kin::motion_file_extension(format)))
+    throw std::runtime_error(path + (format == kin::MotionFileFormat::Bvh ? ": skeleton characters write .bvh files"
+                                                                          : ": MJCF characters write qpos .csv files"));
+  lc.character->write_motion_file(motion, path);
 }
 
 Tensor tokenizer_input(const LoadedTokenizer& tok, const kin::LoadedCharacter& lc, const kin::Motion& motion,

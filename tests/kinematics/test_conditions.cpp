@@ -232,8 +232,8 @@ TEST_CASE("conditions: the differentiable form on normalised features agrees wit
   SpecSearchPaths roots;
   roots.roots.push_back(MF_SHARED_DATA_DIR);
   const LoadedCharacter b = load_character(characters_dir() / "bandai-human.json", roots);
-  const auto& sc = dynamic_cast<const SkeletonCharacter&>(*b.character);
-  const Motion mb = sc.motion_from_bvh(read_bvh(shared_file(kBandaiWalk)));
+  const Character& sc = *b.character;
+  const Motion mb = sc.read_motion_file(shared_file(kBandaiWalk));
   FeatureStats sb;
   const TensorD wb = normalized_windows(b, mb, 32, 16, sb);
   for (const char* name : {"root-vel", "local-ee:both-arms", "world-ee:hands", "world-xy", "world-z"}) {
@@ -450,8 +450,8 @@ TEST_CASE("conditions: a real CMU walk (120 fps -> 30 fps, CMU units inferred) w
   SpecSearchPaths roots;
   roots.roots.push_back(MF_SHARED_DATA_DIR);
   const LoadedCharacter cmu = load_character_by_name("cmu-human", roots);
-  const auto& sc = dynamic_cast<const SkeletonCharacter&>(*cmu.character);
-  const Motion m = resample_motion(sc, sc.motion_from_bvh(read_bvh(clip)));
+  const Character& sc = *cmu.character;
+  const Motion m = resample_motion(sc, sc.read_motion_file(clip));
   const TensorD phi = condition_windows(sc, m, term_of(cmu, "root-vel"), 32, 8);
   REQUIRE(phi.size(0) > 0);
   double vx = 0, vy = 0;

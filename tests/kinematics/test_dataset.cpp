@@ -628,11 +628,11 @@ Motion swinging_motion(const Character& c, int frames, double fps, double phase)
 TEST_CASE("dataset: build_skeleton_dataset encodes BVH clips and keeps their raw tracks") {
   TempDir dir("skeleton");
   const LoadedCharacter& lc = human();
-  const auto& sc = dynamic_cast<const SkeletonCharacter&>(*lc.character);
+  const Character& sc = *lc.character;
   std::vector<std::string> files;
   for (int i = 0; i < 5; ++i) {
     const std::string f = dir.file((i % 2 ? "wave_" : "walk_") + std::to_string(i) + ".bvh");
-    write_bvh(sc.motion_to_bvh(swinging_motion(sc, 50 + 10 * i, i == 2 ? 60.0 : 30.0, 0.3 * i)), f);
+    sc.write_motion_file(swinging_motion(sc, 50 + 10 * i, i == 2 ? 60.0 : 30.0, 0.3 * i), f);
     files.push_back(f);
   }
   write_text(dir.file("cats.csv"), "file,category\nwalk_0.bvh,locomotion\nwave_1.bvh,upper-body\nwalk_2.bvh,locomotion\n"
@@ -867,7 +867,7 @@ TEST_CASE("prepare: routes, kept split parts, categories and IK reports") {
     CHECK(rr.clips[i].ik.frames == rd.clips()[i].num_frames());
   }
   // The stored qpos track decodes to the motion whose features were stored.
-  const auto& mc = dynamic_cast<const MjcfCharacter&>(*robot.character);
+  const Character& mc = *robot.character;
   const Motion back = motion_from_raw_track(mc, rd, 0);
   // The jerk report is the IK result's own: frames with the stencil, the count over the
   // threshold and each clip's p99 agree with kinematics/motion_jerk.h on the stored motions.

@@ -239,8 +239,8 @@ TEST_CASE("features: a real Bandai clip encodes and decodes (float32) to world j
   SpecSearchPaths roots;
   roots.roots.push_back(MF_SHARED_DATA_DIR);
   const LoadedCharacter h = load_character(characters_dir() / "bandai-human.json", roots);
-  const auto& sc = dynamic_cast<const SkeletonCharacter&>(*h.character);
-  const Motion m = sc.motion_from_bvh(read_bvh(shared_file(kBandaiWalk)));
+  const Character& sc = *h.character;
+  const Motion m = sc.read_motion_file(shared_file(kBandaiWalk));
   const Tensor f = encode_motion(sc, m, h.contact);
   const Motion back = decode_motion(sc, f, m.fps, trajectory_start(sc, m));
   const double err = max_world_error(sc, m, back);
@@ -427,7 +427,7 @@ TEST_CASE("features: MJCF robots encode and decode (float32) to qpos rows whose 
 
 TEST_CASE("features: decoding clamps limited hinge joints into their range, values inside unchanged") {
   const LoadedCharacter lc = load_character_by_name("small-humanoid");
-  const auto& mc = dynamic_cast<const MjcfCharacter&>(*lc.character);
+  const Character& mc = *lc.character;
   const Motion m = test_motions::robot_walk(mc, 8, 30.0);
   TensorD f = encode_motion_double(mc, m, lc.contact);
   const FeatureLayout L = make_feature_layout(mc);

@@ -235,7 +235,7 @@ TEST_CASE("ik: self-contacts are detected and pushed apart (shared data)") {
   const SpecSearchPaths roots{{root, root / "models"}};
   const LoadedCharacter bandai = load_character_by_name("bandai-human", roots);
   const LoadedCharacter t1 = load_character_by_name("t1", roots);
-  const Motion m = dynamic_cast<const SkeletonCharacter&>(*bandai.character).motion_from_bvh(read_bvh(bow.string()));
+  const Motion m = bandai.character->read_motion_file(bow.string());
   IkConfig on = make_ik_config(bandai, t1);
   IkConfig off = on;
   off.options.self_collision = false;
@@ -433,10 +433,9 @@ TEST_CASE("ik: a real Bandai walk and bow to t1 (shared data)") {
   const LoadedCharacter bandai = load_character_by_name("bandai-human", roots);
   const LoadedCharacter t1 = load_character_by_name("t1", roots);
   const MjcfModel& model = dynamic_cast<const MjcfCharacter&>(*t1.character).model();
-  const auto& bs = dynamic_cast<const SkeletonCharacter&>(*bandai.character);
   IkRetargeter r(bandai, t1);
   for (const fs::path& clip : {walk, root / "mocap/bandai_namco/actions/dataset-1_bow_active_001.bvh"}) {
-    Motion m = bs.motion_from_bvh(read_bvh(clip.string()));
+    Motion m = bandai.character->read_motion_file(clip.string());
     if (m.frames.size() > 150) m.frames.resize(150);  // keep the test short
     const IkResult res = r.retarget(m);
     const IkReport& rep = res.report;

@@ -87,10 +87,10 @@ TEST_CASE("viewer: human stick figure keeps bone lengths and walks on the ground
 TEST_CASE("viewer: robot stick figure from a qpos CSV written in the test") {
   ScratchDir dir("robot");
   const kin::LoadedCharacter lc = kin::load_character_by_name("small-humanoid");
-  const auto& mc = dynamic_cast<const kin::MjcfCharacter&>(*lc.character);
+  const kin::Character& mc = *lc.character;
   const kin::Motion m = test::robot_motion(mc, 45, 30.0);
   const std::string csv = dir.file("robot.csv");
-  kin::write_motion_qpos_csv(csv, mc, m);
+  mc.write_motion_file(m, csv);
   CHECK(infer_motion_character(csv, {}) == "small-humanoid");
   const kin::Motion back = read_view_motion(lc, csv);
   REQUIRE(back.frames.size() == m.frames.size());
