@@ -18,6 +18,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -306,32 +307,40 @@ void run_demo(const DemoOptions& o) {
   for (const auto& [what, where] : written) std::printf("  %-58s %s\n", what.c_str(), where.c_str());
 }
 
+// The demo's options as parsed: --targets stays text until the run.
+struct DemoArgs {
+  DemoOptions demo;
+  std::string targets;  // comma-separated; empty: demo.targets' default
+};
+
+void run_demo_args(const DemoArgs& a) {
+  DemoOptions o = a.demo;
+  if (!a.targets.empty()) {
+    o.targets.clear();
+    std::stringstream ss(a.targets);
+    std::string t;
+    while (std::getline(ss, t, ','))
+      if (!t.empty()) o.targets.push_back(t);
+  }
+  if (o.targets.empty()) throw std::invalid_argument("--targets: give at least one target character");
+  run_demo(o);
+}
+
 void add_demo(CLI::App& app) {
+  auto a = std::make_shared<DemoArgs>();
   auto* cmd = app.add_subcommand(
       "demo", "The whole pipeline on the embedded defaults: synth, datasets, tokenizers, flows, retarget, eval, viewer");
-  static DemoOptions o;
-  static std::string targets;
-  cmd->add_option("--out", o.out, "output folder")->capture_default_str();
-  cmd->add_flag("--full", o.full, "the cpu configs' schedules instead of the quick demo ones (about an hour)");
-  cmd->add_option("--source", o.source, "real BVH folder or list instead of synthesised motion");
-  cmd->add_option("--source-character", o.source_character, "character spec of --source")->capture_default_str();
-  cmd->add_option("--categories", o.categories, "clip -> category list for --source (see `prepare --categories`)");
-  cmd->add_option("--targets", targets, "comma-separated target characters (default small-humanoid,quadruped-arm)");
-  cmd->add_option("--models-root", o.roots, "folder to resolve specs' relative paths against (repeatable)");
-  cmd->add_option("--clips", o.clips, "synthesised clips")->capture_default_str();
-  cmd->add_option("--seed", o.seed, "seed of the synthesiser and the split")->capture_default_str();
-  cmd->add_option("--real-clip", o.real_clip, "CMU BVH clip for the last stage")->capture_default_str();
-  cmd->callback([] {
-    if (!targets.empty()) {
-      o.targets.clear();
-      std::stringstream ss(targets);
-      std::string t;
-      while (std::getline(ss, t, ','))
-        if (!t.empty()) o.targets.push_back(t);
-    }
-    if (o.targets.empty()) throw std::invalid_argument("--targets: give at least one target character");
-    run_demo(o);
-  });
+  cmd->add_option("--out", a->demo.out, "output folder")->capture_default_str();
+  cmd->add_flag("--full", a->demo.full, "the cpu configs' schedules instead of the quick demo ones (about an hour)");
+  cmd->add_option("--source", a->demo.source, "real BVH folder or list instead of synthesised motion");
+  cmd->add_option("--source-character", a->demo.source_character, "character spec of --source")->capture_default_str();
+  cmd->add_option("--categories", a->demo.categories, "clip -> category list for --source (see `prepare --categories`)");
+  cmd->add_option("--targets", a->targets, "comma-separated target characters (default small-humanoid,quadruped-arm)");
+  cmd->add_option("--models-root", a->demo.roots, "folder to resolve specs' relative paths against (repeatable)");
+  cmd->add_option("--clips", a->demo.clips, "synthesised clips")->capture_default_str();
+  cmd->add_option("--seed", a->demo.seed, "seed of the synthesiser and the split")->capture_default_str();
+  cmd->add_option("--real-clip", a->demo.real_clip, "CMU BVH clip for the last stage")->capture_default_str();
+  cmd->callback([a] { run_demo_args(*a); });
 }
 
 }  // namespace

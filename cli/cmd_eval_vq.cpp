@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
@@ -56,97 +57,106 @@ void renormalize_windows(Tensor& x, const kin::FeatureStats& from, const kin::Fe
     }
 }
 
+struct EvalVqArgs {
+  std::string run_dir;
+  std::string dataset_path;
+  std::string part_name = "eval";
+  int stride = 0;
+  int threads = 0;
+  bool json = false;
+};
+
+void run_eval_vq(const EvalVqArgs& a) {
+  if (a.threads > 0) set_num_threads(a.threads);
+  const vq::LoadedTokenizer tok = vq::load_tokenizer(a.run_dir);
+  const nlohmann::json& id = tok.config.at("identity");
+  const std::string tok_character = id.value("character", "");
+  const kin::SplitPart part = kin::parse_split_part(a.part_name);
+  const kin::Dataset ds = kin::Dataset::load(a.dataset_path);
+
+  // The dataset must be the tokenizer's character, spec and width.
+  if (ds.character() != tok_character)
+    throw std::runtime_error(a.dataset_path + ": character '" + ds.character() + "', the tokenizer " + tok.path +
+                             " was trained for '" + tok_character + "'");
+  const std::string ds_hash = hex64(ds.spec_hash()), tok_hash = id.value("spec_hash", "");
+  if (!tok_hash.empty() && ds_hash != tok_hash)
+    throw std::runtime_error(a.dataset_path + ": spec hash " + ds_hash + ", the tokenizer " + tok.path + " has " +
+                             tok_hash + " (identity.spec_hash): the character spec changed; rebuild one of them");
+  const int64_t D = ds.layout().dim;
+  if (D != tok.model->arch.input_dim)
+    throw std::runtime_error(a.dataset_path + ": " + std::to_string(D) + " features per frame (layout.dim), the tokenizer " +
+                             tok.path + " expects " + std::to_string(tok.model->arch.input_dim));
+  const kin::FeatureStats tok_stats = vq::tokenizer_stats(tok);
+  if (static_cast<int64_t>(tok_stats.mean.size()) != D || static_cast<int64_t>(tok_stats.std.size()) != D)
+    throw std::runtime_error(tok.path + ": identity.stats has " + std::to_string(tok_stats.mean.size()) +
+                             " channels, the dataset " + std::to_string(D));
+
+  const nlohmann::json& train = tok.config.at("train");
+  const int window = train.value("window", 32);
+  const int window_stride = a.stride > 0 ? a.stride : train.value("eval_stride", 32);
+  kin::DatasetWindows w = ds.windows(part, window, window_stride);
+  if (w.data.size(0) == 0)
+    throw std::runtime_error(a.dataset_path + ": no windows of " + std::to_string(window) + " frames in part '" +
+                             a.part_name + "' (" + std::to_string(ds.clip_indices(part).size()) + " clips)");
+  const double stats_diff = stats_difference(ds.stats(), tok_stats);
+  if (stats_diff > 0) renormalize_windows(w.data, ds.stats(), tok_stats);
+
+  const kin::FeatureLayout& layout = ds.layout();
+  vq::VqTrainData measure;
+  measure.position_offset = layout.position_offset;
+  measure.position_count = 3 * (layout.num_bodies - 1);
+  for (int64_t c = 0; c < measure.position_count; ++c)
+    measure.position_std.push_back(tok_stats.std[measure.position_offset + c]);
+  const vq::VqEvalResult r = vq::evaluate_vq(*tok.model, w.data, measure);
+  const int64_t nb_code = tok.model->arch.nb_code;
+  const size_t clips = ds.clip_indices(part).size();
+
+  if (a.json) {
+    const nlohmann::json out = {{"tokenizer", tok.path},
+                                {"step", tok.step},
+                                {"dataset", a.dataset_path},
+                                {"character", ds.character()},
+                                {"part", a.part_name},
+                                {"clips", clips},
+                                {"window", window},
+                                {"stride", window_stride},
+                                {"windows", r.windows},
+                                {"renormalised", stats_diff > 0},
+                                {"stats_max_relative_difference", stats_diff},
+                                {"mpjpe_mm", r.mpjpe_mm},
+                                {"recon_smooth_l1", r.recon_loss},
+                                {"codes_used", r.codes_used},
+                                {"nb_code", nb_code},
+                                {"usage", r.usage},
+                                {"perplexity", r.perplexity}};
+    std::printf("%s\n", out.dump(2).c_str());
+    return;
+  }
+  std::printf("eval-vq: %s (step %lld) on %s, part '%s': %zu clips, %lld windows of %d frames, stride %d\n",
+              tok.path.c_str(), (long long)tok.step, a.dataset_path.c_str(), a.part_name.c_str(), clips,
+              (long long)r.windows, window, window_stride);
+  if (stats_diff > 0)
+    std::printf("normalisation: the dataset's statistics differ from the tokenizer's (largest |difference| / std %.3g): "
+                "windows re-normalised with the tokenizer's\n", stats_diff);
+  else
+    std::printf("normalisation: the dataset's statistics are the tokenizer's\n");
+  std::printf("reconstruction: MPJPE %.2f mm, smooth-L1 %.5f\n", r.mpjpe_mm, r.recon_loss);
+  std::printf("codebook usage: %lld / %lld codes (%.1f %%), perplexity %.1f\n", (long long)r.codes_used,
+              (long long)nb_code, 100.0 * r.usage, r.perplexity);
+}
+
 void add_eval_vq(CLI::App& app) {
+  auto a = std::make_shared<EvalVqArgs>();
   auto* cmd = app.add_subcommand("eval-vq", "Measure a trained tokenizer on a dataset's windows (MPJPE, codebook usage)");
-  static std::string run_dir, dataset_path, part_name = "eval";
-  static int stride = 0, threads = 0;
-  static bool json = false;
-  cmd->add_option("--tokenizer", run_dir, "train-vq run directory or checkpoint file")->required();
-  cmd->add_option("--dataset", dataset_path, "dataset file of the tokenizer's character (moreflow prepare)")->required();
-  cmd->add_option("--part", part_name, "split part whose windows are measured: eval, train, target, source or all")
+  cmd->add_option("--tokenizer", a->run_dir, "train-vq run directory or checkpoint file")->required();
+  cmd->add_option("--dataset", a->dataset_path, "dataset file of the tokenizer's character (moreflow prepare)")->required();
+  cmd->add_option("--part", a->part_name, "split part whose windows are measured: eval, train, target, source or all")
       ->default_val("eval");
-  cmd->add_option("--stride", stride, "frames between window starts (0: the config's eval_stride, as train-vq)")
+  cmd->add_option("--stride", a->stride, "frames between window starts (0: the config's eval_stride, as train-vq)")
       ->default_val(0);
-  cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
-  cmd->add_flag("--json", json, "print one JSON object instead of text");
-  cmd->callback([] {
-    if (threads > 0) set_num_threads(threads);
-    const vq::LoadedTokenizer tok = vq::load_tokenizer(run_dir);
-    const nlohmann::json& id = tok.config.at("identity");
-    const std::string tok_character = id.value("character", "");
-    const kin::SplitPart part = kin::parse_split_part(part_name);
-    const kin::Dataset ds = kin::Dataset::load(dataset_path);
-
-    // The dataset must be the tokenizer's character, spec and width.
-    if (ds.character() != tok_character)
-      throw std::runtime_error(dataset_path + ": character '" + ds.character() + "', the tokenizer " + tok.path +
-                               " was trained for '" + tok_character + "'");
-    const std::string ds_hash = hex64(ds.spec_hash()), tok_hash = id.value("spec_hash", "");
-    if (!tok_hash.empty() && ds_hash != tok_hash)
-      throw std::runtime_error(dataset_path + ": spec hash " + ds_hash + ", the tokenizer " + tok.path + " has " +
-                               tok_hash + " (identity.spec_hash): the character spec changed; rebuild one of them");
-    const int64_t D = ds.layout().dim;
-    if (D != tok.model->arch.input_dim)
-      throw std::runtime_error(dataset_path + ": " + std::to_string(D) + " features per frame (layout.dim), the tokenizer " +
-                               tok.path + " expects " + std::to_string(tok.model->arch.input_dim));
-    const kin::FeatureStats tok_stats = vq::tokenizer_stats(tok);
-    if (static_cast<int64_t>(tok_stats.mean.size()) != D || static_cast<int64_t>(tok_stats.std.size()) != D)
-      throw std::runtime_error(tok.path + ": identity.stats has " + std::to_string(tok_stats.mean.size()) +
-                               " channels, the dataset " + std::to_string(D));
-
-    const nlohmann::json& train = tok.config.at("train");
-    const int window = train.value("window", 32);
-    const int window_stride = stride > 0 ? stride : train.value("eval_stride", 32);
-    kin::DatasetWindows w = ds.windows(part, window, window_stride);
-    if (w.data.size(0) == 0)
-      throw std::runtime_error(dataset_path + ": no windows of " + std::to_string(window) + " frames in part '" +
-                               part_name + "' (" + std::to_string(ds.clip_indices(part).size()) + " clips)");
-    const double stats_diff = stats_difference(ds.stats(), tok_stats);
-    if (stats_diff > 0) renormalize_windows(w.data, ds.stats(), tok_stats);
-
-    const kin::FeatureLayout& layout = ds.layout();
-    vq::VqTrainData measure;
-    measure.position_offset = layout.position_offset;
-    measure.position_count = 3 * (layout.num_bodies - 1);
-    for (int64_t c = 0; c < measure.position_count; ++c)
-      measure.position_std.push_back(tok_stats.std[measure.position_offset + c]);
-    const vq::VqEvalResult r = vq::evaluate_vq(*tok.model, w.data, measure);
-    const int64_t nb_code = tok.model->arch.nb_code;
-    const size_t clips = ds.clip_indices(part).size();
-
-    if (json) {
-      const nlohmann::json out = {{"tokenizer", tok.path},
-                                  {"step", tok.step},
-                                  {"dataset", dataset_path},
-                                  {"character", ds.character()},
-                                  {"part", part_name},
-                                  {"clips", clips},
-                                  {"window", window},
-                                  {"stride", window_stride},
-                                  {"windows", r.windows},
-                                  {"renormalised", stats_diff > 0},
-                                  {"stats_max_relative_difference", stats_diff},
-                                  {"mpjpe_mm", r.mpjpe_mm},
-                                  {"recon_smooth_l1", r.recon_loss},
-                                  {"codes_used", r.codes_used},
-                                  {"nb_code", nb_code},
-                                  {"usage", r.usage},
-                                  {"perplexity", r.perplexity}};
-      std::printf("%s\n", out.dump(2).c_str());
-      return;
-    }
-    std::printf("eval-vq: %s (step %lld) on %s, part '%s': %zu clips, %lld windows of %d frames, stride %d\n",
-                tok.path.c_str(), (long long)tok.step, dataset_path.c_str(), part_name.c_str(), clips,
-                (long long)r.windows, window, window_stride);
-    if (stats_diff > 0)
-      std::printf("normalisation: the dataset's statistics differ from the tokenizer's (largest |difference| / std %.3g): "
-                  "windows re-normalised with the tokenizer's\n", stats_diff);
-    else
-      std::printf("normalisation: the dataset's statistics are the tokenizer's\n");
-    std::printf("reconstruction: MPJPE %.2f mm, smooth-L1 %.5f\n", r.mpjpe_mm, r.recon_loss);
-    std::printf("codebook usage: %lld / %lld codes (%.1f %%), perplexity %.1f\n", (long long)r.codes_used,
-                (long long)nb_code, 100.0 * r.usage, r.perplexity);
-  });
+  cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
+  cmd->add_flag("--json", a->json, "print one JSON object instead of text");
+  cmd->callback([a] { run_eval_vq(*a); });
 }
 
 }  // namespace

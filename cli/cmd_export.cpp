@@ -7,6 +7,7 @@
 // DIR/<clip>.csv (qpos CSV, MJCF characters) -- e.g. IK results to retarget or view.
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <string>
 
 #include "cli/command_registry.h"
@@ -17,46 +18,57 @@ namespace {
 
 using namespace mf::kin;
 
-void add_export(CLI::App& app) {
-  auto* cmd = app.add_subcommand("export", "Write a dataset file as NumPy .npz (one array per clip plus layout and stats)");
-  static std::string dataset, npz, motions_dir, part = "all", category;
-  static std::vector<std::string> roots;
-  static bool stored = false, no_raw = false;
-  cmd->add_option("DATASET", dataset, "dataset file (moreflow prepare / build_skeleton_dataset)")->required();
-  cmd->add_option("--npz", npz, "output .npz path (written atomically)");
-  cmd->add_option("--motions", motions_dir, "folder to write each clip as .bvh (skeletons) or qpos .csv (MJCF)");
-  cmd->add_option("--models-root", roots, "folder to resolve the character spec's relative paths against (repeatable)");
-  cmd->add_option("--split", part, "only clips of this split part: all, source, target, eval, train, unassigned")
-      ->default_val("all");
-  cmd->add_option("--category", category, "only clips with this category tag (e.g. locomotion, upper-body)");
-  cmd->add_flag("--store", stored, "do not compress the members (np.savez instead of np.savez_compressed)");
-  cmd->add_flag("--no-raw", no_raw, "leave out the raw pose tracks");
-  cmd->callback([] {
-    if (npz.empty() && motions_dir.empty()) throw std::invalid_argument("give --npz OUT and/or --motions DIR");
-    const Dataset d = Dataset::load(dataset);
-    if (!motions_dir.empty()) {
-      const LoadedCharacter lc = load_character_by_name(d.character(), search_paths_with_env({roots.begin(), roots.end()}));
-      const MotionFileFormat format = lc.character->motion_file_format();
-      std::filesystem::create_directories(motions_dir);
-      int written = 0;
-      for (int i : d.clip_indices(parse_split_part(part), category)) {
-        const std::string path = (std::filesystem::path(motions_dir) / (d.clips()[i].name + motion_file_extension(format))).string();
-        mf::vq::write_character_motion(lc, motion_from_raw_track(*lc.character, d, i), path);
-        ++written;
-      }
-      std::printf("wrote %d %s motion files of %s to %s\n", written, motion_file_format_name(format), d.character().c_str(),
-                  motions_dir.c_str());
-      if (npz.empty()) return;
+struct ExportArgs {
+  std::string dataset;
+  std::string npz;
+  std::string motions_dir;
+  std::string part = "all";
+  std::string category;
+  std::vector<std::string> roots;
+  bool stored = false;
+  bool no_raw = false;
+};
+
+void run_export(const ExportArgs& a) {
+  if (a.npz.empty() && a.motions_dir.empty()) throw std::invalid_argument("give --npz OUT and/or --motions DIR");
+  const Dataset d = Dataset::load(a.dataset);
+  if (!a.motions_dir.empty()) {
+    const LoadedCharacter lc = load_character_by_name(d.character(), search_paths_with_env({a.roots.begin(), a.roots.end()}));
+    const MotionFileFormat format = lc.character->motion_file_format();
+    std::filesystem::create_directories(a.motions_dir);
+    int written = 0;
+    for (int i : d.clip_indices(parse_split_part(a.part), a.category)) {
+      const std::string path = (std::filesystem::path(a.motions_dir) / (d.clips()[i].name + motion_file_extension(format))).string();
+      mf::vq::write_character_motion(lc, motion_from_raw_track(*lc.character, d, i), path);
+      ++written;
     }
-    NpzExportOptions opt;
-    opt.compress = !stored;
-    opt.include_raw = !no_raw;
-    opt.part = parse_split_part(part);
-    opt.category = category;
-    const int n = export_dataset_npz(d, npz, opt);
-    std::printf("wrote %s: %d clips of %s (%d channels per frame)%s\n", npz.c_str(), n, d.character().c_str(),
-                d.layout().dim, n == 0 ? " -- no clip matched the filters" : "");
-  });
+    std::printf("wrote %d %s motion files of %s to %s\n", written, motion_file_format_name(format), d.character().c_str(),
+                a.motions_dir.c_str());
+    if (a.npz.empty()) return;
+  }
+  NpzExportOptions opt;
+  opt.compress = !a.stored;
+  opt.include_raw = !a.no_raw;
+  opt.part = parse_split_part(a.part);
+  opt.category = a.category;
+  const int n = export_dataset_npz(d, a.npz, opt);
+  std::printf("wrote %s: %d clips of %s (%d channels per frame)%s\n", a.npz.c_str(), n, d.character().c_str(),
+              d.layout().dim, n == 0 ? " -- no clip matched the filters" : "");
+}
+
+void add_export(CLI::App& app) {
+  auto a = std::make_shared<ExportArgs>();
+  auto* cmd = app.add_subcommand("export", "Write a dataset file as NumPy .npz (one array per clip plus layout and stats)");
+  cmd->add_option("DATASET", a->dataset, "dataset file (moreflow prepare / build_skeleton_dataset)")->required();
+  cmd->add_option("--npz", a->npz, "output .npz path (written atomically)");
+  cmd->add_option("--motions", a->motions_dir, "folder to write each clip as .bvh (skeletons) or qpos .csv (MJCF)");
+  cmd->add_option("--models-root", a->roots, "folder to resolve the character spec's relative paths against (repeatable)");
+  cmd->add_option("--split", a->part, "only clips of this split part: all, source, target, eval, train, unassigned")
+      ->default_val("all");
+  cmd->add_option("--category", a->category, "only clips with this category tag (e.g. locomotion, upper-body)");
+  cmd->add_flag("--store", a->stored, "do not compress the members (np.savez instead of np.savez_compressed)");
+  cmd->add_flag("--no-raw", a->no_raw, "leave out the raw pose tracks");
+  cmd->callback([a] { run_export(*a); });
 }
 
 }  // namespace

@@ -17,6 +17,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -34,7 +35,7 @@ namespace {
 
 using namespace mf;
 
-struct ExportArgs {
+struct ExportModelArgs {
   std::string run, out, random, source = "human", target = "small-humanoid", write_window;
   std::vector<std::string> conditions;
   bool forward_only = false;
@@ -42,7 +43,7 @@ struct ExportArgs {
   uint64_t seed = 7;
 };
 
-flow::FlowRun make_random_run(const ExportArgs& a) {
+flow::FlowRun make_random_run(const ExportModelArgs& a) {
   vq::VqArch vs, vt;
   flow::FlowArch fa;
   if (a.random == "tiny") {
@@ -168,38 +169,40 @@ void verify(flow::FlowRun& run, const std::string& path, int n, uint64_t seed, c
                                                    std::to_string(max_abs) + ")");
 }
 
+void run_export_model(const ExportModelArgs& a) {
+  if (a.run.empty() == a.random.empty()) throw std::invalid_argument("give either RUN or --random CONFIG");
+  flow::FlowRun run = a.random.empty() ? flow::load_flow_run(a.run) : make_random_run(a);
+  const bool reverse = !a.forward_only && (a.random.empty() ? run.config.at("train").value("reverse", true) : true);
+  nlohmann::json origin = {{"run", a.random.empty() ? run.path : "random:" + a.random},
+                           {"source_tokenizer", run.pair.source_tok.path}, {"target_tokenizer", run.pair.target_tok.path}};
+  infer::export_flow_run(run, a.out, reverse, origin);
+  mf_retargeter* r = nullptr;
+  check(mf_retargeter_open(a.out.c_str(), 1, MF_OPEN_MMAP, &r), "export-model");
+  int64_t wb = 0, ab = 0, fb = 0;
+  mf_retargeter_memory(r, &wb, &ab, &fb);
+  mf_retargeter_close(r);
+  std::printf("{\"model\": \"%s\", \"bytes\": %lld, \"arena_bytes\": %lld, \"source\": \"%s\", \"target\": \"%s\", "
+              "\"conditions\": %zu, \"reverse\": %s}\n",
+              a.out.c_str(), static_cast<long long>(fb), static_cast<long long>(ab),
+              run.pair.source_lc.character->name().c_str(), run.pair.target_lc.character->name().c_str(),
+              run.pair.conditions.size(), reverse ? "true" : "false");
+  if (a.verify > 0 || !a.write_window.empty()) verify(run, a.out, std::max(1, a.verify), a.seed, a.write_window);
+}
+
 void add_export_model(CLI::App& app) {
+  auto a = std::make_shared<ExportModelArgs>();
   auto* cmd = app.add_subcommand("export-model", "Write a flow run as one model file for the C inference library (moreflow.h)");
-  static ExportArgs a;
-  cmd->add_option("RUN", a.run, "train-flow run directory or checkpoint");
-  cmd->add_option("--out", a.out, "model file to write (.mfm, atomically)")->required();
-  cmd->add_flag("--forward-only", a.forward_only, "only the source -> target halves (smaller file)");
-  cmd->add_option("--random", a.random, "no run: random weights of config tiny, cpu or paper");
-  cmd->add_option("--source", a.source, "--random: source character")->capture_default_str();
-  cmd->add_option("--target", a.target, "--random: target character")->capture_default_str();
-  cmd->add_option("--conditions", a.conditions, "--random: condition names (default: the target spec's)")->delimiter(',');
-  cmd->add_option("--seed", a.seed, "--random: weight seed; --verify: window seed")->capture_default_str();
-  cmd->add_option("--verify", a.verify, "check N random windows per condition against the C++ retarget path")->default_val(0);
-  cmd->add_option("--write-window", a.write_window, "write the first verification window as a feature CSV");
-  cmd->callback([] {
-    if (a.run.empty() == a.random.empty()) throw std::invalid_argument("give either RUN or --random CONFIG");
-    flow::FlowRun run = a.random.empty() ? flow::load_flow_run(a.run) : make_random_run(a);
-    const bool reverse = !a.forward_only && (a.random.empty() ? run.config.at("train").value("reverse", true) : true);
-    nlohmann::json origin = {{"run", a.random.empty() ? run.path : "random:" + a.random},
-                             {"source_tokenizer", run.pair.source_tok.path}, {"target_tokenizer", run.pair.target_tok.path}};
-    infer::export_flow_run(run, a.out, reverse, origin);
-    mf_retargeter* r = nullptr;
-    check(mf_retargeter_open(a.out.c_str(), 1, MF_OPEN_MMAP, &r), "export-model");
-    int64_t wb = 0, ab = 0, fb = 0;
-    mf_retargeter_memory(r, &wb, &ab, &fb);
-    mf_retargeter_close(r);
-    std::printf("{\"model\": \"%s\", \"bytes\": %lld, \"arena_bytes\": %lld, \"source\": \"%s\", \"target\": \"%s\", "
-                "\"conditions\": %zu, \"reverse\": %s}\n",
-                a.out.c_str(), static_cast<long long>(fb), static_cast<long long>(ab),
-                run.pair.source_lc.character->name().c_str(), run.pair.target_lc.character->name().c_str(),
-                run.pair.conditions.size(), reverse ? "true" : "false");
-    if (a.verify > 0 || !a.write_window.empty()) verify(run, a.out, std::max(1, a.verify), a.seed, a.write_window);
-  });
+  cmd->add_option("RUN", a->run, "train-flow run directory or checkpoint");
+  cmd->add_option("--out", a->out, "model file to write (.mfm, atomically)")->required();
+  cmd->add_flag("--forward-only", a->forward_only, "only the source -> target halves (smaller file)");
+  cmd->add_option("--random", a->random, "no run: random weights of config tiny, cpu or paper");
+  cmd->add_option("--source", a->source, "--random: source character")->capture_default_str();
+  cmd->add_option("--target", a->target, "--random: target character")->capture_default_str();
+  cmd->add_option("--conditions", a->conditions, "--random: condition names (default: the target spec's)")->delimiter(',');
+  cmd->add_option("--seed", a->seed, "--random: weight seed; --verify: window seed")->capture_default_str();
+  cmd->add_option("--verify", a->verify, "check N random windows per condition against the C++ retarget path")->default_val(0);
+  cmd->add_option("--write-window", a->write_window, "write the first verification window as a feature CSV");
+  cmd->callback([a] { run_export_model(*a); });
 }
 
 }  // namespace

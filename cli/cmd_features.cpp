@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -22,44 +23,54 @@ namespace {
 using namespace mf::kin;
 namespace fs = std::filesystem;
 
+struct FeaturesArgs {
+  std::string character;
+  std::string motion_path;
+  std::string condition;
+  std::string output;
+  std::vector<std::string> roots;
+  int window = 32;
+  int stride = 1;
+  double fps = 30.0;
+};
+
+void run_features(const FeaturesArgs& a) {
+  const SpecSearchPaths search = search_paths_with_env(std::vector<fs::path>(a.roots.begin(), a.roots.end()));
+  const LoadedCharacter lc = load_character_by_name(a.character, search);
+  const ConditionTerm term = resolve_condition(lc, a.condition);
+  Motion m = lc.character->read_motion_file(a.motion_path);
+  if (a.fps < 0) throw std::runtime_error("--fps must be positive or 0");
+  if (a.fps > 0 && std::fabs(a.fps - m.fps) > 1e-6 * a.fps) m = resample_motion(*lc.character, m, a.fps);
+  if (a.window < 1 || a.stride < 1) throw std::runtime_error("--window and --stride must be at least 1");
+  if (static_cast<int>(m.frames.size()) < a.window)
+    throw std::runtime_error(a.motion_path + ": " + std::to_string(m.frames.size()) + " frames, fewer than one window of " +
+                             std::to_string(a.window));
+  const std::string out = condition_csv(*lc.character, m, term, a.window, a.stride);
+  if (a.output.empty()) {
+    std::fwrite(out.data(), 1, out.size(), stdout);
+  } else {
+    std::ofstream f(a.output, std::ios::binary);
+    if (!f) throw std::runtime_error(a.output + ": cannot open for writing");
+    f << out;
+    if (!f) throw std::runtime_error(a.output + ": write error");
+  }
+}
+
 void add_features(CLI::App& app) {
+  auto a = std::make_shared<FeaturesArgs>();
   auto* cmd = app.add_subcommand("features", "Print the windowed condition features of a motion as CSV");
-  static std::string character, motion_path, condition, output;
-  static std::vector<std::string> roots;
-  static int window = 32, stride = 1;
-  static double fps = 30.0;
-  cmd->add_option("--character", character, "character spec (.json) or built-in name (human, half-human, ...)")->required();
-  cmd->add_option("--motion", motion_path, "motion file: .bvh for skeleton characters, qpos .csv for MJCF ones")->required();
-  cmd->add_option("--condition", condition,
+  cmd->add_option("--character", a->character, "character spec (.json) or built-in name (human, half-human, ...)")->required();
+  cmd->add_option("--motion", a->motion_path, "motion file: .bvh for skeleton characters, qpos .csv for MJCF ones")->required();
+  cmd->add_option("--condition", a->condition,
                   "condition name: root-vel, root-vel-planar, local-ee:<set>[><target set>], world-ee:<set>, world-xy, "
                   "world-z, null")
       ->required();
-  cmd->add_option("--window", window, "frames per window")->default_val(32);
-  cmd->add_option("--stride", stride, "frames between window starts")->default_val(1);
-  cmd->add_option("--fps", fps, "resample the motion to this rate first (0: keep its own)")->default_val(30.0);
-  cmd->add_option("--models-root", roots, "folder to resolve a spec's relative model paths against (repeatable)");
-  cmd->add_option("-o,--output", output, "write the CSV here instead of stdout");
-  cmd->callback([] {
-    const SpecSearchPaths search = search_paths_with_env(std::vector<fs::path>(roots.begin(), roots.end()));
-    const LoadedCharacter lc = load_character_by_name(character, search);
-    const ConditionTerm term = resolve_condition(lc, condition);
-    Motion m = lc.character->read_motion_file(motion_path);
-    if (fps < 0) throw std::runtime_error("--fps must be positive or 0");
-    if (fps > 0 && std::fabs(fps - m.fps) > 1e-6 * fps) m = resample_motion(*lc.character, m, fps);
-    if (window < 1 || stride < 1) throw std::runtime_error("--window and --stride must be at least 1");
-    if (static_cast<int>(m.frames.size()) < window)
-      throw std::runtime_error(motion_path + ": " + std::to_string(m.frames.size()) + " frames, fewer than one window of " +
-                               std::to_string(window));
-    const std::string out = condition_csv(*lc.character, m, term, window, stride);
-    if (output.empty()) {
-      std::fwrite(out.data(), 1, out.size(), stdout);
-    } else {
-      std::ofstream f(output, std::ios::binary);
-      if (!f) throw std::runtime_error(output + ": cannot open for writing");
-      f << out;
-      if (!f) throw std::runtime_error(output + ": write error");
-    }
-  });
+  cmd->add_option("--window", a->window, "frames per window")->default_val(32);
+  cmd->add_option("--stride", a->stride, "frames between window starts")->default_val(1);
+  cmd->add_option("--fps", a->fps, "resample the motion to this rate first (0: keep its own)")->default_val(30.0);
+  cmd->add_option("--models-root", a->roots, "folder to resolve a spec's relative model paths against (repeatable)");
+  cmd->add_option("-o,--output", a->output, "write the CSV here instead of stdout");
+  cmd->callback([a] { run_features(*a); });
 }
 
 }  // namespace

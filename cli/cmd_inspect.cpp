@@ -5,6 +5,7 @@
 #include <cctype>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -157,33 +158,39 @@ bool has_ext(const std::string& p, const char* ext) {
   return e == ext;
 }
 
+struct InspectArgs {
+  std::string file;
+  std::vector<std::string> roots;
+  bool all = false;
+};
+
+void run_inspect(const InspectArgs& a) {
+  const SpecSearchPaths search = search_paths_with_env(std::vector<fs::path>(a.roots.begin(), a.roots.end()));
+  // Dataset files (kinematics/dataset.h) are recognised by their magic, whatever the name.
+  if (looks_like_dataset_file(a.file)) {
+    print_dataset_summary(a.file, stdout, a.all);
+  } else if (has_ext(a.file, ".bvh")) {
+    inspect_bvh(a.file, a.all);
+  } else if (has_ext(a.file, ".xml")) {
+    inspect_mjcf(a.file, a.all);
+  } else if (has_ext(a.file, ".json") || fs::path(a.file).extension().empty()) {
+    inspect_spec(a.file, search, a.all);
+  } else {
+    throw std::runtime_error(a.file +
+                             ": unknown file type (expected .bvh, .xml, .json, a dataset file or a built-in character name)");
+  }
+}
+
 void add_inspect(CLI::App& app) {
+  auto a = std::make_shared<InspectArgs>();
   auto* cmd = app.add_subcommand(
       "inspect", "Print what a BVH, MJCF (.xml), character spec (.json or built-in name) or dataset file contains");
-  static std::string file;
-  static std::vector<std::string> roots;
-  static bool all = false;
-  cmd->add_option("FILE", file,
+  cmd->add_option("FILE", a->file,
                   "a .bvh, .xml (MJCF), .json (character spec), a dataset file (.mfd) or a built-in character name (human, ...)")
       ->required();
-  cmd->add_option("--models-root", roots, "folder to resolve a spec's relative model paths against (repeatable)");
-  cmd->add_flag("--all", all, "list every feature channel name");
-  cmd->callback([] {
-    const SpecSearchPaths search = search_paths_with_env(std::vector<fs::path>(roots.begin(), roots.end()));
-    // Dataset files (kinematics/dataset.h) are recognised by their magic, whatever the name.
-    if (looks_like_dataset_file(file)) {
-      print_dataset_summary(file, stdout, all);
-    } else if (has_ext(file, ".bvh")) {
-      inspect_bvh(file, all);
-    } else if (has_ext(file, ".xml")) {
-      inspect_mjcf(file, all);
-    } else if (has_ext(file, ".json") || fs::path(file).extension().empty()) {
-      inspect_spec(file, search, all);
-    } else {
-      throw std::runtime_error(file +
-                               ": unknown file type (expected .bvh, .xml, .json, a dataset file or a built-in character name)");
-    }
-  });
+  cmd->add_option("--models-root", a->roots, "folder to resolve a spec's relative model paths against (repeatable)");
+  cmd->add_flag("--all", a->all, "list every feature channel name");
+  cmd->callback([a] { run_inspect(*a); });
 }
 
 }  // namespace

@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -185,31 +186,31 @@ void run_prepare(const PrepareArgs& a) {
 
 void add_prepare(CLI::App& app) {
   auto a = std::make_shared<PrepareArgs>();
-  CLI::App* c = app.add_subcommand("prepare", "Build a character's dataset from human BVH clips (IK for robots)");
-  c->add_option("--source", a->source, "folder of BVH files (searched recursively), a list file, or one BVH")->required();
-  c->add_option("--character", a->character, "target character: a built-in name or a spec .json")->required();
-  c->add_option("--out", a->out, "dataset file to write (atomically)")->required();
-  c->add_option("--source-character", a->source_character,
+  auto* cmd = app.add_subcommand("prepare", "Build a character's dataset from human BVH clips (IK for robots)");
+  cmd->add_option("--source", a->source, "folder of BVH files (searched recursively), a list file, or one BVH")->required();
+  cmd->add_option("--character", a->character, "target character: a built-in name or a spec .json")->required();
+  cmd->add_option("--out", a->out, "dataset file to write (atomically)")->required();
+  cmd->add_option("--source-character", a->source_character,
                 "the skeleton the source clips are on (e.g. bandai-human for the Bandai Namco capture)")
       ->capture_default_str();
-  c->add_option("--models-root", a->roots, "folder to resolve a spec's relative paths against (repeatable)");
-  c->add_option("--categories", a->categories,
+  cmd->add_option("--models-root", a->roots, "folder to resolve a spec's relative paths against (repeatable)");
+  cmd->add_option("--categories", a->categories,
                 "category CSV (INDEX.csv or a synth clips.csv; default: clips.csv in the --source folder)");
-  c->add_option("--category-alias", a->aliases, "rename a tag, FROM=TO (repeatable; actions=upper-body is built in)");
-  c->add_option("--default-category", a->default_category, "tag for clips the category list lacks");
-  c->add_flag("--require-category", a->require_category, "fail on a clip the category list lacks");
-  c->add_option("--split", a->split,
+  cmd->add_option("--category-alias", a->aliases, "rename a tag, FROM=TO (repeatable; actions=upper-body is built in)");
+  cmd->add_option("--default-category", a->default_category, "tag for clips the category list lacks");
+  cmd->add_flag("--require-category", a->require_category, "fail on a clip the category list lacks");
+  cmd->add_option("--split", a->split,
                 "ratio=S:T:E[,seed=N][,stratify=0|1] or source=FILE[,target=FILE][,eval=FILE]; made over every input clip");
-  c->add_option("--keep", a->keep, "split parts whose clips the dataset holds: all, source, target, eval, train, unassigned "
+  cmd->add_option("--keep", a->keep, "split parts whose clips the dataset holds: all, source, target, eval, train, unassigned "
                                    "(comma-separated)")
       ->capture_default_str();
-  c->add_option("--fps", a->fps, "resample every clip to this rate (0: keep each clip's own)")->capture_default_str();
-  c->add_option("--threads", a->threads, "clips retargeted in parallel (the result does not depend on it)")
+  cmd->add_option("--fps", a->fps, "resample every clip to this rate (0: keep each clip's own)")->capture_default_str();
+  cmd->add_option("--threads", a->threads, "clips retargeted in parallel (the result does not depend on it)")
       ->capture_default_str();
-  c->add_flag("--no-raw", a->no_raw, "do not store the raw pose track (BVH channels / qpos) of each clip");
-  c->add_flag("--quiet", a->quiet, "no per-clip lines and no progress bar");
-  c->add_option("--report-json", a->report_json, "also write the per-clip and overall report as JSON");
-  c->callback([a] { run_prepare(*a); });
+  cmd->add_flag("--no-raw", a->no_raw, "do not store the raw pose track (BVH channels / qpos) of each clip");
+  cmd->add_flag("--quiet", a->quiet, "no per-clip lines and no progress bar");
+  cmd->add_option("--report-json", a->report_json, "also write the per-clip and overall report as JSON");
+  cmd->callback([a] { run_prepare(*a); });
 }
 
 }  // namespace

@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <cctype>
 #include <iostream>
+#include <memory>
 #include <sstream>
 #include <string>
 
@@ -104,129 +105,144 @@ kin::Motion run_hops(const std::vector<Hop>& hops, const kin::Motion& input, Ret
   return m;
 }
 
+struct RetargetArgs {
+  std::string model;
+  std::string input;
+  std::string out;
+  std::string via;
+  std::string condition = "null";
+  std::string stitch = "tokens";
+  double guidance = 1.0;
+  bool reverse = false;
+  bool stream = false;
+  int steps = 16;
+  int samples = 0;
+  int threads = 0;
+  int candidates = 1;
+  uint64_t seed = 0;
+};
+
+void run_retarget(const RetargetArgs& a) {
+  if (a.threads > 0) set_num_threads(a.threads);
+  FlowRun first = load_flow_run(a.model);
+  FlowRun second;
+  std::vector<Hop> hops{{&first, a.reverse}};
+  const kin::LoadedCharacter& in_lc = input_character(first, a.reverse);
+  if (!a.via.empty()) {
+    second = load_flow_run(a.via);
+    const std::string mid = output_character(first, a.reverse).character->name();
+    hops.push_back({&second, hop_direction(second, mid, "--via")});
+  }
+  const kin::LoadedCharacter& out_lc = output_character(*hops.back().run, hops.back().reverse);
+  RetargetOptions o;
+  o.condition = a.condition;
+  o.guidance = a.guidance;
+  o.steps = a.steps;
+  o.seed = a.seed;
+  o.sample = a.samples > 0;
+  o.candidates = a.candidates;
+  o.stitching = parse_stitching(a.stitch);
+  bool token_stream = o.stitching != Stitching::crossfade;
+  for (const Hop& h : hops) token_stream = token_stream && !h.run->is_continuous();
+  if (a.stream && token_stream) {
+    std::vector<StreamRetargeter> chain;
+    for (const Hop& h : hops) {
+      RetargetOptions ho = o;
+      ho.reverse = h.reverse;
+      chain.emplace_back(*h.run, ho);
+    }
+    // frames through every hop in turn; `tail` = true: end of input
+    auto pass = [&](kin::Motion m, bool tail) {
+      for (StreamRetargeter& s : chain) {
+        kin::Motion next;
+        next.fps = m.fps;
+        for (const kin::Pose& p : m.frames) {
+          kin::Motion got = s.push(p);
+          next.frames.insert(next.frames.end(), got.frames.begin(), got.frames.end());
+        }
+        if (tail) {
+          kin::Motion rest = s.finish();
+          next.frames.insert(next.frames.end(), rest.frames.begin(), rest.frames.end());
+        }
+        m = std::move(next);
+      }
+      if (!m.frames.empty()) write_frames(out_lc, m, std::cout);
+    };
+    std::string line;
+    int64_t lineno = 0;
+    while (std::getline(std::cin, line)) {
+      ++lineno;
+      if (!is_frame_line(line)) continue;
+      kin::Motion one;
+      one.fps = first.pair.fps;
+      one.frames.push_back(parse_frame(in_lc, line, lineno));
+      pass(std::move(one), false);
+    }
+    kin::Motion none;
+    none.fps = first.pair.fps;
+    pass(std::move(none), true);
+    return;
+  }
+  if (a.stream) {
+    const int64_t W = first.pair.window;
+    kin::Motion chunk;
+    chunk.fps = first.pair.fps;
+    std::string line;
+    int64_t lineno = 0;
+    auto flush = [&] {
+      if (chunk.frames.empty()) return;
+      write_frames(out_lc, run_hops(hops, chunk, o), std::cout);
+      chunk.frames.clear();
+    };
+    while (std::getline(std::cin, line)) {
+      ++lineno;
+      if (!is_frame_line(line)) continue;
+      chunk.frames.push_back(parse_frame(in_lc, line, lineno));
+      if (int64_t(chunk.frames.size()) == W) flush();
+    }
+    flush();
+    return;
+  }
+  if (a.input.empty() || a.out.empty()) throw std::runtime_error("--input and --out are required (unless --stream)");
+  const kin::Motion motion = vq::read_character_motion(in_lc, a.input, first.pair.fps);
+  const int n = std::max(1, a.samples);
+  for (int i = 0; i < n; ++i) {
+    o.seed = a.seed + static_cast<uint64_t>(i);
+    const kin::Motion result = run_hops(hops, motion, o);
+    const std::string path = variation_path(a.out, i, a.samples);
+    vq::write_character_motion(out_lc, result, path);
+    std::fprintf(stderr, "retarget: %s -> %s: %zu frames -> %s\n", in_lc.character->name().c_str(),
+                 out_lc.character->name().c_str(), result.frames.size(), path.c_str());
+  }
+}
+
 void add_retarget(CLI::App& app) {
+  auto a = std::make_shared<RetargetArgs>();
   auto* cmd = app.add_subcommand("retarget", "Retarget a motion with a trained codebook flow");
-  static std::string model, input, out, via, condition = "null", stitch = "tokens";
-  static double guidance = 1.0;
-  static bool reverse = false, stream = false;
-  static int steps = 16, samples = 0, threads = 0, candidates = 1;
-  static uint64_t seed = 0;
-  cmd->add_option("--model", model, "train-flow run directory")->required();
-  cmd->add_option("--input", input, "input motion (.bvh or qpos .csv of the model's input character)");
-  cmd->add_option("--condition", condition, "condition name (null: unconditional)")->default_val("null");
-  cmd->add_option("--guidance", guidance, "guidance scale gamma (Eq. 10)")->default_val(1.0);
-  cmd->add_option("--out", out, "output motion (.bvh for skeleton targets, .csv for MJCF targets)");
-  cmd->add_flag("--reverse", reverse, "run the model target -> source");
-  cmd->add_option("--via", via, "a second train-flow run: chain the first model's output through it");
-  cmd->add_option("--steps", steps, "Euler steps")->default_val(16);
-  cmd->add_option("--samples", samples, "number of sampled variations (0: the most likely tokens)")->default_val(0);
-  cmd->add_option("--seed", seed, "seed of the first variation")->default_val(0);
-  cmd->add_option("--candidates", candidates,
+  cmd->add_option("--model", a->model, "train-flow run directory")->required();
+  cmd->add_option("--input", a->input, "input motion (.bvh or qpos .csv of the model's input character)");
+  cmd->add_option("--condition", a->condition, "condition name (null: unconditional)")->default_val("null");
+  cmd->add_option("--guidance", a->guidance, "guidance scale gamma (Eq. 10)")->default_val(1.0);
+  cmd->add_option("--out", a->out, "output motion (.bvh for skeleton targets, .csv for MJCF targets)");
+  cmd->add_flag("--reverse", a->reverse, "run the model target -> source");
+  cmd->add_option("--via", a->via, "a second train-flow run: chain the first model's output through it");
+  cmd->add_option("--steps", a->steps, "Euler steps")->default_val(16);
+  cmd->add_option("--samples", a->samples, "number of sampled variations (0: the most likely tokens)")->default_val(0);
+  cmd->add_option("--seed", a->seed, "seed of the first variation")->default_val(0);
+  cmd->add_option("--candidates", a->candidates,
                   "decode K token proposals per window and keep the one whose features are closest to the condition "
                   "(discrete runs; 1: the sampler's tokens alone; docs/results.md has the trade-off)")
       ->default_val(1)
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--stitch", stitch,
+  cmd->add_option("--stitch", a->stitch,
                   "how windows join: tokens (consecutive windows share their overlapping tokens; each window decoded, "
                   "frames blended), tokens-one-pass (the same tokens decoded in one pass) or crossfade (windows "
                   "retargeted independently, frames blended)")
       ->default_val("tokens")
       ->check(CLI::IsMember({"tokens", "tokens-one-pass", "crossfade"}));
-  cmd->add_flag("--stream", stream, "frames on stdin -> frames on stdout as they become final (token stitching: at most W + 1 frames behind per hop)");
-  cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
-  cmd->callback([] {
-    if (threads > 0) set_num_threads(threads);
-    FlowRun first = load_flow_run(model);
-    FlowRun second;
-    std::vector<Hop> hops{{&first, reverse}};
-    const kin::LoadedCharacter& in_lc = input_character(first, reverse);
-    if (!via.empty()) {
-      second = load_flow_run(via);
-      const std::string mid = output_character(first, reverse).character->name();
-      hops.push_back({&second, hop_direction(second, mid, "--via")});
-    }
-    const kin::LoadedCharacter& out_lc = output_character(*hops.back().run, hops.back().reverse);
-    RetargetOptions o;
-    o.condition = condition;
-    o.guidance = guidance;
-    o.steps = steps;
-    o.seed = seed;
-    o.sample = samples > 0;
-    o.candidates = candidates;
-    o.stitching = parse_stitching(stitch);
-    bool token_stream = o.stitching != Stitching::crossfade;
-    for (const Hop& h : hops) token_stream = token_stream && !h.run->is_continuous();
-    if (stream && token_stream) {
-      std::vector<StreamRetargeter> chain;
-      for (const Hop& h : hops) {
-        RetargetOptions ho = o;
-        ho.reverse = h.reverse;
-        chain.emplace_back(*h.run, ho);
-      }
-      // frames through every hop in turn; `tail` = true: end of input
-      auto pass = [&](kin::Motion m, bool tail) {
-        for (StreamRetargeter& s : chain) {
-          kin::Motion next;
-          next.fps = m.fps;
-          for (const kin::Pose& p : m.frames) {
-            kin::Motion got = s.push(p);
-            next.frames.insert(next.frames.end(), got.frames.begin(), got.frames.end());
-          }
-          if (tail) {
-            kin::Motion rest = s.finish();
-            next.frames.insert(next.frames.end(), rest.frames.begin(), rest.frames.end());
-          }
-          m = std::move(next);
-        }
-        if (!m.frames.empty()) write_frames(out_lc, m, std::cout);
-      };
-      std::string line;
-      int64_t lineno = 0;
-      while (std::getline(std::cin, line)) {
-        ++lineno;
-        if (!is_frame_line(line)) continue;
-        kin::Motion one;
-        one.fps = first.pair.fps;
-        one.frames.push_back(parse_frame(in_lc, line, lineno));
-        pass(std::move(one), false);
-      }
-      kin::Motion none;
-      none.fps = first.pair.fps;
-      pass(std::move(none), true);
-      return;
-    }
-    if (stream) {
-      const int64_t W = first.pair.window;
-      kin::Motion chunk;
-      chunk.fps = first.pair.fps;
-      std::string line;
-      int64_t lineno = 0;
-      auto flush = [&] {
-        if (chunk.frames.empty()) return;
-        write_frames(out_lc, run_hops(hops, chunk, o), std::cout);
-        chunk.frames.clear();
-      };
-      while (std::getline(std::cin, line)) {
-        ++lineno;
-        if (!is_frame_line(line)) continue;
-        chunk.frames.push_back(parse_frame(in_lc, line, lineno));
-        if (int64_t(chunk.frames.size()) == W) flush();
-      }
-      flush();
-      return;
-    }
-    if (input.empty() || out.empty()) throw std::runtime_error("--input and --out are required (unless --stream)");
-    const kin::Motion motion = vq::read_character_motion(in_lc, input, first.pair.fps);
-    const int n = std::max(1, samples);
-    for (int i = 0; i < n; ++i) {
-      o.seed = seed + static_cast<uint64_t>(i);
-      const kin::Motion result = run_hops(hops, motion, o);
-      const std::string path = variation_path(out, i, samples);
-      vq::write_character_motion(out_lc, result, path);
-      std::fprintf(stderr, "retarget: %s -> %s: %zu frames -> %s\n", in_lc.character->name().c_str(),
-                   out_lc.character->name().c_str(), result.frames.size(), path.c_str());
-    }
-  });
+  cmd->add_flag("--stream", a->stream, "frames on stdin -> frames on stdout as they become final (token stitching: at most W + 1 frames behind per hop)");
+  cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
+  cmd->callback([a] { run_retarget(*a); });
 }
 
 }  // namespace

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cstdio>
 #include <map>
+#include <memory>
 #include <string>
 
 #include "cli/command_registry.h"
@@ -19,7 +20,7 @@
 
 namespace {
 
-struct SynthOptions {
+struct SynthArgs {
   int clips = 20;
   uint64_t seed = 0;
   std::string out;
@@ -29,7 +30,7 @@ struct SynthOptions {
   bool report = false;
 };
 
-void run_synth(const SynthOptions& o) {
+void run_synth(const SynthArgs& o) {
   using namespace mf::kin;
   const std::vector<SynthRequest> kinds = parse_synth_kinds(o.kinds);
   if (o.clips < 1) throw SynthError("--clips must be at least 1, got " + std::to_string(o.clips));
@@ -84,20 +85,20 @@ void run_synth(const SynthOptions& o) {
 }
 
 void add_synth(CLI::App& app) {
-  auto opt = std::make_shared<SynthOptions>();
-  CLI::App* c = app.add_subcommand("synth", "Synthesise procedural human motion clips (BVH + clips.csv) on the built-in human");
-  c->add_option("--clips", opt->clips, "number of clips")->capture_default_str();
-  c->add_option("--seed", opt->seed, "random seed (same seed, same clips)")->capture_default_str();
-  c->add_option("--out", opt->out, "output folder")->required();
-  c->add_option("--kinds", opt->kinds,
+  auto a = std::make_shared<SynthArgs>();
+  auto* cmd = app.add_subcommand("synth", "Synthesise procedural human motion clips (BVH + clips.csv) on the built-in human");
+  cmd->add_option("--clips", a->clips, "number of clips")->capture_default_str();
+  cmd->add_option("--seed", a->seed, "random seed (same seed, same clips)")->capture_default_str();
+  cmd->add_option("--out", a->out, "output folder")->required();
+  cmd->add_option("--kinds", a->kinds,
                 "comma-separated kinds cycled in order: walk, run, turn, side-step, backward, jump, crouch-walk, "
                 "wave-left, wave-right, wave-both, reach, punch, lift-box, clap (a gesture may end in +walk or +stand); "
                 "groups all, locomotion, upper-body")
       ->capture_default_str();
-  c->add_option("--seconds", opt->seconds, "seconds per clip (2-600)")->capture_default_str();
-  c->add_option("--fps", opt->fps, "frames per second (10-240)")->capture_default_str();
-  c->add_flag("--report", opt->report, "print the quality measures of every clip");
-  c->callback([opt] { run_synth(*opt); });
+  cmd->add_option("--seconds", a->seconds, "seconds per clip (2-600)")->capture_default_str();
+  cmd->add_option("--fps", a->fps, "frames per second (10-240)")->capture_default_str();
+  cmd->add_flag("--report", a->report, "print the quality measures of every clip");
+  cmd->callback([a] { run_synth(*a); });
 }
 
 }  // namespace

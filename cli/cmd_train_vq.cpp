@@ -31,64 +31,73 @@ std::string hex64(uint64_t v) {
   return buf;
 }
 
+struct TrainVqArgs {
+  std::string dataset_path;
+  std::string config = "cpu";
+  std::string out;
+  bool resume = false;
+  int threads = 0;
+  int window_stride = 4;
+  int64_t iterations = 0;
+  cli::DataParallelOptions parallel;
+};
+
+void run_train_vq(const TrainVqArgs& a) {
+  if (a.threads > 0) set_num_threads(a.threads);
+  // Under mpirun (and built with MPI): data parallel over the ranks; else this process alone.
+  cli::TrainingCommunicator world = cli::make_training_communicator(a.threads, a.parallel.comm_timeout);
+  Communicator& comm = world.get();
+  const bool root = comm.is_root();
+  const kin::Dataset ds = kin::Dataset::load(a.dataset_path);
+  VqConfig cfg = load_vq_config(a.config, ds.character());
+  if (a.iterations > 0) cfg.train.iterations = a.iterations;
+  const kin::FeatureLayout& layout = ds.layout();
+  cfg.arch.input_dim = layout.dim;
+  if (a.window_stride < 1) throw std::runtime_error("--window-stride must be >= 1");
+  VqTrainData data;
+  data.train = ds.windows(kin::SplitPart::Train, static_cast<int>(cfg.train.window), a.window_stride).data;
+  if (data.train.size(0) == 0) throw std::runtime_error(a.dataset_path + ": no training windows of " +
+                                                        std::to_string(cfg.train.window) + " frames");
+  data.eval = ds.windows(kin::SplitPart::Eval, static_cast<int>(cfg.train.window), static_cast<int>(cfg.train.eval_stride)).data;
+  data.position_offset = layout.position_offset;
+  data.position_count = 3 * (layout.num_bodies - 1);
+  for (int64_t c = 0; c < data.position_count; ++c) data.position_std.push_back(ds.stats().std[data.position_offset + c]);
+  VqRunOptions o;
+  o.run_dir = a.out;
+  o.resume = a.resume;
+  o.comm = &comm;
+  o.accumulate = a.parallel.accumulate;
+  o.stop_after = a.parallel.stop_after;
+  cli::report_data_parallel("train-vq", comm, a.parallel.accumulate, cfg.train.batch);
+  const double fps = ds.clips().empty() ? 30.0 : ds.clips()[0].fps;
+  o.identity = {{"character", ds.character()}, {"spec_hash", hex64(ds.spec_hash())}, {"dim", layout.dim},
+                {"fps", fps}, {"stats", ds.stats().to_json()}};
+  if (root) std::fprintf(stderr, "train-vq: %s, config %s (width %lld, codes %lld x %lld), %lld training windows, %lld held out, %d threads\n",
+               ds.character().c_str(), cfg.name.c_str(), (long long)cfg.arch.width, (long long)cfg.arch.nb_code,
+               (long long)cfg.arch.code_dim, (long long)data.train.size(0),
+               (long long)(data.eval.defined() ? data.eval.size(0) : 0), num_threads());
+  VqTrainResult r = train_vq(cfg, data, o);
+  if (!root) return;  // rank 0 reports
+  std::printf("steps %lld in %.1f s\n", (long long)r.steps, r.seconds);
+  std::printf("%s reconstruction: MPJPE %.2f mm over %lld windows, smooth-L1 %.5f\n",
+              r.eval.held_out ? "held-out" : "training (no eval split)", r.eval.mpjpe_mm, (long long)r.eval.windows,
+              r.eval.recon_loss);
+  std::printf("codebook usage: %lld / %lld codes (%.1f %%), perplexity %.1f\n", (long long)r.eval.codes_used,
+              (long long)cfg.arch.nb_code, 100.0 * r.eval.usage, r.eval.perplexity);
+}
+
 void add_train_vq(CLI::App& app) {
+  auto a = std::make_shared<TrainVqArgs>();
   auto* cmd = app.add_subcommand("train-vq", "Train a character's VQ-VAE motion tokenizer");
-  static std::string dataset_path, config = "cpu", out;
-  static bool resume = false;
-  static int threads = 0, window_stride = 4;
-  static int64_t iterations = 0;
-  static cli::DataParallelOptions parallel;
-  cmd->add_option("--dataset", dataset_path, "dataset file (moreflow prepare / dataset build)")->required();
-  cmd->add_option("--config", config, "tokenizer config: paper, cpu or a .json file")->default_val("cpu");
-  cmd->add_option("--out", out, "run directory (config.json, log.csv, checkpoints/)")->required();
-  cmd->add_flag("--resume", resume, "continue from RUN_DIR's latest checkpoint (bit-identical to an uninterrupted run)");
-  cmd->add_option("--threads", threads, "OpenMP threads (0: the default)")->default_val(0);
-  cmd->add_option("--window-stride", window_stride, "frames between training window starts")->default_val(4);
-  cmd->add_option("--iterations", iterations, "override the config's iteration count (0: keep)")->default_val(0);
-  cli::add_data_parallel_options(cmd, parallel);
-  cmd->callback([] {
-    if (threads > 0) set_num_threads(threads);
-    // Under mpirun (and built with MPI): data parallel over the ranks; else this process alone.
-    cli::TrainingCommunicator world = cli::make_training_communicator(threads, parallel.comm_timeout);
-    Communicator& comm = world.get();
-    const bool root = comm.is_root();
-    const kin::Dataset ds = kin::Dataset::load(dataset_path);
-    VqConfig cfg = load_vq_config(config, ds.character());
-    if (iterations > 0) cfg.train.iterations = iterations;
-    const kin::FeatureLayout& layout = ds.layout();
-    cfg.arch.input_dim = layout.dim;
-    if (window_stride < 1) throw std::runtime_error("--window-stride must be >= 1");
-    VqTrainData data;
-    data.train = ds.windows(kin::SplitPart::Train, static_cast<int>(cfg.train.window), window_stride).data;
-    if (data.train.size(0) == 0) throw std::runtime_error(dataset_path + ": no training windows of " +
-                                                          std::to_string(cfg.train.window) + " frames");
-    data.eval = ds.windows(kin::SplitPart::Eval, static_cast<int>(cfg.train.window), static_cast<int>(cfg.train.eval_stride)).data;
-    data.position_offset = layout.position_offset;
-    data.position_count = 3 * (layout.num_bodies - 1);
-    for (int64_t c = 0; c < data.position_count; ++c) data.position_std.push_back(ds.stats().std[data.position_offset + c]);
-    VqRunOptions o;
-    o.run_dir = out;
-    o.resume = resume;
-    o.comm = &comm;
-    o.accumulate = parallel.accumulate;
-    o.stop_after = parallel.stop_after;
-    cli::report_data_parallel("train-vq", comm, parallel.accumulate, cfg.train.batch);
-    const double fps = ds.clips().empty() ? 30.0 : ds.clips()[0].fps;
-    o.identity = {{"character", ds.character()}, {"spec_hash", hex64(ds.spec_hash())}, {"dim", layout.dim},
-                  {"fps", fps}, {"stats", ds.stats().to_json()}};
-    if (root) std::fprintf(stderr, "train-vq: %s, config %s (width %lld, codes %lld x %lld), %lld training windows, %lld held out, %d threads\n",
-                 ds.character().c_str(), cfg.name.c_str(), (long long)cfg.arch.width, (long long)cfg.arch.nb_code,
-                 (long long)cfg.arch.code_dim, (long long)data.train.size(0),
-                 (long long)(data.eval.defined() ? data.eval.size(0) : 0), num_threads());
-    VqTrainResult r = train_vq(cfg, data, o);
-    if (!root) return;  // rank 0 reports
-    std::printf("steps %lld in %.1f s\n", (long long)r.steps, r.seconds);
-    std::printf("%s reconstruction: MPJPE %.2f mm over %lld windows, smooth-L1 %.5f\n",
-                r.eval.held_out ? "held-out" : "training (no eval split)", r.eval.mpjpe_mm, (long long)r.eval.windows,
-                r.eval.recon_loss);
-    std::printf("codebook usage: %lld / %lld codes (%.1f %%), perplexity %.1f\n", (long long)r.eval.codes_used,
-                (long long)cfg.arch.nb_code, 100.0 * r.eval.usage, r.eval.perplexity);
-  });
+  cmd->add_option("--dataset", a->dataset_path, "dataset file (moreflow prepare / dataset build)")->required();
+  cmd->add_option("--config", a->config, "tokenizer config: paper, cpu or a .json file")->default_val("cpu");
+  cmd->add_option("--out", a->out, "run directory (config.json, log.csv, checkpoints/)")->required();
+  cmd->add_flag("--resume", a->resume, "continue from RUN_DIR's latest checkpoint (bit-identical to an uninterrupted run)");
+  cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
+  cmd->add_option("--window-stride", a->window_stride, "frames between training window starts")->default_val(4);
+  cmd->add_option("--iterations", a->iterations, "override the config's iteration count (0: keep)")->default_val(0);
+  cli::add_data_parallel_options(cmd, a->parallel);
+  cmd->callback([a] { run_train_vq(*a); });
 }
 
 }  // namespace
