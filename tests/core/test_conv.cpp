@@ -16,27 +16,12 @@
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
 #include "tests/support/gradcheck.h"
+#include "tests/support/random_data.h"
+#include "tests/support/restore_guards.h"
 
 using namespace mf;
 
 namespace {
-
-// Restores the ISA level and the thread count on scope exit.
-struct ConvIsaRestore {
-  Isa isa = active_isa();
-  ~ConvIsaRestore() { set_isa_for_testing(isa); }
-};
-struct ConvThreadRestore {
-  int threads = num_threads();
-  ~ConvThreadRestore() { set_num_threads(threads); }
-};
-
-Tensor conv_random_float(const Shape& s, uint64_t seed) {
-  Tensor t = Tensor::empty(s);
-  Rng rng(seed);
-  for (int64_t i = 0; i < t.numel(); ++i) t.data()[i] = rng.uniform(-1.0f, 1.0f);
-  return t;
-}
 
 std::vector<double> to_double(const Tensor& t) {
   Tensor c = t.contiguous();
@@ -53,7 +38,7 @@ TEST_CASE("conv1d: forward and backward match PyTorch float64 (stride 2, dilatio
   test::Fixture fx("conv_linear.mfx");
   const int64_t cases = fixture_int(fx["counts"], 0);
   REQUIRE(cases >= 6);
-  ConvIsaRestore restore;
+  test::IsaRestore restore;
   for (Isa isa : available_isas()) {
     set_isa_for_testing(isa);
     for (int64_t c = 0; c < cases; ++c) {
@@ -125,7 +110,7 @@ TEST_CASE("conv1d: fast kernels match the naive reference on awkward sizes, ever
   cases.push_back({5, 2, 3, 300, 3, 1, 3, 3});  // 3 samples per chunk: chunks of 3 and 2
   cases.push_back({3, 2, 3, 1100, 1, 1, 0, 1}); // T_out > 1024: one sample per chunk, pointwise in place
   cases.push_back({4, 2, 3, 1100, 3, 2, 0, 1}); // T_out = 549: one sample per chunk, stride 2
-  ConvIsaRestore restore;
+  test::IsaRestore restore;
   uint64_t seed = 7;
   for (const Case& c : cases) {
     Conv1dGeometry g;
@@ -143,8 +128,8 @@ TEST_CASE("conv1d: fast kernels match the naive reference on awkward sizes, ever
     CAPTURE(c.k);
     CAPTURE(c.stride);
     CAPTURE(c.dilation);
-    Tensor x = conv_random_float({c.n, c.ci, c.t}, seed++), w = conv_random_float({c.co, c.ci, c.k}, seed++);
-    Tensor b = conv_random_float({c.co}, seed++), dy = conv_random_float({c.n, c.co, To}, seed++);
+    Tensor x = test::uniform_tensor({c.n, c.ci, c.t}, seed++), w = test::uniform_tensor({c.co, c.ci, c.k}, seed++);
+    Tensor b = test::uniform_tensor({c.co}, seed++), dy = test::uniform_tensor({c.n, c.co, To}, seed++);
     // Double reference on the float inputs.
     std::vector<double> xd = to_double(x), wd = to_double(w), bd = to_double(b), dyd = to_double(dy);
     std::vector<double> y_ref(static_cast<size_t>(c.n * c.co * To)), dx_ref(xd.size(), 0.5), dw_ref(wd.size(), -0.25),
@@ -183,10 +168,10 @@ TEST_CASE("conv1d: fast kernels match the naive reference on awkward sizes, ever
 TEST_CASE("conv1d: forward and backward are bit-identical at 1 and 2 threads") {
   // Big enough that every parallel loop (im2col, col2im, permutes, bias sums, GEMM) takes its
   // parallel branch; T_out = 100, so 10 samples per chunk and two chunks (10 + 6).
-  ConvThreadRestore restore;
+  test::ThreadRestore restore;
   const int64_t N = 16, Ci = 64, Co = 48, T = 100, K = 3;
-  Tensor x0 = conv_random_float({N, Ci, T}, 1), w0 = conv_random_float({Co, Ci, K}, 2), b0 = conv_random_float({Co}, 3);
-  Tensor dy = conv_random_float({N, Co, T}, 4);
+  Tensor x0 = test::uniform_tensor({N, Ci, T}, 1), w0 = test::uniform_tensor({Co, Ci, K}, 2), b0 = test::uniform_tensor({Co}, 3);
+  Tensor dy = test::uniform_tensor({N, Co, T}, 4);
   std::vector<float> out[2][4];
   for (int threads = 1; threads <= 2; ++threads) {
     set_num_threads(threads);
@@ -240,8 +225,8 @@ TEST_CASE("conv1d: bad arguments throw ShapeError naming conv1d and the shapes")
 
 TEST_CASE("conv1d: strided (non-contiguous) inputs give the same values and gradients") {
   // x as a transposed view of [N, T, C] storage: conv1d copies it once; values must not change.
-  Tensor xt = conv_random_float({2, 9, 3}, 11);  // [N, T, C]
-  Tensor w = conv_random_float({4, 3, 3}, 12);
+  Tensor xt = test::uniform_tensor({2, 9, 3}, 11);  // [N, T, C]
+  Tensor w = test::uniform_tensor({4, 3, 3}, 12);
   Tensor x_view = xt.transpose_last2();        // [N, C, T], strided
   Tensor y1 = conv1d(x_view, w, Tensor(), 2, 1, 1);
   Tensor y2 = conv1d(x_view.contiguous(), w, Tensor(), 2, 1, 1);
@@ -264,7 +249,7 @@ TEST_CASE("upsample_nearest_x2: matches PyTorch, gradcheck, awkward sizes, error
   CHECK_GRADCHECK([](const std::vector<TensorD>& in) { return upsample_nearest_x2(in[0]); },
                   std::vector<TensorD>{test::random_input({2, 3, 4}, 21)});
   for (int64_t t : {1, 3, 7, 15, 16, 17, 33, 255, 513, 1000}) {
-    Tensor xs = conv_random_float({2, 3, t}, static_cast<uint64_t>(t));
+    Tensor xs = test::uniform_tensor({2, 3, t}, static_cast<uint64_t>(t));
     Tensor ys = upsample_nearest_x2(xs);
     REQUIRE(ys.shape() == Shape{2, 3, 2 * t});
     bool ok = true;

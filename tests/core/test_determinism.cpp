@@ -14,6 +14,8 @@
 #include "core/parallel.h"
 #include "core/rng.h"
 #include "tests/support/check.h"
+#include "tests/support/random_data.h"
+#include "tests/support/restore_guards.h"
 
 #if __has_include("core/ops/linalg.h")
 #include "core/ops/linalg.h"
@@ -42,20 +44,8 @@ namespace {
 
 using Outputs = std::vector<std::vector<float>>;
 
-struct ThreadRestore {
-  int saved = num_threads();
-  ~ThreadRestore() { set_num_threads(saved); }
-};
-
-std::vector<float> uniform_floats(int64_t n, uint64_t seed, float lo, float hi) {
-  Rng rng(seed);
-  std::vector<float> v(static_cast<size_t>(n));
-  for (auto& e : v) e = rng.uniform(lo, hi);
-  return v;
-}
-
 Tensor uniform_tensor(const Shape& s, uint64_t seed, float lo = -1, float hi = 1, bool requires_grad = false) {
-  const std::vector<float> v = uniform_floats(s.numel(), seed, lo, hi);
+  const std::vector<float> v = test::uniform_floats(s.numel(), seed, lo, hi);
   Tensor t = Tensor::from(s, v.data());
   if (requires_grad) t.set_requires_grad(true);
   return t;
@@ -71,7 +61,7 @@ std::vector<float> values(const Tensor& t) {
 template <class F>
 void check_thread_invariance(const char* what, F&& f) {
   INFO(std::string(what));
-  ThreadRestore restore;
+  test::ThreadRestore restore;
   set_num_threads(1);
   const Outputs one = f();
   set_num_threads(2);
@@ -120,8 +110,8 @@ TEST_CASE("determinism: layer_norm forward and all gradients, 1 vs 2 threads") {
   });
   check_thread_invariance("layer_norm_backward_params kernel, 5000 rows", [] {
     const int64_t rows = 5000, D = 64;
-    const auto dy = uniform_floats(rows * D, 9, -1, 1), x = uniform_floats(rows * D, 10, -1, 1);
-    const auto mean = uniform_floats(rows, 11, -0.1f, 0.1f), rstd = uniform_floats(rows, 12, 0.5f, 2.0f);
+    const auto dy = test::uniform_floats(rows * D, 9, -1, 1), x = test::uniform_floats(rows * D, 10, -1, 1);
+    const auto mean = test::uniform_floats(rows, 11, -0.1f, 0.1f), rstd = test::uniform_floats(rows, 12, 0.5f, 2.0f);
     std::vector<float> dgamma(D, 0.0f), dbeta(D, 0.0f);
     layer_norm_backward_params(dgamma.data(), dbeta.data(), dy.data(), x.data(), mean.data(), rstd.data(), rows, D);
     return Outputs{dgamma, dbeta};

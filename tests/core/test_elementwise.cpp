@@ -24,35 +24,14 @@
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
 #include "tests/support/gradcheck.h"
+#include "tests/support/random_data.h"
+#include "tests/support/restore_guards.h"
 
 using namespace mf;
 
 namespace {
 
-// Restores the ISA level / thread count a test changes.
-struct IsaRestore {
-  Isa saved = active_isa();
-  ~IsaRestore() { set_isa_for_testing(saved); }
-};
-struct ThreadRestore {
-  int saved = num_threads();
-  ~ThreadRestore() { set_num_threads(saved); }
-};
-
-constexpr int64_t kAwkwardSizes[] = {1, 3, 7, 15, 16, 17, 33, 255, 513, 1000};
-
-std::vector<float> uniform_floats(int64_t n, uint64_t seed, float lo, float hi) {
-  Rng rng(seed);
-  std::vector<float> v(static_cast<size_t>(n));
-  for (auto& e : v) e = rng.uniform(lo, hi);
-  return v;
-}
 std::vector<double> to_double(const std::vector<float>& v) { return std::vector<double>(v.begin(), v.end()); }
-
-Tensor uniform_tensor(const Shape& s, uint64_t seed, float lo = -1, float hi = 1) {
-  const std::vector<float> v = uniform_floats(s.numel(), seed, lo, hi);
-  return Tensor::from(s, v.data());
-}
 
 // Moves every element at least `gap` away from each kink (finite differences must not straddle one).
 void push_away_from(TensorD& x, const std::vector<double>& kinks, double gap) {
@@ -176,7 +155,7 @@ TEST_CASE("elementwise: operators and scalar ops, values and gradients") {
     CHECK_ALLCLOSE(a / 2.5, div(a, s), 0.0, 0.0);
     CHECK_ALLCLOSE(2.5 / a, div(s, a), 0.0, 0.0);
     // float tensors take double literals as float scalars
-    const Tensor f = uniform_tensor({7}, 13, 0.5f, 1.5f);
+    const Tensor f = test::uniform_tensor({7}, 13, 0.5f, 1.5f);
     CHECK_ALLCLOSE(f * 2.0, mul_scalar(f, 2.0f), 0.0, 0.0);
     CHECK_ALLCLOSE(1.0 - f, rsub_scalar(1.0f, f), 0.0, 0.0);
     CHECK_FALSE((a + b).requires_grad());
@@ -253,8 +232,8 @@ TEST_CASE("elementwise: unary math and activations, gradients (double, finite di
 
 TEST_CASE("elementwise: unary math forward values (float) against <cmath>") {
   const int64_t n = 257;
-  const Tensor xp = uniform_tensor({n}, 21, 0.01f, 4.0f);   // positive
-  const Tensor xs = uniform_tensor({n}, 22, -4.0f, 4.0f);   // signed
+  const Tensor xp = test::uniform_tensor({n}, 21, 0.01f, 4.0f);   // positive
+  const Tensor xs = test::uniform_tensor({n}, 22, -4.0f, 4.0f);   // signed
   auto check = [&](const char* name, const Tensor& y, const Tensor& x, float (*f)(float)) {
     INFO("name: " << std::string(name));
     Tensor ref = Tensor::empty(x.shape());
@@ -281,7 +260,7 @@ TEST_CASE("elementwise: unary math forward values (float) against <cmath>") {
 }
 
 TEST_CASE("elementwise: special values (inf, NaN) in the float kernels") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   const float inf = INFINITY, nan = NAN;
   const float x[6] = {inf, -inf, nan, 0.0f, 100.0f, -100.0f};
   for (Isa isa : available_isas()) {
@@ -316,7 +295,7 @@ TEST_CASE("elementwise: special values (inf, NaN) in the float kernels") {
 // Against PyTorch.
 
 TEST_CASE("activations: forward and backward match PyTorch (fixture, every ISA level)") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   const test::Fixture fx("elementwise.mfx");
   using OpF = std::function<Tensor(const Tensor&)>;
   using OpD = std::function<TensorD(const TensorD&)>;
@@ -373,14 +352,14 @@ namespace {
 // path to atol + rtol.
 template <class Run>
 void check_kernel(const char* name, const Run& run, float lo, float hi, double atol, double rtol, bool exact) {
-  IsaRestore restore;
+  test::IsaRestore restore;
   INFO("name: " << std::string(name));
   uint64_t seed = 1000;
-  for (int64_t n : kAwkwardSizes) {
+  for (int64_t n : test::kAwkwardSizes) {
     CAPTURE(n);
-    const std::vector<float> in0 = uniform_floats(n, seed++, lo, hi);
-    const std::vector<float> in1 = uniform_floats(n, seed++, -1.0f, 1.0f);
-    const std::vector<float> out0 = uniform_floats(n, seed++, -1.0f, 1.0f);
+    const std::vector<float> in0 = test::uniform_floats(n, seed++, lo, hi);
+    const std::vector<float> in1 = test::uniform_floats(n, seed++, -1.0f, 1.0f);
+    const std::vector<float> out0 = test::uniform_floats(n, seed++, -1.0f, 1.0f);
     std::vector<double> ref = to_double(out0);
     const std::vector<double> in0d = to_double(in0), in1d = to_double(in1);
     run(ref.data(), in0d.data(), in1d.data(), n);
@@ -444,10 +423,10 @@ TEST_CASE("kernels: activation forward/backward, every ISA level vs scalar and d
 TEST_CASE("kernels: binary forward/backward over broadcast layouts, every ISA level, awkward sizes") {
   // Layouts over [rows, n]: flat contiguous/contiguous, a row broadcast of b, a column broadcast
   // of b (one value per row), a scalar a.
-  IsaRestore restore;
+  test::IsaRestore restore;
   const BinaryOp ops[] = {BinaryOp::Add, BinaryOp::Sub, BinaryOp::Mul, BinaryOp::Div};
   uint64_t seed = 2000;
-  for (int64_t n : kAwkwardSizes) {
+  for (int64_t n : test::kAwkwardSizes) {
     const int64_t rows = 3;
     std::vector<BroadcastLayout> layouts;
     layouts.push_back(flat_layout(rows * n, 1, 1));
@@ -461,10 +440,10 @@ TEST_CASE("kernels: binary forward/backward over broadcast layouts, every ISA le
     col.b_strides[0] = 1, col.b_strides[1] = 0;
     layouts.push_back(col);
     layouts.push_back(flat_layout(rows * n, 0, 1));  // a is one value
-    const std::vector<float> a = uniform_floats(rows * n, seed++, -2, 2);
-    const std::vector<float> b = uniform_floats(rows * n, seed++, 0.5f, 2);  // away from 0
-    const std::vector<float> g = uniform_floats(rows * n, seed++, -1, 1);
-    const std::vector<float> init = uniform_floats(rows * n, seed++, -1, 1);
+    const std::vector<float> a = test::uniform_floats(rows * n, seed++, -2, 2);
+    const std::vector<float> b = test::uniform_floats(rows * n, seed++, 0.5f, 2);  // away from 0
+    const std::vector<float> g = test::uniform_floats(rows * n, seed++, -1, 1);
+    const std::vector<float> init = test::uniform_floats(rows * n, seed++, -1, 1);
     const std::vector<double> ad = to_double(a), bd = to_double(b), gd = to_double(g);
     for (const BinaryOp op : ops)
       for (size_t li = 0; li < layouts.size(); ++li) {
@@ -502,7 +481,7 @@ TEST_CASE("kernels: binary forward/backward over broadcast layouts, every ISA le
 
 TEST_CASE("kernels: erf and activation accuracy on dense grids (every ISA level)") {
   // The bounds stated in core/kernels/isa_elementwise.cpp.
-  IsaRestore restore;
+  test::IsaRestore restore;
   const int64_t n = 200001;
   std::vector<float> x(n), y(n);
   for (Isa isa : available_isas()) {
@@ -542,10 +521,10 @@ TEST_CASE("kernels: erf and activation accuracy on dense grids (every ISA level)
 
 TEST_CASE("kernels: an element's result does not depend on where its range starts or ends") {
   // The property that makes the chunked parallel loops thread-count independent.
-  IsaRestore restore;
+  test::IsaRestore restore;
   const int64_t n = 1000;
-  const std::vector<float> x = uniform_floats(n, 77, -8, 8);
-  const std::vector<float> dy = uniform_floats(n, 78, -1, 1);
+  const std::vector<float> x = test::uniform_floats(n, 77, -8, 8);
+  const std::vector<float> dy = test::uniform_floats(n, 78, -1, 1);
   using Fwd = void (*)(float*, const float*, int64_t);
   using Bwd = void (*)(float*, const float*, const float*, int64_t);
   const std::pair<const char*, Fwd> fwds[] = {{"gelu", gelu_forward<float>},     {"silu", silu_forward<float>},
@@ -583,12 +562,12 @@ TEST_CASE("kernels: an element's result does not depend on where its range start
 }
 
 TEST_CASE("elementwise: bit-identical results with 1 and 2 threads (large ops, forward and backward)") {
-  ThreadRestore restore_threads;
-  IsaRestore restore_isa;
+  test::ThreadRestore restore_threads;
+  test::IsaRestore restore_isa;
   // Sizes above worth_parallel() so the pool really splits the work.
-  const Tensor a = uniform_tensor({300, 1001}, 31, -4, 4);
-  const Tensor b_row = uniform_tensor({1001}, 32, 0.5f, 2);
-  const Tensor b_col = uniform_tensor({300, 1}, 33, 0.5f, 2);
+  const Tensor a = test::uniform_tensor({300, 1001}, 31, -4, 4);
+  const Tensor b_row = test::uniform_tensor({1001}, 32, 0.5f, 2);
+  const Tensor b_col = test::uniform_tensor({300, 1}, 33, 0.5f, 2);
   auto run = [&]() {
     std::vector<std::vector<float>> out;
     Tensor x = a.clone().detach();

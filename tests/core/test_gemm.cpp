@@ -19,29 +19,15 @@
 #include "core/parallel.h"
 #include "core/rng.h"
 #include "tests/support/check.h"
+#include "tests/support/random_data.h"
+#include "tests/support/restore_guards.h"
 
 using namespace mf;
 
 namespace {
 
-struct IsaRestore {
-  Isa saved = active_isa();
-  ~IsaRestore() { set_isa_for_testing(saved); }
-};
-struct ThreadRestore {
-  int saved = num_threads();
-  ~ThreadRestore() { set_num_threads(saved); }
-};
-
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr float kSentinel = -12345.5f;  // fills C's padding columns (ldc > N): must survive
-
-std::vector<float> uniform_floats(int64_t n, uint64_t seed, float lo = -1.0f, float hi = 1.0f) {
-  Rng rng(seed);
-  std::vector<float> v(static_cast<size_t>(n));
-  for (auto& e : v) e = rng.uniform(lo, hi);
-  return v;
-}
 
 // One GEMM problem: op(A) [M, K], op(B) [K, N], C [M, N] with leading dimensions >= the minimum.
 struct Problem {
@@ -70,10 +56,10 @@ struct Operands {
 Operands make_operands(const Problem& p, uint64_t seed) {
   Operands o;
   const int64_t a_rows = p.ta ? p.K : p.M, b_rows = p.tb ? p.N : p.K;
-  o.A = uniform_floats(a_rows * p.lda(), seed * 4 + 1);
-  o.B = uniform_floats(b_rows * p.ldb(), seed * 4 + 2);
-  o.C0 = uniform_floats(p.M * p.ldc(), seed * 4 + 3);
-  o.bias = uniform_floats(p.N, seed * 4 + 4);
+  o.A = test::uniform_floats(a_rows * p.lda(), seed * 4 + 1);
+  o.B = test::uniform_floats(b_rows * p.ldb(), seed * 4 + 2);
+  o.C0 = test::uniform_floats(p.M * p.ldc(), seed * 4 + 3);
+  o.bias = test::uniform_floats(p.N, seed * 4 + 4);
   for (int64_t i = 0; i < p.M; ++i)
     for (int64_t j = 0; j < p.ldc(); ++j) {
       float& c = o.C0[i * p.ldc() + j];
@@ -130,7 +116,7 @@ void check_against_reference(const Problem& p, const std::vector<float>& C, cons
 void check_every_isa(const Problem& p, uint64_t seed) {
   const Operands o = make_operands(p, seed);
   const std::vector<double> ref = reference(p, o);
-  IsaRestore restore;
+  test::IsaRestore restore;
   for (Isa isa : available_isas()) {
     set_isa_for_testing(isa);
     CAPTURE(isa_name(isa));
@@ -165,7 +151,7 @@ TEST_CASE("gemm: awkward shapes, all transposes, every ISA (direct and packed pa
 }
 
 TEST_CASE("gemm: shapes crossing each ISA's register tile and cache blocks") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   uint64_t seed = 1000;
   for (Isa isa : available_isas()) {
     set_isa_for_testing(isa);
@@ -206,7 +192,7 @@ TEST_CASE("gemm: alpha, beta and padded leading dimensions") {
 }
 
 TEST_CASE("gemm: beta == 0 with NaN-filled C gives finite output") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   for (Isa isa : available_isas()) {
     set_isa_for_testing(isa);
     CAPTURE(isa_name(isa));
@@ -246,13 +232,13 @@ TEST_CASE("gemm_ex: bias and bias+ReLU epilogues, every ISA") {
 }
 
 TEST_CASE("gemm: K == 0 and alpha == 0 scale C and read neither A nor B") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   for (Isa isa : available_isas()) {
     set_isa_for_testing(isa);
     CAPTURE(isa_name(isa));
     const int64_t M = 9, N = 21, K = 300;
     std::vector<float> A(M * K, kNaN), B(K * N, kNaN);
-    const std::vector<float> C0 = uniform_floats(M * N, 5), bias = uniform_floats(N, 6);
+    const std::vector<float> C0 = test::uniform_floats(M * N, 5), bias = test::uniform_floats(N, 6);
     for (float beta : {0.0f, 1.0f, -2.0f}) {
       std::vector<float> C = C0, expect(M * N);
       for (int64_t i = 0; i < M * N; ++i) expect[i] = beta == 0.0f ? 0.0f : beta * C0[i];
@@ -279,8 +265,8 @@ TEST_CASE("gemm: K == 0 and alpha == 0 scale C and read neither A nor B") {
 }
 
 TEST_CASE("gemm: bit-identical results with 1 and 2 threads, every ISA") {
-  IsaRestore isa_restore;
-  ThreadRestore thread_restore;
+  test::IsaRestore isa_restore;
+  test::ThreadRestore thread_restore;
   uint64_t seed = 4000;
   // Row split, column split (thin M, wide N), several K blocks, and a shape near the threshold.
   const int64_t shapes[][3] = {{200, 150, 600}, {20, 2000, 100}, {513, 255, 17}, {100, 100, 100}};
@@ -345,8 +331,8 @@ TEST_CASE("gemm: double version matches gemm_reference") {
       const bool ta = t & 1, tb = (t >> 1) & 1;
       const int64_t M = 13, N = 18, K = 23;
       const int64_t lda = (ta ? M : K) + 2, ldb = (tb ? K : N) + 1, ldc = N + 3;
-      std::vector<float> af = uniform_floats((ta ? K : M) * lda, seed++), bf = uniform_floats((tb ? N : K) * ldb, seed++),
-                         cf = uniform_floats(M * ldc, seed++);
+      std::vector<float> af = test::uniform_floats((ta ? K : M) * lda, seed++), bf = test::uniform_floats((tb ? N : K) * ldb, seed++),
+                         cf = test::uniform_floats(M * ldc, seed++);
       std::vector<double> A(af.begin(), af.end()), B(bf.begin(), bf.end()), C(cf.begin(), cf.end()), ref = C;
       gemm(ta, tb, M, N, K, -1.5, A.data(), lda, B.data(), ldb, beta, C.data(), ldc);
       gemm_reference(ta, tb, M, N, K, -1.5, A.data(), lda, B.data(), ldb, beta, ref.data(), ldc);
@@ -355,7 +341,7 @@ TEST_CASE("gemm: double version matches gemm_reference") {
 }
 
 TEST_CASE("gemm: fma_peak_probe counts 12 vector FMAs per iteration") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   for (Isa isa : available_isas()) {
     set_isa_for_testing(isa);
     CAPTURE(isa_name(isa));

@@ -18,26 +18,12 @@
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
 #include "tests/support/gradcheck.h"
+#include "tests/support/random_data.h"
+#include "tests/support/restore_guards.h"
 
 using namespace mf;
 
 namespace {
-
-struct LinalgIsaRestore {
-  Isa isa = active_isa();
-  ~LinalgIsaRestore() { set_isa_for_testing(isa); }
-};
-struct LinalgThreadRestore {
-  int threads = num_threads();
-  ~LinalgThreadRestore() { set_num_threads(threads); }
-};
-
-Tensor linalg_random_float(const Shape& s, uint64_t seed) {
-  Tensor t = Tensor::empty(s);
-  Rng rng(seed);
-  for (int64_t i = 0; i < t.numel(); ++i) t.data()[i] = rng.uniform(-1.0f, 1.0f);
-  return t;
-}
 
 // out [batch, M, N] = a [batch, M, K] · b [batch or 1, K, N] in double from contiguous float
 // copies (gemm_reference, the naive triple loop).
@@ -110,7 +96,7 @@ TEST_CASE("matmul: gradcheck in double (2-D, batched, shared b, transposed and o
 }
 
 TEST_CASE("matmul: transposed views are read in place (no contiguous copy on the tape)") {
-  Tensor a_store = linalg_random_float({2, 4, 3}, 1), b = linalg_random_float({2, 4, 5}, 2);
+  Tensor a_store = test::uniform_tensor({2, 4, 3}, 1), b = test::uniform_tensor({2, 4, 5}, 2);
   a_store.set_requires_grad(true);
   Tensor a_view = a_store.transpose_last2();  // [2, 3, 4], strided
   Tensor y = matmul(a_view, b);
@@ -125,7 +111,7 @@ TEST_CASE("matmul: transposed views are read in place (no contiguous copy on the
 
 TEST_CASE("matmul/bmm: float results match the naive reference on awkward sizes, every ISA") {
   // float vs double reference on the same inputs: atol 1e-5 * K, rtol 1e-5 (K-term float sums).
-  LinalgIsaRestore restore;
+  test::IsaRestore restore;
   const int64_t sizes[] = {1, 3, 7, 15, 16, 17, 33};
   uint64_t seed = 100;
   for (Isa isa : available_isas()) {
@@ -138,18 +124,18 @@ TEST_CASE("matmul/bmm: float results match the naive reference on awkward sizes,
           CAPTURE(K);
           CAPTURE(N);
           const double atol = 1e-5 * static_cast<double>(K);
-          Tensor a = linalg_random_float({2, M, K}, seed++), b = linalg_random_float({2, K, N}, seed++);
+          Tensor a = test::uniform_tensor({2, M, K}, seed++), b = test::uniform_tensor({2, K, N}, seed++);
           Tensor y = bmm(a, b);
           std::vector<double> ref = reference_matmul(a, b);
           CHECK_ALLCLOSE_ARRAYS(y.data(), ref.data(), y.numel(), atol, 1e-5);
           // shared b, transposed a (stored [2, K, M]) and transposed b (stored [N, K])
-          Tensor at = linalg_random_float({2, K, M}, seed++), bs = linalg_random_float({N, K}, seed++);
+          Tensor at = test::uniform_tensor({2, K, M}, seed++), bs = test::uniform_tensor({N, K}, seed++);
           Tensor y2 = matmul(at.transpose_last2(), bs.transpose_last2());
           std::vector<double> ref2 = reference_matmul(at.transpose_last2(), bs.transpose_last2());
           CHECK_ALLCLOSE_ARRAYS(y2.data(), ref2.data(), y2.numel(), atol, 1e-5);
         }
     // A larger case: 255 x 513 x 33 (crosses any blocking of the GEMM), batch folded into rows.
-    Tensor a = linalg_random_float({3, 255, 33}, 1), b = linalg_random_float({33, 513}, 2);
+    Tensor a = test::uniform_tensor({3, 255, 33}, 1), b = test::uniform_tensor({33, 513}, 2);
     Tensor y = matmul(a, b);
     std::vector<double> ref = reference_matmul(a, b);
     CHECK_ALLCLOSE_ARRAYS(y.data(), ref.data(), y.numel(), 33e-5, 1e-5);
@@ -213,7 +199,7 @@ TEST_CASE("linear: gradcheck in double (with and without bias, 1-D/3-D x, transp
 
 TEST_CASE("linear: float forward (gemm_ex bias epilogue) and backward match a double reference, awkward sizes, every ISA") {
   // float vs double on the same inputs: atol 1e-5 * (summed terms), rtol 1e-5.
-  LinalgIsaRestore restore;
+  test::IsaRestore restore;
   uint64_t seed = 500;
   for (Isa isa : available_isas()) {
     set_isa_for_testing(isa);
@@ -224,8 +210,8 @@ TEST_CASE("linear: float forward (gemm_ex bias epilogue) and backward match a do
           CAPTURE(R);
           CAPTURE(in);
           CAPTURE(out);
-          Tensor x = linalg_random_float({R, in}, seed++), w = linalg_random_float({out, in}, seed++);
-          Tensor b = linalg_random_float({out}, seed++), g = linalg_random_float({R, out}, seed++);
+          Tensor x = test::uniform_tensor({R, in}, seed++), w = test::uniform_tensor({out, in}, seed++);
+          Tensor b = test::uniform_tensor({out}, seed++), g = test::uniform_tensor({R, out}, seed++);
           for (Tensor* t : {&x, &w, &b}) t->set_requires_grad(true);
           Tensor y = linear(x, w, b);
           backward(y, &g);
@@ -256,7 +242,7 @@ TEST_CASE("linear: forward and backward match PyTorch float64") {
   test::Fixture fx("conv_linear.mfx");
   const int64_t cases = static_cast<int64_t>(fx["counts"].data[1]);
   REQUIRE(cases >= 2);
-  LinalgIsaRestore restore;
+  test::IsaRestore restore;
   for (Isa isa : available_isas()) {
     set_isa_for_testing(isa);
     for (int64_t c = 0; c < cases; ++c) {
@@ -285,13 +271,13 @@ TEST_CASE("linear: forward and backward match PyTorch float64") {
 TEST_CASE("matmul/linear: forward and backward are bit-identical at 1 and 2 threads") {
   // Covers the three schedules: many small GEMMs split across threads (attention-like batch),
   // one folded GEMM (shared b), and linear's column sums for dbias.
-  LinalgThreadRestore restore;
+  test::ThreadRestore restore;
   struct Run {
     std::vector<float> values[7];
   } runs[2];
-  Tensor a0 = linalg_random_float({64, 16, 32}, 1), b0 = linalg_random_float({64, 32, 16}, 2);
-  Tensor c0 = linalg_random_float({4, 64, 96}, 3), s0 = linalg_random_float({96, 80}, 4);
-  Tensor x0 = linalg_random_float({300, 96}, 5), w0 = linalg_random_float({130, 96}, 6), bias0 = linalg_random_float({130}, 7);
+  Tensor a0 = test::uniform_tensor({64, 16, 32}, 1), b0 = test::uniform_tensor({64, 32, 16}, 2);
+  Tensor c0 = test::uniform_tensor({4, 64, 96}, 3), s0 = test::uniform_tensor({96, 80}, 4);
+  Tensor x0 = test::uniform_tensor({300, 96}, 5), w0 = test::uniform_tensor({130, 96}, 6), bias0 = test::uniform_tensor({130}, 7);
   for (int threads = 1; threads <= 2; ++threads) {
     set_num_threads(threads);
     Tensor a = a0.clone(), b = b0.clone(), c = c0.clone(), s = s0.clone(), x = x0.clone(), w = w0.clone(), bias = bias0.clone();
@@ -299,7 +285,7 @@ TEST_CASE("matmul/linear: forward and backward are bit-identical at 1 and 2 thre
     Tensor y1 = matmul(a, b.transpose_last2().contiguous().transpose_last2());  // b via a transposed view
     Tensor y2 = matmul(c, s);
     Tensor y3 = linear(x, w, bias);
-    Tensor g1 = linalg_random_float(y1.shape(), 8), g2 = linalg_random_float(y2.shape(), 9), g3 = linalg_random_float(y3.shape(), 10);
+    Tensor g1 = test::uniform_tensor(y1.shape(), 8), g2 = test::uniform_tensor(y2.shape(), 9), g3 = test::uniform_tensor(y3.shape(), 10);
     backward(y1, &g1);
     backward(y2, &g2);
     backward(y3, &g3);

@@ -19,25 +19,14 @@
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
 #include "tests/support/gradcheck.h"
+#include "tests/support/random_data.h"
+#include "tests/support/restore_guards.h"
 
 using namespace mf;
 
 namespace {
 
 using Inputs = std::vector<TensorD>;
-
-// Restores the ISA the suite started with when a test switches levels.
-struct IsaRestore {
-  Isa saved = active_isa();
-  ~IsaRestore() { set_isa_for_testing(saved); }
-};
-
-std::vector<float> uniform_floats(int64_t n, uint64_t seed, float lo, float hi) {
-  Rng rng(seed);
-  std::vector<float> v(static_cast<size_t>(n));
-  for (auto& e : v) e = rng.uniform(lo, hi);
-  return v;
-}
 
 TensorD input_without_grad(const Shape& s, uint64_t seed, double lo = -1.0, double hi = 1.0) {
   TensorD t = test::random_input(s, seed, lo, hi);
@@ -234,7 +223,7 @@ TEST_CASE("torch reference: softmax, log_softmax, layer_norm, cross_entropy in d
 }
 
 TEST_CASE("torch reference: the same ops in float on every ISA") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   for (Isa isa : available_isas()) {
     const std::string isa_label = isa_name(isa);
     CAPTURE(isa_label);
@@ -261,12 +250,12 @@ struct KernelInputs {
   std::vector<float> x, dy, gamma, beta, coef, dist;
   KernelInputs(int64_t rows_, int64_t D_, uint64_t seed) : rows(rows_), D(D_) {
     const int64_t n = rows * D;
-    x = uniform_floats(n, seed, -5, 5);
-    dy = uniform_floats(n, seed + 1, -1, 1);
-    gamma = uniform_floats(D, seed + 2, 0.5f, 1.5f);
-    beta = uniform_floats(D, seed + 3, -1, 1);
-    coef = uniform_floats(rows, seed + 4, -1, 1);
-    dist = uniform_floats(n, seed + 5, 0, 10);
+    x = test::uniform_floats(n, seed, -5, 5);
+    dy = test::uniform_floats(n, seed + 1, -1, 1);
+    gamma = test::uniform_floats(D, seed + 2, 0.5f, 1.5f);
+    beta = test::uniform_floats(D, seed + 3, -1, 1);
+    coef = test::uniform_floats(rows, seed + 4, -1, 1);
+    dist = test::uniform_floats(n, seed + 5, 0, 10);
     for (int64_t r = 0; r < rows; ++r) {  // minimum -1 at two (or one) positions, chosen per row
       const int64_t a = (r * 7) % D, b = D - 1 - (r % D);
       dist[r * D + a] = -1.0f;
@@ -365,7 +354,7 @@ TEST_CASE("nn kernels: every ISA matches the scalar reference and the double ker
   // Tolerances: ISA vs scalar float differ only by summation trees and fused multiply-adds:
   // atol 3e-6, rtol 2e-5 (backward outputs accumulate onto 0.5, so their absolute error is that
   // of O(1) operands: up to 1.2e-6 seen at D = 513). float vs double kernels: atol 2e-5, rtol 1e-4.
-  IsaRestore restore;
+  test::IsaRestore restore;
   const int64_t kLengths[] = {1, 3, 7, 15, 16, 17, 33, 255, 513, 1000};
   for (int64_t D : kLengths) {
     CAPTURE(D);
@@ -388,7 +377,7 @@ TEST_CASE("nn kernels: every ISA matches the scalar reference and the double ker
 TEST_CASE("nn kernels: layer_norm parameter gradients over many row blocks") {
   // rows = 300 spans several blocks of layer_norm_param_row_block(); compared with the double
   // kernel (atol 1e-4, rtol 1e-4: sums of 300 terms of size ~1) on every ISA.
-  IsaRestore restore;
+  test::IsaRestore restore;
   const int64_t rows = 300, D = 33;
   REQUIRE((rows + layer_norm_param_row_block(rows) - 1) / layer_norm_param_row_block(rows) > 1);
   const KernelInputs in(rows, D, 77);
@@ -426,7 +415,7 @@ TEST_CASE("softmax: stable for large logits and rows sum to one") {
 // argmin
 
 TEST_CASE("argmin_rows: ties give the lowest index, NaN is never chosen, every ISA") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   const float nan = NAN, inf = INFINITY;
   // Rows of 20 (crosses 16-lane vectors): hand-made cases.
   std::vector<float> d(5 * 20, 5.0f);
@@ -465,7 +454,7 @@ TEST_CASE("dropout: mask is rng.uniform_at(counter_base + i) >= p, kept values s
   const double p = 0.25;
   const uint64_t base = 5;  // not a multiple of 4: blocks of the Philox output straddle elements
   const int64_t n = 1037;
-  const std::vector<float> xv = uniform_floats(n, 9, 0.5f, 1.5f);
+  const std::vector<float> xv = test::uniform_floats(n, 9, 0.5f, 1.5f);
   Tensor x = Tensor::from({n}, xv.data());
   Tensor y = dropout(x, p, rng, base, true);
   const float scale = static_cast<float>(1.0 / (1.0 - p));
@@ -512,7 +501,7 @@ TEST_CASE("dropout: backward uses the forward mask, identity when not training o
   Tensor x = Tensor::full({4, 50}, 2.0f);
   x.set_requires_grad(true);
   Tensor y = dropout(x, 0.4, rng, 17, true);
-  const std::vector<float> dyv = uniform_floats(200, 3, -1, 1);
+  const std::vector<float> dyv = test::uniform_floats(200, 3, -1, 1);
   Tensor dy = Tensor::from({4, 50}, dyv.data());
   backward(y, &dy);
   const float scale = static_cast<float>(1.0 / 0.6);
@@ -540,7 +529,7 @@ TEST_CASE("dropout: backward uses the forward mask, identity when not training o
 // Forward values of the index and shape ops
 
 TEST_CASE("embedding and index_select0: forward rows and shapes") {
-  const std::vector<float> w = uniform_floats(5 * 3, 4, -1, 1);
+  const std::vector<float> w = test::uniform_floats(5 * 3, 4, -1, 1);
   Tensor weight = Tensor::from({5, 3}, w.data());
   const IndexTensor ids = make_ids({2, 2}, {4, 0, 4, 2});
   Tensor e = embedding(weight, ids);
@@ -558,7 +547,7 @@ TEST_CASE("embedding and index_select0: forward rows and shapes") {
 }
 
 TEST_CASE("concat / split / stack0: values round-trip exactly") {
-  const std::vector<float> v = uniform_floats(2 * 3 * 4, 5, -1, 1);
+  const std::vector<float> v = test::uniform_floats(2 * 3 * 4, 5, -1, 1);
   Tensor x = Tensor::from({2, 3, 4}, v.data());
   for (int axis : {0, 1, 2, -1}) {
     CAPTURE(axis);

@@ -23,32 +23,12 @@
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
 #include "tests/support/gradcheck.h"
+#include "tests/support/random_data.h"
+#include "tests/support/restore_guards.h"
 
 using namespace mf;
 
 namespace {
-
-struct IsaRestore {
-  Isa saved = active_isa();
-  ~IsaRestore() { set_isa_for_testing(saved); }
-};
-struct ThreadRestore {
-  int saved = num_threads();
-  ~ThreadRestore() { set_num_threads(saved); }
-};
-
-constexpr int64_t kAwkwardSizes[] = {1, 3, 7, 15, 16, 17, 33, 255, 513, 1000};
-
-std::vector<float> uniform_floats(int64_t n, uint64_t seed, float lo, float hi) {
-  Rng rng(seed);
-  std::vector<float> v(static_cast<size_t>(n));
-  for (auto& e : v) e = rng.uniform(lo, hi);
-  return v;
-}
-Tensor uniform_tensor(const Shape& s, uint64_t seed, float lo = -1, float hi = 1) {
-  const std::vector<float> v = uniform_floats(s.numel(), seed, lo, hi);
-  return Tensor::from(s, v.data());
-}
 
 // Naive sum over one axis of a contiguous double tensor (reference for values).
 TensorD naive_sum(const TensorD& x, int axis, bool keepdim) {
@@ -215,11 +195,11 @@ TEST_CASE("loss: smooth_l1 and mse match PyTorch (fixture, float32 and float64)"
 
 TEST_CASE("kernels: sums on awkward sizes, every ISA level vs the double reference") {
   // |float sum - exact| <= 1e-6 * sum |x| (a few roundings of partial sums for these sizes).
-  IsaRestore restore;
+  test::IsaRestore restore;
   uint64_t seed = 500;
-  for (int64_t n : kAwkwardSizes) {
+  for (int64_t n : test::kAwkwardSizes) {
     CAPTURE(n);
-    const std::vector<float> x = uniform_floats(n, seed++, -1, 1);
+    const std::vector<float> x = test::uniform_floats(n, seed++, -1, 1);
     double exact = 0, magnitude = 0;
     for (float v : x) {
       exact += v;
@@ -229,7 +209,7 @@ TEST_CASE("kernels: sums on awkward sizes, every ISA level vs the double referen
     CHECK(sum_contiguous(xd.data(), n) == doctest::Approx(exact).epsilon(1e-15));
     // rows x n with inner 1 (row sums) and 5 x n viewed as [5, n] summed over axis 0 (columns)
     const int64_t rows = 5;
-    const std::vector<float> m = uniform_floats(rows * n, seed++, -1, 1);
+    const std::vector<float> m = test::uniform_floats(rows * n, seed++, -1, 1);
     std::vector<double> row_ref(rows, 0.0), col_ref(n, 0.0), row_mag(rows, 0.0), col_mag(n, 0.0);
     for (int64_t r = 0; r < rows; ++r)
       for (int64_t c = 0; c < n; ++c) {
@@ -262,7 +242,7 @@ TEST_CASE("kernels: sums on awkward sizes, every ISA level vs the double referen
   }
   // beyond one block (kSumBlock = 4096) the block partials are folded in order
   const int64_t big = 3 * 4096 + 77;
-  const std::vector<float> x = uniform_floats(big, 9, 0, 1);
+  const std::vector<float> x = test::uniform_floats(big, 9, 0, 1);
   double exact = 0;
   for (float v : x) exact += v;
   for (Isa isa : available_isas()) {
@@ -272,13 +252,13 @@ TEST_CASE("kernels: sums on awkward sizes, every ISA level vs the double referen
 }
 
 TEST_CASE("reduce/loss: bit-identical results with 1 and 2 threads") {
-  ThreadRestore restore_threads;
-  IsaRestore restore_isa;
-  const Tensor big = uniform_tensor({1000003}, 41);
-  const Tensor wide = uniform_tensor({3, 100000}, 42);  // row sums longer than one block
-  const Tensor tall = uniform_tensor({100000, 3}, 43);  // column sums, inner 3
-  const Tensor grid = uniform_tensor({40, 900, 7}, 44);
-  const Tensor target = uniform_tensor({40, 900, 7}, 45);
+  test::ThreadRestore restore_threads;
+  test::IsaRestore restore_isa;
+  const Tensor big = test::uniform_tensor({1000003}, 41);
+  const Tensor wide = test::uniform_tensor({3, 100000}, 42);  // row sums longer than one block
+  const Tensor tall = test::uniform_tensor({100000, 3}, 43);  // column sums, inner 3
+  const Tensor grid = test::uniform_tensor({40, 900, 7}, 44);
+  const Tensor target = test::uniform_tensor({40, 900, 7}, 45);
   auto run = [&]() {
     std::vector<std::vector<float>> out;
     auto keep = [&](const Tensor& t) {

@@ -13,19 +13,12 @@
 #include "coupling/cost.h"
 #include "coupling/kernels.h"
 #include "tests/support/check.h"
+#include "tests/support/random_data.h"
+#include "tests/support/restore_guards.h"
 
 using namespace mf;
 
 namespace {
-
-struct IsaRestore {
-  Isa saved = active_isa();
-  ~IsaRestore() { set_isa_for_testing(saved); }
-};
-struct ThreadsRestore {
-  int saved = num_threads();
-  ~ThreadsRestore() { set_num_threads(saved); }
-};
 
 std::vector<float> normal(Rng& rng, int64_t count, double sd = 1.0) {
   std::vector<float> x(static_cast<size_t>(count));
@@ -75,10 +68,9 @@ TEST_CASE("cost: cosine special cases (parallel, opposite, orthogonal, zero rows
 TEST_CASE("cost: every ISA level matches the scalar kernels on awkward sizes") {
   // FMA (AVX) vs separate multiply-add (scalar) differ in the last bits: rtol 1e-6 of values of
   // order d; the argmin and the finiteness scan must agree exactly.
-  IsaRestore restore;
+  test::IsaRestore restore;
   Rng rng(3);
-  const int64_t lengths[] = {1, 3, 7, 15, 16, 17, 33, 255, 513, 1000};
-  for (const int64_t cols : lengths) {
+  for (const int64_t cols : test::kAwkwardSizes) {
     for (const int64_t d : {1, 6, 12}) {
       const int64_t rows = 3;
       const std::vector<float> x = normal(rng, rows * d), yt = normal(rng, d * cols);
@@ -121,7 +113,7 @@ TEST_CASE("cost: every ISA level matches the scalar kernels on awkward sizes") {
 }
 
 TEST_CASE("cost: bit-identical results with 1 and 2 threads") {
-  ThreadsRestore restore;
+  test::ThreadRestore restore;
   Rng rng(4);
   const int64_t k = 300, kt = 257, d = 12;  // above the parallel threshold
   const std::vector<float> x = normal(rng, k * d), y = normal(rng, kt * d);

@@ -15,16 +15,12 @@
 #include "coupling/lsap.h"
 #include "tests/coupling/lsap_instances.h"
 #include "tests/support/fixture.h"
+#include "tests/support/random_data.h"
+#include "tests/support/restore_guards.h"
 
 using namespace mf;
 
 namespace {
-
-// Restores the ISA level a test started with.
-struct IsaRestore {
-  Isa saved = active_isa();
-  ~IsaRestore() { set_isa_for_testing(saved); }
-};
 
 // Random [n, m] matrix of one of several flavours (ties, negatives, magnitudes).
 std::vector<float> random_matrix(Rng& rng, int64_t n, int64_t m, int flavour) {
@@ -160,7 +156,7 @@ TEST_CASE("lsap: dual certificate on random mid-size instances") {
 }
 
 TEST_CASE("lsap: results are bit-identical at every ISA level") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   const int64_t sizes[] = {1, 3, 7, 15, 16, 17, 33, 255, 513};
   for (const int64_t n : sizes) {
     for (const int kind : {test::kUniform, test::kInteger}) {
@@ -187,10 +183,9 @@ TEST_CASE("lsap: results are bit-identical at every ISA level") {
 }
 
 TEST_CASE("lsap: solver kernels equal their scalar copy at every ISA level (awkward lengths)") {
-  IsaRestore restore;
-  const int64_t lengths[] = {1, 3, 7, 15, 16, 17, 33, 255, 513, 1000};
+  test::IsaRestore restore;
   Rng rng(3);
-  for (const int64_t m : lengths) {
+  for (const int64_t m : test::kAwkwardSizes) {
     // Integer costs make ties; some columns visited (v = -inf, spc = +inf), some assigned.
     std::vector<float> row(m);
     std::vector<double> v(m), pen(m), spc0(m), path0(m), col_min0(m), col_arg0(m);

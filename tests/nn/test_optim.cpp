@@ -13,6 +13,8 @@
 #include "nn/optim.h"
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
+#include "tests/support/random_data.h"
+#include "tests/support/restore_guards.h"
 
 using namespace mf;
 
@@ -27,22 +29,6 @@ void set_grad(Tensor& p, const Tensor& g) {
     p.impl()->grad.reset();
   }
 }
-
-Tensor random_tensor(const Shape& s, uint64_t seed, float lo, float hi) {
-  Tensor t = Tensor::empty(s);
-  Rng rng(seed);
-  for (int64_t i = 0; i < t.numel(); ++i) t.data()[i] = rng.uniform(lo, hi);
-  return t;
-}
-
-struct IsaRestore {
-  Isa saved = active_isa();
-  ~IsaRestore() { set_isa_for_testing(saved); }
-};
-struct ThreadRestore {
-  int saved = num_threads();
-  ~ThreadRestore() { set_num_threads(saved); }
-};
 
 // Runs the fixture's 6-step AdamW trajectory; returns the worst problem or "".
 void run_adamw_fixture() {
@@ -90,7 +76,7 @@ void run_adamw_fixture() {
 }  // namespace
 
 TEST_CASE("AdamW: six steps match torch.optim.AdamW (param groups, lr changes, a skipped grad), every ISA") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   for (Isa isa : available_isas()) {
     INFO("isa " << isa_name(isa));
     set_isa_for_testing(isa);
@@ -99,16 +85,16 @@ TEST_CASE("AdamW: six steps match torch.optim.AdamW (param groups, lr changes, a
 }
 
 TEST_CASE("AdamW kernel: SIMD copies match the scalar reference on awkward sizes") {
-  IsaRestore restore;
+  test::IsaRestore restore;
   AdamWOptions o;
   o.lr = 3e-3;
   o.beta1 = 0.9;
   o.beta2 = 0.99;
   o.weight_decay = 0.05;
   const AdamWConstants c = adamw_constants(o, o.weight_decay, 7);
-  for (int64_t n : {1, 3, 7, 15, 16, 17, 33, 255, 513, 1000}) {
-    const Tensor p0 = random_tensor({n}, 10 + n, -1, 1), m0 = random_tensor({n}, 20 + n, -0.1f, 0.1f);
-    const Tensor v0 = random_tensor({n}, 30 + n, 0, 0.01f), g = random_tensor({n}, 40 + n, -2, 2);
+  for (int64_t n : test::kAwkwardSizes) {
+    const Tensor p0 = test::uniform_tensor({n}, 10 + n, -1, 1), m0 = test::uniform_tensor({n}, 20 + n, -0.1f, 0.1f);
+    const Tensor v0 = test::uniform_tensor({n}, 30 + n, 0, 0.01f), g = test::uniform_tensor({n}, 40 + n, -2, 2);
     Tensor pr = p0.clone(), mr = m0.clone(), vr = v0.clone();
     adamw_update_reference(pr.data(), mr.data(), vr.data(), g.data(), n, c);
     for (Isa isa : available_isas()) {
@@ -125,12 +111,12 @@ TEST_CASE("AdamW kernel: SIMD copies match the scalar reference on awkward sizes
 }
 
 TEST_CASE("AdamW kernel: bit-identical with 1 and 2 threads (several chunks)") {
-  ThreadRestore restore;
+  test::ThreadRestore restore;
   const int64_t n = 70001;  // > 4 chunks of 16384, odd tail
   AdamWOptions o;
   const AdamWConstants c = adamw_constants(o, 0.01, 3);
-  const Tensor p0 = random_tensor({n}, 1, -1, 1), m0 = random_tensor({n}, 2, -0.1f, 0.1f);
-  const Tensor v0 = random_tensor({n}, 3, 0, 0.01f), g = random_tensor({n}, 4, -1, 1);
+  const Tensor p0 = test::uniform_tensor({n}, 1, -1, 1), m0 = test::uniform_tensor({n}, 2, -0.1f, 0.1f);
+  const Tensor v0 = test::uniform_tensor({n}, 3, 0, 0.01f), g = test::uniform_tensor({n}, 4, -1, 1);
   Tensor p[2], m[2], v[2];
   for (int t = 0; t < 2; ++t) {
     set_num_threads(t + 1);
@@ -218,10 +204,10 @@ TEST_CASE("clip_grad_norm: matches torch.nn.utils.clip_grad_norm_, thread-indepe
   CHECK(bad.grad().at(0) == 1.0f);
 
   // Large gradient: the same bits with 1 and 2 threads; equals a plain double sum.
-  ThreadRestore restore;
+  test::ThreadRestore restore;
   Tensor big = Tensor::zeros({50000});
   big.set_requires_grad(true);
-  set_grad(big, random_tensor({50000}, 9, -1, 1));
+  set_grad(big, test::uniform_tensor({50000}, 9, -1, 1));
   double sum = 0;
   for (int64_t i = 0; i < 50000; ++i) sum += static_cast<double>(big.grad().data()[i]) * big.grad().data()[i];
   set_num_threads(1);

@@ -17,6 +17,7 @@
 #include "nn/checkpoint.h"
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
+#include "tests/support/restore_guards.h"
 #include "vq/config.h"
 #include "vq/model.h"
 #include "vq/trainer.h"
@@ -38,11 +39,6 @@ std::string temp_dir(const std::string& name) {
   fs::remove_all(p);
   return p.string();
 }
-
-struct ThreadGuard {
-  int saved = num_threads();
-  ~ThreadGuard() { set_num_threads(saved); }
-};
 
 }  // namespace
 
@@ -243,7 +239,7 @@ TEST_CASE("a code nobody picks is reset to a batch row while used codes follow t
 }
 
 TEST_CASE("nearest_codes equals the naive reference at awkward sizes and for 1 and 2 threads") {
-  ThreadGuard tg;
+  test::ThreadRestore tg;
   for (int64_t rows : {1, 3, 7, 17, 255, 1000})
     for (int64_t K : {1, 3, 16, 33})
       for (int64_t C : {1, 7, 16}) {
@@ -374,7 +370,7 @@ void check_same_state(const VqVae& a, const VqVae& b) {
 }  // namespace
 
 TEST_CASE("train_vq: interrupted at step k and resumed ends bit-identical, with 1 and 2 threads") {
-  ThreadGuard tg;
+  test::ThreadRestore tg;
   const VqConfig cfg = tiny_config(6);
   const VqTrainData data = tiny_data();
   VqRunOptions o;
