@@ -628,7 +628,7 @@ Motion swinging_motion(const Character& c, int frames, double fps, double phase)
 TEST_CASE("dataset: build_skeleton_dataset encodes BVH clips and keeps their raw tracks") {
   TempDir dir("skeleton");
   const LoadedCharacter& lc = human();
-  const Character& sc = *lc.character;
+  const auto& sc = dynamic_cast<const SkeletonCharacter&>(*lc.character);  // checks the raw layout against skeleton()
   std::vector<std::string> files;
   for (int i = 0; i < 5; ++i) {
     const std::string f = dir.file((i % 2 ? "wave_" : "walk_") + std::to_string(i) + ".bvh");

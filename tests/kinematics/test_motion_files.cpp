@@ -17,7 +17,7 @@
 
 #include "kinematics/bvh.h"
 #include "kinematics/dataset.h"
-#include "kinematics/mjcf_model.h"
+#include "kinematics/mjcf_character.h"
 #include "kinematics/qpos_csv.h"
 #include "kinematics/spec.h"
 #include "tests/kinematics/kin_test_motions.h"
