@@ -31,7 +31,7 @@
 #include "flow/retarget.h"
 #include "infer/export_flow.h"
 #include "infer/moreflow.h"
-#include "kinematics/conditions.h"
+#include "kinematics/character/conditions.h"
 #include "vq/config.h"
 
 namespace {

@@ -1,8 +1,8 @@
-// `moreflow-bench ik`: IK retargeting speed (kinematics/ik.h), frames per second per core.
+// `moreflow-bench ik`: IK retargeting speed (kinematics/ik/ik.h), frames per second per core.
 //
 //   moreflow-bench ik [--json] [--repeats N] [--seconds 6] [--shared-data DIR]
 //     retargets a fixed set of synthesised human clips (walk, run, wave-both+walk, jump,
-//     punch; kinematics/synth.h, seed 11) from the built-in human to each target character,
+//     punch; kinematics/synth/synth.h, seed 11) from the built-in human to each target character,
 //     one IkRetargeter on one thread, and reports the median over repeats of
 //     frames / (thread CPU time) -- frames per second per core -- and of wall time. Targets:
 //     small-humanoid and quadruped-arm (embedded), t1 and spot (real models; with
@@ -21,11 +21,11 @@
 #include <vector>
 
 #include "bench/suite_registry.h"
-#include "kinematics/bvh.h"
-#include "kinematics/ik.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/spec.h"
-#include "kinematics/synth.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/ik/ik.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/character/spec.h"
+#include "kinematics/synth/synth.h"
 
 namespace {
 

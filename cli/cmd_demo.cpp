@@ -25,9 +25,9 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/command_registry.h"
-#include "kinematics/embedded_assets.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/spec.h"
+#include "kinematics/formats/embedded_assets.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/character/spec.h"
 
 namespace {
 

@@ -19,8 +19,8 @@
 #include "eval/evaluate.h"
 #include "eval/table.h"
 #include "flow/retarget.h"
-#include "kinematics/dataset.h"
-#include "kinematics/spec.h"
+#include "kinematics/dataset/dataset.h"
+#include "kinematics/character/spec.h"
 
 namespace {
 

@@ -18,8 +18,8 @@
 
 #include "cli/command_registry.h"
 #include "core/parallel.h"
-#include "kinematics/dataset.h"
-#include "kinematics/splits.h"
+#include "kinematics/dataset/dataset.h"
+#include "kinematics/dataset/splits.h"
 #include "vq/motion_io.h"
 #include "vq/trainer.h"
 

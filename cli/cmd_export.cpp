@@ -1,4 +1,4 @@
-// `moreflow export DATASET --npz OUT`: a dataset file (kinematics/dataset.h) as NumPy .npz for
+// `moreflow export DATASET --npz OUT`: a dataset file (kinematics/dataset/dataset.h) as NumPy .npz for
 // looking at the data in Python: one float32 [T, D] array per clip ("clips/<name>", not
 // normalised), the raw pose tracks ("raw/<name>"), the layout's channel names, the
 // normalisation stats, per-clip metadata and the split. docs/datasets.md lists every array.
@@ -10,8 +10,8 @@
 #include <string>
 
 #include "cli/command_registry.h"
-#include "kinematics/dataset.h"
-#include "kinematics/skeleton_character.h"
+#include "kinematics/dataset/dataset.h"
+#include "kinematics/character/skeleton_character.h"
 #include "vq/motion_io.h"
 
 namespace {

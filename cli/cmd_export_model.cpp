@@ -27,7 +27,7 @@
 #include "infer/export_flow.h"
 #include "infer/feature_csv.h"
 #include "infer/moreflow.h"
-#include "kinematics/conditions.h"
+#include "kinematics/character/conditions.h"
 #include "vq/config.h"
 
 namespace {

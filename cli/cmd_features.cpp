@@ -13,15 +13,15 @@
 #include <vector>
 
 #include "cli/command_registry.h"
-#include "kinematics/bvh.h"
-#include "kinematics/conditions.h"
-#include "kinematics/resample.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/spec.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/character/conditions.h"
+#include "kinematics/dataset/resample.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/character/spec.h"
 
-#if __has_include("kinematics/qpos_csv.h") && __has_include("kinematics/mjcf_character.h")
-#include "kinematics/mjcf_character.h"
-#include "kinematics/qpos_csv.h"
+#if __has_include("kinematics/character/qpos_csv.h") && __has_include("kinematics/character/mjcf_character.h")
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/qpos_csv.h"
 #define MF_FEATURES_MJCF 1
 #else
 #define MF_FEATURES_MJCF 0

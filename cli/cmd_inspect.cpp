@@ -1,7 +1,7 @@
 // `moreflow inspect FILE`: what a BVH file, a character spec (.json or a built-in name such as
 // "human"), an MJCF model (.xml) or a dataset file contains: joints, frames, fps, duration,
 // end-effectors and the motion feature layout (names and offsets). Datasets are recognised by
-// their magic and summarised by kinematics/dataset.h (print_dataset_summary).
+// their magic and summarised by kinematics/dataset/dataset.h (print_dataset_summary).
 #include <cctype>
 #include <cstdio>
 #include <filesystem>
@@ -9,15 +9,15 @@
 #include <vector>
 
 #include "cli/command_registry.h"
-#include "kinematics/bvh.h"
-#include "kinematics/conditions.h"
-#include "kinematics/dataset.h"
-#include "kinematics/motion_features.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/spec.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/character/conditions.h"
+#include "kinematics/dataset/dataset.h"
+#include "kinematics/character/motion_features.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/character/spec.h"
 
-#if __has_include("kinematics/mjcf_character.h")
-#include "kinematics/mjcf_character.h"
+#if __has_include("kinematics/character/mjcf_character.h")
+#include "kinematics/character/mjcf_character.h"
 #define MF_INSPECT_MJCF 1
 #else
 #define MF_INSPECT_MJCF 0
@@ -170,7 +170,7 @@ void add_inspect(CLI::App& app) {
   cmd->add_flag("--all", all, "list every feature channel name");
   cmd->callback([] {
     const SpecSearchPaths search = search_paths_with_env(std::vector<fs::path>(roots.begin(), roots.end()));
-    // Dataset files (kinematics/dataset.h) are recognised by their magic, whatever the name.
+    // Dataset files (kinematics/dataset/dataset.h) are recognised by their magic, whatever the name.
     if (looks_like_dataset_file(file)) {
       print_dataset_summary(file, stdout, all);
     } else if (has_ext(file, ".bvh")) {

@@ -1,5 +1,5 @@
 // `moreflow prepare`: builds one character's dataset file from human BVH clips
-// (kinematics/dataset_prepare.h): the source character's own clips as they are, another
+// (kinematics/dataset/dataset_prepare.h): the source character's own clips as they are, another
 // skeleton by rotation copy (half-human), an MJCF robot by IK (t1, spot, small-humanoid).
 //
 //   moreflow prepare --source DIR_OR_LIST --character SPEC --out DATASET
@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "cli/command_registry.h"
-#include "kinematics/dataset_prepare.h"
+#include "kinematics/dataset/dataset_prepare.h"
 
 namespace {
 

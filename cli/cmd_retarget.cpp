@@ -23,9 +23,9 @@
 #include "core/parallel.h"
 #include "flow/retarget.h"
 #include "flow/retarget_stream.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/qpos_csv.h"
-#include "kinematics/skeleton_character.h"
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/qpos_csv.h"
+#include "kinematics/character/skeleton_character.h"
 #include "vq/motion_io.h"
 
 namespace {

@@ -1,4 +1,4 @@
-// `moreflow synth`: procedural human motion on the built-in human skeleton (kinematics/synth.h).
+// `moreflow synth`: procedural human motion on the built-in human skeleton (kinematics/synth/synth.h).
 //
 //   moreflow synth --clips 40 --seed 7 --out data/synth [--kinds walk,run,wave-left+walk]
 //                  [--seconds 6] [--fps 30] [--report]
@@ -14,8 +14,8 @@
 #include <string>
 
 #include "cli/command_registry.h"
-#include "kinematics/spec.h"
-#include "kinematics/synth.h"
+#include "kinematics/character/spec.h"
+#include "kinematics/synth/synth.h"
 
 namespace {
 

@@ -22,7 +22,7 @@
 #include "flow/continuous_trainer.h"
 #include "flow/data.h"
 #include "flow/trainer.h"
-#include "kinematics/dataset.h"
+#include "kinematics/dataset/dataset.h"
 
 namespace {
 

@@ -16,7 +16,7 @@
 #include "core/parallel.h"
 #include "cli/training_communicator.h"
 #include "nn/distributed.h"
-#include "kinematics/dataset.h"
+#include "kinematics/dataset/dataset.h"
 #include "vq/config.h"
 #include "vq/trainer.h"
 

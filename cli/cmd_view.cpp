@@ -13,8 +13,8 @@
 #include <vector>
 
 #include "cli/command_registry.h"
-#include "kinematics/resample.h"
-#include "kinematics/spec.h"
+#include "kinematics/dataset/resample.h"
+#include "kinematics/character/spec.h"
 #include "viz/headless_chromium.h"
 #include "viz/view_inputs.h"
 #include "viz/viewer_page.h"

@@ -1,13 +1,18 @@
-# core: tensor, autograd, ops and the SIMD kernels.
+# core: tensor, autograd, ops, the SIMD kernels and the framed binary files (binary_io).
 file(GLOB MF_CORE_OPS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ops/*.cpp)
 file(GLOB MF_CORE_KERNEL_DISPATCH CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*_dispatch.cpp)
 # Multi-ISA kernel bodies: kernels/isa_*.cpp are compiled once per ISA level.
 file(GLOB MF_CORE_ISA_KERNELS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/isa_*.cpp)
 
+# xxHash (Debian libxxhash-dev): the XXH3-64 checksums of binary_io's framed files.
+find_path(MF_XXHASH_INCLUDE_DIR xxhash.h REQUIRED)
+find_library(MF_XXHASH_LIBRARY NAMES xxhash REQUIRED)
+
 add_library(mf_core STATIC
-  pool.cpp tensor.cpp autograd.cpp parallel.cpp version.cpp kernels/isa.cpp
+  pool.cpp tensor.cpp autograd.cpp parallel.cpp version.cpp binary_io.cpp kernels/isa.cpp
   ${MF_CORE_OPS} ${MF_CORE_KERNEL_DISPATCH})
-target_include_directories(mf_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(mf_core PUBLIC ${PROJECT_SOURCE_DIR} ${MF_XXHASH_INCLUDE_DIR})
+target_link_libraries(mf_core PUBLIC ${MF_XXHASH_LIBRARY})  # also used directly: dataset spec hashes, tests
 target_compile_definitions(mf_core PRIVATE MF_VERSION="${PROJECT_VERSION}")
 target_link_libraries(mf_core PUBLIC OpenMP::OpenMP_CXX)
 if(MF_CORE_ISA_KERNELS)

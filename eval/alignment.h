@@ -1,5 +1,5 @@
 // ALI: how well a retargeted motion keeps the condition it was asked to keep, on the condition
-// features themselves (kinematics/conditions.h, the plain form), window by window:
+// features themselves (kinematics/character/conditions.h, the plain form), window by window:
 //   E   = (1 / (N d)) sum_n sum_j ((phi_ret[n, j] - phi_src[n, j]) / sigma_j)^2
 //   ALI = 1 / (1 + E)                                   in (0, 1]
 // phi_src = Phi(source window, c) with the source term, phi_ret = Phi(retargeted window, c)

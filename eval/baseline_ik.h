@@ -1,10 +1,10 @@
 // The IK retargeting baseline (MINK-style): the dataset builder's retargeter
-// (kinematics/ik.h, the same code `moreflow prepare` builds target datasets with) applied to
+// (kinematics/ik/ik.h, the same code `moreflow prepare` builds target datasets with) applied to
 // a held-out source clip. Skeleton targets (half-human) get the builder's rotation copy.
 #pragma once
 #include <memory>
 
-#include "kinematics/ik.h"
+#include "kinematics/ik/ik.h"
 
 namespace mf::eval {
 

@@ -6,7 +6,7 @@
 #include <string>
 
 #include "coupling/couple.h"
-#include "kinematics/motion_features.h"
+#include "kinematics/character/motion_features.h"
 
 namespace mf::eval {
 

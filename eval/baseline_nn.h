@@ -16,8 +16,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "kinematics/conditions.h"
-#include "kinematics/dataset.h"
+#include "kinematics/character/conditions.h"
+#include "kinematics/dataset/dataset.h"
 
 namespace mf::eval {
 

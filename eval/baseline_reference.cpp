@@ -3,9 +3,9 @@
 
 #include <stdexcept>
 
-#include "kinematics/ik.h"
-#include "kinematics/motion_features.h"
-#include "kinematics/rotation.h"
+#include "kinematics/ik/ik.h"
+#include "kinematics/character/motion_features.h"
+#include "kinematics/character/rotation.h"
 #include "core/autograd.h"
 
 namespace mf::eval {

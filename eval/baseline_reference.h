@@ -1,5 +1,5 @@
 // Two reference rows for `moreflow eval` that explain the others (docs/eval.md):
-//   still      the target character standing in its rest posture (kinematics/ik.h's
+//   still      the target character standing in its rest posture (kinematics/ik/ik.h's
 //              ik_reference_pose) for the whole clip, at the source's start position and heading:
 //              what ALI and FID give a method that ignores the source entirely;
 //   tokenizer  the IK result encoded and decoded by the target character's tokenizer, window by
@@ -7,9 +7,9 @@
 //              (flow/retarget.h's windowed_motion): the ceiling a codebook flow can reach
 //              through that decoder.
 #pragma once
-#include "kinematics/character.h"
-#include "kinematics/motion_features.h"
-#include "kinematics/spec.h"
+#include "kinematics/character/character.h"
+#include "kinematics/character/motion_features.h"
+#include "kinematics/character/spec.h"
 #include "flow/retarget.h"
 
 namespace mf::eval {

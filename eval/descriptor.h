@@ -4,7 +4,7 @@
 //   [ root-vel vx vy vz / leg_length,  wx wy wz,          (6: leg lengths per second, rad/s)
 //     world-z mean root height / standing_root_height,     (1)
 //     local-ee of every source end-effector that has an image on the target:
-//       mean_t Rz(-yaw_t)(x_e - x_anchor) / limb_length ]  (3 each, kinematics/conditions.h)
+//       mean_t Rz(-yaw_t)(x_e - x_anchor) / limb_length ]  (3 each, kinematics/character/conditions.h)
 // so a human and a half-size robot walking "the same way" give the same numbers. The columns
 // are then standardised with the mean and standard deviation of the held-out SOURCE windows
 // (Standardizer), applied to both sets, so every column weighs the same in FID and DIV.
@@ -17,7 +17,7 @@
 #include <string>
 #include <vector>
 
-#include "kinematics/conditions.h"
+#include "kinematics/character/conditions.h"
 
 namespace mf::eval {
 

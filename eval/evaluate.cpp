@@ -14,7 +14,7 @@
 #include "eval/descriptor.h"
 #include "eval/diversity.h"
 #include "eval/fid.h"
-#include "kinematics/ik.h"
+#include "kinematics/ik/ik.h"
 
 namespace mf::eval {
 

@@ -24,7 +24,7 @@
 #include "eval/naturalness.h"
 #include "eval/table.h"
 #include "flow/retarget.h"
-#include "kinematics/dataset.h"
+#include "kinematics/dataset/dataset.h"
 
 namespace mf::eval {
 

@@ -23,8 +23,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "kinematics/character.h"
-#include "kinematics/motion_jerk.h"
+#include "kinematics/character/character.h"
+#include "kinematics/character/motion_jerk.h"
 
 namespace mf::eval {
 
@@ -48,7 +48,7 @@ struct NaturalnessReport {
   void add(const NaturalnessReport& other);  // totals (flags and jerks concatenated)
 };
 
-// The per-frame largest body jerk and its percentiles: kinematics/motion_jerk.h.
+// The per-frame largest body jerk and its percentiles: kinematics/character/motion_jerk.h.
 using kin::largest_body_jerk;
 using kin::percentile;
 

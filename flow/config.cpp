@@ -8,7 +8,7 @@
 #include <stdexcept>
 #include <string_view>
 
-#include "kinematics/embedded_assets.h"
+#include "kinematics/formats/embedded_assets.h"
 
 namespace mf::flow {
 

@@ -6,7 +6,7 @@
 // dataset's source-split clips and of the target dataset's target-split clips (all training
 // clips when the split has none), normalised with the tokenizer's statistics; tokens from
 // each tokenizer (8 per window at the paper's downsampling), condition features Phi from the
-// differentiable form on the same normalised windows (kinematics/conditions.h), computed once.
+// differentiable form on the same normalised windows (kinematics/character/conditions.h), computed once.
 #pragma once
 #include <cstdio>
 #include <memory>
@@ -14,8 +14,8 @@
 #include <vector>
 
 #include "flow/trainer.h"
-#include "kinematics/conditions.h"
-#include "kinematics/dataset.h"
+#include "kinematics/character/conditions.h"
+#include "kinematics/dataset/dataset.h"
 #include "vq/trainer.h"
 
 namespace mf::flow {

@@ -9,7 +9,7 @@
 #include "core/autograd.h"
 #include "core/ops/nn.h"
 #include "flow/continuous_sampler.h"
-#include "kinematics/motion_features.h"
+#include "kinematics/character/motion_features.h"
 #include "nn/checkpoint.h"
 #include "nn/training_utils.h"
 

@@ -42,7 +42,7 @@
 #include "flow/data.h"
 #include "flow/model.h"
 #include "flow/sampler.h"
-#include "kinematics/character.h"
+#include "kinematics/character/character.h"
 
 namespace mf::flow {
 

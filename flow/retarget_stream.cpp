@@ -5,7 +5,7 @@
 #include <stdexcept>
 
 #include "core/autograd.h"
-#include "kinematics/motion_features.h"
+#include "kinematics/character/motion_features.h"
 
 namespace mf::flow {
 

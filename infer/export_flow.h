@@ -15,7 +15,7 @@
 #include "core/tensor.h"
 #include "flow/retarget.h"
 #include "infer/model_file.h"
-#include "kinematics/motion_features.h"
+#include "kinematics/character/motion_features.h"
 #include "vq/model.h"
 
 namespace mf::infer {

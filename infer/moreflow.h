@@ -2,7 +2,7 @@
  *
  * Load a retargeter exported by `moreflow export-model RUN --out model.mfm`, query its
  * characters, feature layouts and conditions, and retarget one window of the input character's
- * motion FEATURE frames (kinematics/motion_features.h layout, de-normalised, frame-major: frame t
+ * motion FEATURE frames (kinematics/character/motion_features.h layout, de-normalised, frame-major: frame t
  * is `input_dim` floats) into the output character's feature frames, or a stream of frames.
  *
  * Conventions
@@ -14,7 +14,7 @@
  *  - A retargeter is not thread-safe: use one per thread (open the file once per thread; with
  *    MF_OPEN_MMAP the weights pages are shared by the OS).
  *  - Conditions: the caller gives the condition's feature vector Phi (raw, not normalised, in
- *    the units of kinematics/conditions.h: e.g. root-vel = mean vx vy vz [m/s] and roll, pitch,
+ *    the units of kinematics/character/conditions.h: e.g. root-vel = mean vx vy vz [m/s] and roll, pitch,
  *    yaw rates [rad/s]); "null" takes none. mf_retargeter_condition_dim gives its length.
  *  - Root trajectory: the output frames carry the root velocity / yaw-rate / height channels;
  *    integrating them into a world trajectory (and forward kinematics) is the caller's.

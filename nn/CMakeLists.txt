@@ -4,13 +4,9 @@
 file(GLOB MF_NN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 file(GLOB MF_NN_ISA_KERNELS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/isa_*.cpp)
 
-# xxHash (Debian libxxhash-dev) for the checkpoint checksum (XXH3-64).
-find_path(MF_XXHASH_INCLUDE_DIR xxhash.h REQUIRED)
-find_library(MF_XXHASH_LIBRARY NAMES xxhash REQUIRED)
-
 add_library(mf_nn STATIC ${MF_NN_SOURCES})
-target_include_directories(mf_nn PUBLIC ${PROJECT_SOURCE_DIR} ${MF_XXHASH_INCLUDE_DIR})
-target_link_libraries(mf_nn PUBLIC mf_core ${MF_XXHASH_LIBRARY} nlohmann_json::nlohmann_json)
+target_include_directories(mf_nn PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(mf_nn PUBLIC mf_core nlohmann_json::nlohmann_json)
 mf_precompile_headers(mf_nn JSON)
 if(MF_NN_ISA_KERNELS)
   mf_add_multi_isa_sources(mf_nn ${MF_NN_ISA_KERNELS})

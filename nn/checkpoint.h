@@ -19,12 +19,14 @@
 //   [len-8, len)  u64 XXH3-64 of bytes [0, len-8)
 // Readers skip sections with unknown tags (additive changes need no version bump).
 //
-// Writing is atomic: the bytes go to "<path>.tmp.<pid>", which is flushed and fsync'ed, renamed
+// The framing (header, sections, trailer) is core/binary_io.h's framed file, and so is the
+// writing: atomic, the bytes go to "<path>.tmp.<pid>", which is flushed and fsync'ed, renamed
 // over <path>, and the directory is fsync'ed; a crash at any point leaves the previous file
 // intact (a killed writer can leave its .tmp.<pid> file behind; nothing reads it).
-// Loading checks, in order: size >= header, magic, header checksum, version, length (truncated
-// vs. trailing bytes), checksum; each failure throws CheckpointError with its kind and a message
-// that names the file and says which check failed.
+// Loading reads the file whole and checks, in order: magic, size >= header, header checksum,
+// version, length (truncated vs. trailing bytes), checksum, then every record against its
+// section's length; each failure throws CheckpointError with its kind and a message that names
+// the file and says which check failed.
 #pragma once
 #include <cstdint>
 #include <stdexcept>

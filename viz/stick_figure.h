@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-#include "kinematics/character.h"
+#include "kinematics/character/character.h"
 
 namespace mf::viz {
 

@@ -9,10 +9,10 @@
 #include <stdexcept>
 #include <vector>
 
-#include "kinematics/bvh.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/qpos_csv.h"
-#include "kinematics/skeleton_character.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/qpos_csv.h"
+#include "kinematics/character/skeleton_character.h"
 
 namespace mf::viz {
 

@@ -5,8 +5,8 @@
 #pragma once
 #include <string>
 
-#include "kinematics/character.h"
-#include "kinematics/spec.h"
+#include "kinematics/character/character.h"
+#include "kinematics/character/spec.h"
 
 namespace mf::viz {
 

@@ -6,7 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "kinematics/embedded_assets.h"
+#include "kinematics/formats/embedded_assets.h"
 
 namespace mf::vq {
 

@@ -4,11 +4,11 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "kinematics/bvh.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/qpos_csv.h"
-#include "kinematics/resample.h"
-#include "kinematics/skeleton_character.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/qpos_csv.h"
+#include "kinematics/dataset/resample.h"
+#include "kinematics/character/skeleton_character.h"
 
 namespace mf::vq {
 

@@ -7,9 +7,9 @@
 #include <string>
 
 #include "core/tensor.h"
-#include "kinematics/character.h"
-#include "kinematics/motion_features.h"
-#include "kinematics/spec.h"
+#include "kinematics/character/character.h"
+#include "kinematics/character/motion_features.h"
+#include "kinematics/character/spec.h"
 #include "vq/trainer.h"
 
 namespace mf::vq {

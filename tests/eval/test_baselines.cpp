@@ -8,8 +8,8 @@
 #include "eval/alignment.h"
 #include "eval/baseline_ik.h"
 #include "eval/baseline_nn.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/synth.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/synth/synth.h"
 
 using namespace mf;
 using namespace mf::eval;

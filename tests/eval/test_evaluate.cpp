@@ -12,9 +12,9 @@
 
 #include "core/rng.h"
 #include "eval/evaluate.h"
-#include "kinematics/dataset_prepare.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/synth.h"
+#include "kinematics/dataset/dataset_prepare.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/synth/synth.h"
 #include "tests/support/random_flow_run.h"
 #include "vq/config.h"
 

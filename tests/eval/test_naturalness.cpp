@@ -12,10 +12,10 @@
 #include <set>
 
 #include "eval/naturalness.h"
-#include "kinematics/ik.h"
-#include "kinematics/bvh.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/spec.h"
+#include "kinematics/ik/ik.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/character/spec.h"
 #include "vq/motion_io.h"
 
 using namespace mf;

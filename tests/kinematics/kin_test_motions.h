@@ -6,8 +6,8 @@
 #include <Eigen/Geometry>
 #include <cmath>
 
-#include "kinematics/character.h"
-#include "kinematics/rotation.h"
+#include "kinematics/character/character.h"
+#include "kinematics/character/rotation.h"
 
 namespace mf::kin::test_motions {
 

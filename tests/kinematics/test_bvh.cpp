@@ -9,10 +9,10 @@
 #include <string>
 
 #include "core/rng.h"
-#include "kinematics/bvh.h"
-#include "kinematics/resample.h"
-#include "kinematics/rotation.h"
-#include "kinematics/skeleton_character.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/dataset/resample.h"
+#include "kinematics/character/rotation.h"
+#include "kinematics/character/skeleton_character.h"
 
 using namespace mf::kin;
 namespace fs = std::filesystem;

@@ -11,11 +11,11 @@
 #include <sstream>
 
 #include "core/autograd.h"
-#include "kinematics/bvh.h"
-#include "kinematics/conditions.h"
-#include "kinematics/rotation.h"
-#include "kinematics/resample.h"
-#include "kinematics/skeleton_character.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/character/conditions.h"
+#include "kinematics/character/rotation.h"
+#include "kinematics/dataset/resample.h"
+#include "kinematics/character/skeleton_character.h"
 #include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
 #include "tests/support/gradcheck.h"

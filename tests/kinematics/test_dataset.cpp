@@ -1,4 +1,4 @@
-// Dataset files (kinematics/dataset.h), splits and category lists (splits.h), the .npz writer
+// Dataset files (kinematics/dataset/dataset.h), splits and category lists (splits.h), the .npz writer
 // (npz.h): exact save/load round trip; truncated, corrupted (every sampled byte position),
 // wrong-version and mismatched files fail naming the file; splits disjoint, eval held out,
 // seeded ratio splits deterministic; windows against normalize_features(extract_windows) and
@@ -22,18 +22,18 @@
 
 #include "core/parallel.h"
 #include "core/rng.h"
-#include "kinematics/binary_io.h"
-#include "kinematics/bvh.h"
-#include "kinematics/dataset.h"
-#include "kinematics/dataset_prepare.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/motion_jerk.h"
-#include "kinematics/npz.h"
-#include "kinematics/resample.h"
-#include "kinematics/rotation.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/splits.h"
-#include "kinematics/synth.h"
+#include "core/binary_io.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/dataset/dataset.h"
+#include "kinematics/dataset/dataset_prepare.h"
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/motion_jerk.h"
+#include "kinematics/formats/npz.h"
+#include "kinematics/dataset/resample.h"
+#include "kinematics/character/rotation.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/dataset/splits.h"
+#include "kinematics/synth/synth.h"
 #include "tests/support/check.h"
 
 using namespace mf;
@@ -870,7 +870,7 @@ TEST_CASE("prepare: routes, kept split parts, categories and IK reports") {
   const auto& mc = dynamic_cast<const MjcfCharacter&>(*robot.character);
   const Motion back = motion_from_raw_track(mc, rd, 0);
   // The jerk report is the IK result's own: frames with the stencil, the count over the
-  // threshold and each clip's p99 agree with kinematics/motion_jerk.h on the stored motions.
+  // threshold and each clip's p99 agree with kinematics/character/motion_jerk.h on the stored motions.
   {
     int64_t stencil_frames = 0, over = 0;
     std::vector<double> all;

@@ -9,14 +9,14 @@
 #include <fstream>
 #include <set>
 
-#include "kinematics/bvh.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/motion_features.h"
-#include "kinematics/qpos_csv.h"
-#include "kinematics/resample.h"
-#include "kinematics/rotation.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/spec.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/motion_features.h"
+#include "kinematics/character/qpos_csv.h"
+#include "kinematics/dataset/resample.h"
+#include "kinematics/character/rotation.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/character/spec.h"
 #include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
 

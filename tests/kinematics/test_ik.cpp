@@ -1,4 +1,4 @@
-// IK retargeting (kinematics/ik.h): the pieces (box QP, point Jacobian), the known-answer case
+// IK retargeting (kinematics/ik/ik.h): the pieces (box QP, point Jacobian), the known-answer case
 // (human -> half-human), the robot guarantees (joint limits, ground, stance feet, self-contacts,
 // jitter, no NaN for unreachable targets), the quadruped's two limb mappings, spec errors, and a
 // real Bandai clip -> t1 (skipped without ../shared/data).
@@ -11,11 +11,11 @@
 #include <string>
 #include <vector>
 
-#include "kinematics/bvh.h"
-#include "kinematics/ik.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/synth.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/ik/ik.h"
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/synth/synth.h"
 
 using namespace mf::kin;
 namespace fs = std::filesystem;

@@ -13,12 +13,12 @@
 #include <thread>
 
 #include "core/rng.h"
-#include "kinematics/embedded_assets.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/mjcf_model.h"
-#include "kinematics/mjcf_rewrite.h"
-#include "kinematics/qpos_csv.h"
-#include "kinematics/spec.h"
+#include "kinematics/formats/embedded_assets.h"
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/mjcf_model.h"
+#include "kinematics/formats/mjcf_rewrite.h"
+#include "kinematics/character/qpos_csv.h"
+#include "kinematics/character/spec.h"
 
 namespace {
 

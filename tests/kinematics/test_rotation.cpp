@@ -5,7 +5,7 @@
 #include <cmath>
 
 #include "core/rng.h"
-#include "kinematics/rotation.h"
+#include "kinematics/character/rotation.h"
 
 using namespace mf::kin;
 

@@ -1,4 +1,4 @@
-// The procedural motion synthesiser (kinematics/synth.h): planted feet do not slide, the clip
+// The procedural motion synthesiser (kinematics/synth/synth.h): planted feet do not slide, the clip
 // moves at the requested speed, feet stay on or above the ground, motion is smooth, the same
 // params give the same bits, and `moreflow synth`'s files (BVH + clips.csv) read back.
 // Contact and sliding are measured here from world joint positions, independently of
@@ -14,11 +14,11 @@
 #include <string>
 #include <vector>
 
-#include "kinematics/bvh.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/spec.h"
-#include "kinematics/splits.h"
-#include "kinematics/synth.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/character/spec.h"
+#include "kinematics/dataset/splits.h"
+#include "kinematics/synth/synth.h"
 
 using namespace mf::kin;
 namespace fs = std::filesystem;

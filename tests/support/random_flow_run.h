@@ -7,9 +7,9 @@
 
 #include "core/rng.h"
 #include "flow/retarget.h"
-#include "kinematics/conditions.h"
-#include "kinematics/motion_features.h"
-#include "kinematics/spec.h"
+#include "kinematics/character/conditions.h"
+#include "kinematics/character/motion_features.h"
+#include "kinematics/character/spec.h"
 #include "vq/config.h"
 
 namespace mf::test {

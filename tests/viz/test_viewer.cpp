@@ -9,7 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
-#include "kinematics/qpos_csv.h"
+#include "kinematics/character/qpos_csv.h"
 #include "viz/view_inputs.h"
 #include "viz/viewer_page.h"
 #include "viz/viewer_template.h"

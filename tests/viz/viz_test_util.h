@@ -9,12 +9,12 @@
 #include <filesystem>
 #include <string>
 
-#include "kinematics/character.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/qpos_csv.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/spec.h"
-#include "kinematics/synth.h"
+#include "kinematics/character/character.h"
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/qpos_csv.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/character/spec.h"
+#include "kinematics/synth/synth.h"
 
 namespace mf::viz::test {
 
