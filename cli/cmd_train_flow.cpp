@@ -21,6 +21,7 @@
 #include "flow/config.h"
 #include "flow/continuous_trainer.h"
 #include "flow/data.h"
+#include "flow/train_flow.h"
 #include "flow/trainer.h"
 #include "kinematics/dataset.h"
 

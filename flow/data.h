@@ -13,10 +13,11 @@
 #include <string>
 #include <vector>
 
-#include "flow/trainer.h"
+#include "flow/config.h"
+#include "flow/train_data.h"
 #include "kinematics/conditions.h"
 #include "kinematics/dataset.h"
-#include "vq/trainer.h"
+#include "vq/load_tokenizer.h"
 
 namespace mf::flow {
 

@@ -13,7 +13,6 @@
 #include "core/ops/linalg.h"
 #include "core/ops/nn.h"
 #include "core/ops/reduce.h"
-#include "flow/continuous_trainer.h"
 #include "nn/checkpoint.h"
 #include "nn/training_utils.h"
 
@@ -653,8 +652,7 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
   return res;
 }
 
-FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& opt) {
-  if (cfg.train.continuous()) return train_continuous_flow(cfg, data, opt);
+FlowTrainResult train_discrete_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& opt) {
   Communicator& comm = opt.comm ? *opt.comm : local_communicator();
   FlowTrainer tr(cfg, data);
   tr.set_data_parallel(comm, opt.accumulate);

@@ -29,9 +29,9 @@
 // plain step, unchanged. Only rank 0 writes config.json, log.csv, checkpoints and progress.
 // The pieces the continuous-latent trainer (flow/continuous_trainer.h) shares with this one are
 // declared below the class: the draw-and-couple of steps 1-2 (FlowPairDraw), the feature loss of
-// a latent, the optimizer set-up and the run-directory loop (run_flow_loop); train_flow
-// dispatches on train.latent.
-// Not here: reading datasets and tokenizers (flow/data.h builds FlowTrainData).
+// a latent, the optimizer set-up and the run-directory loop (run_flow_loop).
+// Not here: the data types (flow/train_data.h) and reading datasets and tokenizers (flow/data.h
+// builds FlowTrainData); train_flow, the dispatch on train.latent (flow/train_flow.h).
 #pragma once
 #include <cmath>
 #include <cstdint>
@@ -48,36 +48,12 @@
 #include "flow/config.h"
 #include "flow/model.h"
 #include "flow/path.h"
+#include "flow/train_data.h"
 #include "nn/distributed.h"
 #include "nn/optim.h"
 #include "nn/schedule.h"
 
 namespace mf::flow {
-
-struct FlowSide {
-  IndexTensor tokens;            // [N, L] codes in [0, vocab)
-  std::vector<Tensor> features;  // per condition c: [N, dim_c] raw Phi (undefined for c = 0, null)
-  // coupling_segments S > 1 only: per condition c, [N, S * dim_c] raw Phi of the window's S equal
-  // segments (segment-major); empty when S = 1 (the coupling then uses `features`)
-  std::vector<Tensor> segment_features;
-  int64_t vocab = 0;
-  Tensor latents;                // [N, C_code, L] pre-quantisation encoder output (continuous variant only)
-  // N: the window count (tokens' rows, else latents' rows)
-  int64_t rows() const { return tokens.defined() ? tokens.size(0) : (latents.defined() ? latents.size(0) : 0); }
-};
-
-// Decodes an expected code embedding z [B, C_code, L] with a frozen decoder and returns
-// Phi_c [B, dim_c] of the decoded motion, differentiable in z.
-using FeatureDecoder = std::function<Tensor(const Tensor& z, int64_t condition)>;
-
-struct FlowTrainData {
-  FlowSide source, target;
-  std::vector<std::string> condition_names;  // [C], "null" first
-  std::vector<int64_t> condition_dims;       // [C], 0 for null
-  Tensor source_codebook, target_codebook;   // [V, C_code] (feature loss only)
-  FeatureDecoder decode_target;              // forward rows' feature loss; empty: none
-  FeatureDecoder decode_source;              // reverse rows' feature loss; empty: none
-};
 
 struct FlowStepStats {
   double loss = 0, fm = 0, feat = 0, coupling_cost = 0, grad_norm = 0, lr = 0;
@@ -197,7 +173,7 @@ CosineWithWarmup make_flow_schedule(const FlowTrainOptions& o);
 Tensor feature_loss_of_latent(const Tensor& z, const FeatureDecoder& decode, int64_t c, const Tensor& phi_in,
                               const Tensor& inv_std, const Tensor& keep, double denominator);
 
-// The run-directory loop of train_flow: resume (checks the checkpoint's config against
+// The run-directory loop of both trainers: resume (checks the checkpoint's config against
 // ckpt_config, restores model, optimizer and the "data" stream), config.json, log.csv, the
 // progress line, checkpoints every checkpoint_every steps and at the end (rank 0 only).
 struct FlowLoop {
@@ -215,8 +191,8 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
 // {"kind": "flow", "config_name", "arch", "train", "identity"}
 nlohmann::json flow_checkpoint_config(const FlowConfig& cfg, const FlowArch& arch, const nlohmann::json& identity);
 
-// Trains the discrete flow, or the continuous-latent variant when cfg.train.latent is
-// "continuous" (train_continuous_flow, which refuses data parallel options).
-FlowTrainResult train_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& options);
+// Trains the discrete flow (FlowTrainer in run_flow_loop, data parallel as options.comm and
+// options.accumulate say). train_flow (flow/train_flow.h) calls it for discrete configs.
+FlowTrainResult train_discrete_flow(const FlowConfig& cfg, const FlowTrainData& data, const FlowRunOptions& options);
 
 }  // namespace mf::flow

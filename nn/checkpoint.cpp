@@ -16,6 +16,8 @@
 #include <map>
 #include <set>
 
+#include "nn/optim.h"
+
 namespace mf {
 
 static_assert(std::endian::native == std::endian::little, "checkpoint I/O assumes a little-endian host");

@@ -36,9 +36,12 @@
 #include "core/rng.h"
 #include "core/tensor.h"
 #include "nn/module.h"
-#include "nn/optim.h"
 
 namespace mf {
+
+// Declared, not included: readers of checkpoints (retargeting, export) do not pull in the
+// optimizer; writers and resumers include nn/optim.h themselves.
+class AdamW;
 
 constexpr uint32_t kCheckpointFormatVersion = 1;
 // RNG entries named "model.<name>" are the module's own streams (Module::register_rng); a

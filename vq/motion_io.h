@@ -10,7 +10,7 @@
 #include "kinematics/character.h"
 #include "kinematics/motion_features.h"
 #include "kinematics/spec.h"
-#include "vq/trainer.h"
+#include "vq/load_tokenizer.h"
 
 namespace mf::vq {
 

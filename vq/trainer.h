@@ -107,14 +107,4 @@ nlohmann::json vq_checkpoint_config(const VqConfig& cfg, const nlohmann::json& i
 
 VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRunOptions& options);
 
-// A trained tokenizer loaded from a run directory (its latest checkpoint) or a checkpoint file.
-struct LoadedTokenizer {
-  std::shared_ptr<VqVae> model;  // eval mode
-  nlohmann::json config;         // vq_checkpoint_config
-  int64_t step = 0;
-  std::string path;              // the checkpoint read
-};
-// Throws std::runtime_error naming the path when there is no checkpoint or it is not a tokenizer's.
-LoadedTokenizer load_tokenizer(const std::string& run_dir_or_checkpoint);
-
 }  // namespace mf::vq

@@ -14,6 +14,7 @@
 
 #include "core/ops/reduce.h"
 #include "core/parallel.h"
+#include "flow/train_flow.h"
 #include "flow/trainer.h"
 #include "flow/continuous_sampler.h"
 #include "flow/continuous_trainer.h"

@@ -17,6 +17,7 @@
 #include "core/ops/elementwise.h"
 #include "core/ops/reduce.h"
 #include "core/parallel.h"
+#include "flow/train_flow.h"
 #include "flow/trainer.h"
 #include "nn/distributed.h"
 #include "tests/support/thread_ranks.h"

@@ -25,6 +25,7 @@
 #include "core/ops/reduce.h"
 #include "core/parallel.h"
 #include "flow/retarget.h"
+#include "flow/train_flow.h"
 #include "flow/trainer.h"
 #include "nn/checkpoint.h"
 #include "tests/support/check.h"

@@ -14,6 +14,7 @@
 
 #include "core/rng.h"
 #include "vq/config.h"
+#include "vq/load_tokenizer.h"
 #include "vq/trainer.h"
 
 using namespace mf;

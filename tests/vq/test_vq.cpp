@@ -18,6 +18,7 @@
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
 #include "vq/config.h"
+#include "vq/load_tokenizer.h"
 #include "vq/model.h"
 #include "vq/trainer.h"
 

@@ -26,6 +26,7 @@
 #include "nn/layers.h"
 #include "vq/config.h"
 #include "vq/fast_infer.h"
+#include "vq/load_tokenizer.h"
 #include "vq/model.h"
 #include "vq/trainer.h"
 
