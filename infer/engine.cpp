@@ -9,47 +9,20 @@
 #include <limits>
 
 #include "core/kernels/elementwise.h"
-#include "core/kernels/isa.h"
-
-// core's single-threaded SIMD row kernels (core/kernels/isa_nn.cpp; declared there by a macro
-// in nn_dispatch.cpp): called directly so no OpenMP region is entered whatever the pool size.
-#define MF_INFER_DECLARE_NN_ROWS(ns)                                                                     \
-  namespace mf::ns {                                                                                         \
-  void softmax_forward_rows(float* y, const float* x, int64_t rows, int64_t D);                          \
-  void layer_norm_forward_rows(float* y, float* mean, float* rstd, const float* x, const float* gamma,   \
-                               const float* beta, int64_t rows, int64_t D, float eps);                   \
-  }
-MF_INFER_DECLARE_NN_ROWS(isa_scalar)
-MF_INFER_DECLARE_NN_ROWS(isa_avx2)
-MF_INFER_DECLARE_NN_ROWS(isa_avx512)
-#undef MF_INFER_DECLARE_NN_ROWS
+#include "core/kernels/gemm.h"
+#include "core/kernels/nn_rows.h"
 
 namespace mf::infer {
 
 namespace {
 
-const SgemmIsaKernels& direct_kernels() {
-  switch (active_isa()) {
-    case Isa::Avx512: return isa_avx512::kSgemmKernels;
-    case Isa::Avx2: return isa_avx2::kSgemmKernels;
-    case Isa::Scalar: break;
-  }
-  return isa_scalar::kSgemmKernels;
-}
-
 const char* side_key(int s) { return s == 0 ? "source" : "target"; }
 
-}  // namespace
-
-namespace {
-
+// core's single-threaded tables of active_isa() (core/kernels/nn_rows.h, elementwise.h): called
+// directly so that no OpenMP region is entered whatever the pool size.
 RowKernelTable row_kernels() {
-  switch (active_isa()) {
-    case Isa::Avx512: return {mf::isa_avx512::softmax_forward_rows, mf::isa_avx512::layer_norm_forward_rows, &mf::isa_avx512::kElementwiseKernels};
-    case Isa::Avx2: return {mf::isa_avx2::softmax_forward_rows, mf::isa_avx2::layer_norm_forward_rows, &mf::isa_avx2::kElementwiseKernels};
-    case Isa::Scalar: break;
-  }
-  return {mf::isa_scalar::softmax_forward_rows, mf::isa_scalar::layer_norm_forward_rows, &mf::isa_scalar::kElementwiseKernels};
+  const NnRowKernels& nn = nn_row_kernels();
+  return {nn.softmax_forward_rows, nn.layer_norm_forward_rows, &elementwise_isa_kernels()};
 }
 
 }  // namespace
@@ -174,7 +147,7 @@ void Engine::load_side(int s, const nlohmann::json& m) {
 
 Engine::Engine(const std::string& path, int threads, bool map) : threads_(std::max(1, threads)) {
   file_ = std::make_unique<ModelFile>(path, map);
-  kern_ = &direct_kernels();
+  kern_ = &sgemm_isa_kernels();
   rows_ = row_kernels();
   const nlohmann::json& m = file_->meta();
   try {

@@ -74,7 +74,8 @@ struct ConditionInfo {
   int64_t dim[2] = {0, 0};  // Phi length with the source / target as the input side
 };
 
-// core's single-threaded SIMD bodies for the active ISA (softmax / layer norm rows, pointwise).
+// core's single-threaded SIMD bodies for the active ISA (softmax / layer norm rows from
+// core/kernels/nn_rows.h, pointwise from core/kernels/elementwise.h).
 struct RowKernelTable {
   void (*softmax)(float* y, const float* x, int64_t rows, int64_t D);
   void (*layer_norm)(float* y, float* mean, float* rstd, const float* x, const float* gamma, const float* beta,

@@ -9,20 +9,10 @@
 
 #include "core/error.h"
 #include "core/kernels/gemm.h"
-#include "core/kernels/isa.h"
 
 namespace mf::vq {
 
 namespace {
-
-const SgemmIsaKernels& direct_kernels() {
-  switch (active_isa()) {
-    case Isa::Avx512: return isa_avx512::kSgemmKernels;
-    case Isa::Avx2: return isa_avx2::kSgemmKernels;
-    case Isa::Scalar: break;
-  }
-  return isa_scalar::kSgemmKernels;
-}
 
 template <class M>
 const M& child_as(const Module& m, const char* what) {
@@ -102,7 +92,7 @@ void FastTokenizer::conv(const Conv& cv, Buffer& in, Buffer& out, bool relu, boo
   if (!accumulate) out.shape(t_out, cv.cout);
   else if (out.T != t_out || out.C != cv.cout)
     throw std::logic_error("FastTokenizer: residual shapes differ");  // internal invariant
-  const SgemmIsaKernels& kern = direct_kernels();
+  const SgemmIsaKernels& kern = sgemm_isa_kernels();
   const float* x = in.rows();
   if (cv.dil == 1) {
     // row t of the unfolded input = k cin consecutive floats from row s t - pad

@@ -130,5 +130,7 @@ struct ElementwiseIsaKernels {
 namespace isa_scalar { extern const ElementwiseIsaKernels kElementwiseKernels; }
 namespace isa_avx2 { extern const ElementwiseIsaKernels kElementwiseKernels; }
 namespace isa_avx512 { extern const ElementwiseIsaKernels kElementwiseKernels; }
+// The table of active_isa(), looked up on every call (single-threaded bodies, no OpenMP region).
+const ElementwiseIsaKernels& elementwise_isa_kernels();
 
 }  // namespace mf

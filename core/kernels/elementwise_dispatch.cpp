@@ -12,14 +12,7 @@
 
 namespace mf {
 
-namespace {
-
-constexpr int64_t kChunk = 8192;           // elements per work item of a flat loop (multiple of 16)
-constexpr int64_t kSumBlock = 4096;        // elements per partial sum in sum_contiguous<float>
-constexpr int64_t kPartialsPerGroup = 64;  // block partials computed in parallel, then folded
-constexpr int64_t kColumnChunk = 1024;     // columns per work item of sum_axis_forward, inner > 1
-
-const ElementwiseIsaKernels& isa_kernels() {
+const ElementwiseIsaKernels& elementwise_isa_kernels() {
   switch (active_isa()) {
     case Isa::Avx512: return isa_avx512::kElementwiseKernels;
     case Isa::Avx2: return isa_avx2::kElementwiseKernels;
@@ -27,6 +20,13 @@ const ElementwiseIsaKernels& isa_kernels() {
   }
   return isa_scalar::kElementwiseKernels;
 }
+
+namespace {
+
+constexpr int64_t kChunk = 8192;           // elements per work item of a flat loop (multiple of 16)
+constexpr int64_t kSumBlock = 4096;        // elements per partial sum in sum_contiguous<float>
+constexpr int64_t kPartialsPerGroup = 64;  // block partials computed in parallel, then folded
+constexpr int64_t kColumnChunk = 1024;     // columns per work item of sum_axis_forward, inner > 1
 
 // body(item) for item in [0, items): on the pool when `work` elements are worth it.
 template <class F>
@@ -116,13 +116,13 @@ using IsaUnaryBackward = void (*)(float*, const float*, const float*, int64_t);
 
 // y = f(x) through one table entry, chunked.
 void run_isa_unary(IsaUnary ElementwiseIsaKernels::*entry, float* y, const float* x, int64_t n) {
-  const IsaUnary fn = isa_kernels().*entry;
+  const IsaUnary fn = elementwise_isa_kernels().*entry;
   for_each_chunk(n, [&](int64_t begin, int64_t len) { fn(y + begin, x + begin, len); });
 }
 // dx += dy * f'(saved) through one table entry, chunked.
 void run_isa_unary_backward(IsaUnaryBackward ElementwiseIsaKernels::*entry, float* dx, const float* dy,
                             const float* saved, int64_t n) {
-  const IsaUnaryBackward fn = isa_kernels().*entry;
+  const IsaUnaryBackward fn = elementwise_isa_kernels().*entry;
   for_each_chunk(n, [&](int64_t begin, int64_t len) { fn(dx + begin, dy + begin, saved + begin, len); });
 }
 
@@ -164,7 +164,7 @@ BroadcastLayout flat_layout(int64_t n, int64_t a_step, int64_t b_step) {
 template <class T>
 void binary_forward(BinaryOp op, T* out, const T* a, const T* b, const BroadcastLayout& layout) {
   if constexpr (kIsFloat<T>) {
-    const auto fn = isa_kernels().binary_forward;
+    const auto fn = elementwise_isa_kernels().binary_forward;
     for_each_broadcast_run(layout, [&](int64_t o, int64_t ao, int64_t as, int64_t bo, int64_t bs, int64_t len) {
       fn(op, out + o, a + ao, as, b + bo, bs, len);
     });
@@ -178,7 +178,7 @@ void binary_forward(BinaryOp op, T* out, const T* a, const T* b, const Broadcast
 template <class T>
 void binary_backward_a(BinaryOp op, T* da, const T* dout, const T* b, const BroadcastLayout& layout) {
   if constexpr (kIsFloat<T>) {
-    const auto fn = isa_kernels().binary_backward_a;
+    const auto fn = elementwise_isa_kernels().binary_backward_a;
     for_each_broadcast_run(layout, [&](int64_t o, int64_t, int64_t, int64_t bo, int64_t bs, int64_t len) {
       fn(op, da + o, dout + o, offset_or_null(b, bo), bs, len);
     });
@@ -192,7 +192,7 @@ void binary_backward_a(BinaryOp op, T* da, const T* dout, const T* b, const Broa
 template <class T>
 void binary_backward_b(BinaryOp op, T* db, const T* dout, const T* a, const T* b, const BroadcastLayout& layout) {
   if constexpr (kIsFloat<T>) {
-    const auto fn = isa_kernels().binary_backward_b;
+    const auto fn = elementwise_isa_kernels().binary_backward_b;
     for_each_broadcast_run(layout, [&](int64_t o, int64_t ao, int64_t as, int64_t bo, int64_t bs, int64_t len) {
       fn(op, db + o, dout + o, offset_or_null(a, ao), as, offset_or_null(b, bo), bs, len);
     });
@@ -307,7 +307,7 @@ void erf_forward(T* y, const T* x, int64_t n) {
 template <class T>
 T sum_contiguous(const T* x, int64_t n) {
   if constexpr (kIsFloat<T>) {
-    const auto fn = isa_kernels().sum;
+    const auto fn = elementwise_isa_kernels().sum;
     const int64_t blocks = (n + kSumBlock - 1) / kSumBlock;
     if (blocks <= 1) return fn(x, n);
     // Partials of blocks [group, group + count) in parallel, folded left to right in order.
@@ -339,7 +339,7 @@ void sum_axis_forward(T* out, const T* x, int64_t outer, int64_t len, int64_t in
     return;
   }
   if constexpr (kIsFloat<T>) {
-    const ElementwiseIsaKernels& k = isa_kernels();
+    const ElementwiseIsaKernels& k = elementwise_isa_kernels();
     if (inner == 1) {
       if (len <= kSumBlock) {
         // One block per row: rows in parallel (each row is what sum_contiguous would give).

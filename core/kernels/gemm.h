@@ -46,7 +46,7 @@ GemmBlocking gemm_blocking();
 // measure the multi-thread peak.
 int64_t fma_peak_probe(int64_t iterations, float* sink);
 
-// ---- Internal: the per-ISA kernel table (core/kernels/isa_gemm.cpp, one copy per ISA level) ----
+// ---- The per-ISA kernel table (core/kernels/isa_gemm.cpp, one copy per ISA level) ----
 // Packed layouts: A block -> ceil(mc/mr) panels [kc][mr]; B block -> ceil(nc/nr) panels [kc][nr];
 // both zero-padded past mc / nc. Pointers point at op(X)'s block origin in the caller's matrix.
 struct SgemmIsaKernels {
@@ -68,6 +68,9 @@ struct SgemmIsaKernels {
 namespace isa_scalar { extern const SgemmIsaKernels kSgemmKernels; }
 namespace isa_avx2 { extern const SgemmIsaKernels kSgemmKernels; }
 namespace isa_avx512 { extern const SgemmIsaKernels kSgemmKernels; }
+// The table of active_isa(), looked up on every call. Its `direct` kernel is one thread and no
+// OpenMP region: callers with their own threading (vq/fast_infer.cpp, infer/engine.cpp) use it.
+const SgemmIsaKernels& sgemm_isa_kernels();
 
 // Naive triple loop (the reference the fast kernels are tested against).
 template <class T>

@@ -34,6 +34,15 @@
 
 namespace mf {
 
+const SgemmIsaKernels& sgemm_isa_kernels() {
+  switch (active_isa()) {
+    case Isa::Avx512: return isa_avx512::kSgemmKernels;
+    case Isa::Avx2: return isa_avx2::kSgemmKernels;
+    case Isa::Scalar: break;
+  }
+  return isa_scalar::kSgemmKernels;
+}
+
 namespace {
 
 // Products with at most this many multiply-adds (M*N*K) run the direct kernel: no packing, one
@@ -47,14 +56,6 @@ constexpr int64_t kParallelMinWork = int64_t{96} * 96 * 96;
 int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
 int64_t round_up(int64_t a, int64_t b) { return ceil_div(a, b) * b; }
 
-const SgemmIsaKernels& sgemm_kernels() {
-  switch (active_isa()) {
-    case Isa::Avx512: return isa_avx512::kSgemmKernels;
-    case Isa::Avx2: return isa_avx2::kSgemmKernels;
-    case Isa::Scalar: break;
-  }
-  return isa_scalar::kSgemmKernels;
-}
 
 // A growable 64-byte-aligned float buffer; grows to the largest request seen, never shrinks.
 struct ScratchBuffer {
@@ -212,7 +213,7 @@ void sgemm(const char* fn, bool ta, bool tb, int64_t M, int64_t N, int64_t K, fl
     scale_c_epilogue(M, N, beta, C, ldc, bias, relu);
     return;
   }
-  const SgemmIsaKernels& kern = sgemm_kernels();
+  const SgemmIsaKernels& kern = sgemm_isa_kernels();
   const int64_t work = M * N * K;
   if (work <= kDirectMaxWork) {
     sgemm_direct(kern, ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, bias, relu);
@@ -268,10 +269,10 @@ void gemm_ex(bool ta, bool tb, int64_t M, int64_t N, int64_t K, float alpha, con
 }
 
 GemmBlocking gemm_blocking() {
-  const SgemmIsaKernels& k = sgemm_kernels();
+  const SgemmIsaKernels& k = sgemm_isa_kernels();
   return GemmBlocking{k.mr, k.nr, k.mc, k.kc, k.nc};
 }
 
-int64_t fma_peak_probe(int64_t iterations, float* sink) { return sgemm_kernels().fma_peak(iterations, sink); }
+int64_t fma_peak_probe(int64_t iterations, float* sink) { return sgemm_isa_kernels().fma_peak(iterations, sink); }
 
 }  // namespace mf

@@ -4,7 +4,8 @@
 // over threads. One body over the vf helpers of simd.h: whole vectors, then one partial vector
 // for the tail (loaded through a padded lane buffer), so the tail runs the same math (vexp) as
 // the body. The scalar copy (kVecWidth 1) is the reference the tests compare the others with.
-// Contracts (math, shapes) are documented in nn_kernels.h; this file includes only simd.h.
+// Contracts (math, shapes) are documented in nn_kernels.h; this file includes only simd.h and
+// nn_rows.h (the table type, a plain struct).
 #include <cmath>
 #include <cstdint>
 
@@ -13,6 +14,7 @@
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #endif
+#include "core/kernels/nn_rows.h"
 #include "core/kernels/simd.h"
 
 namespace mf::MF_ISA_NS {
@@ -331,5 +333,12 @@ void argmin_rows(int32_t* index, const float* d, int64_t rows, int64_t M) {
     index[r] = static_cast<int32_t>(bi);
   }
 }
+
+extern const NnRowKernels kNnRowKernels = {
+    softmax_forward_rows,           softmax_backward_rows,          logsumexp_rows,
+    log_softmax_forward_rows,       log_softmax_backward_rows,      softmax_from_lse_accumulate_rows,
+    layer_norm_forward_rows,        layer_norm_backward_input_rows, layer_norm_backward_params_rows,
+    argmin_rows,
+};
 
 }  // namespace mf::MF_ISA_NS

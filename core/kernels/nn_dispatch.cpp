@@ -1,6 +1,6 @@
 // Dispatch of the NN kernels (nn_kernels.h): the float versions pick the ISA copy of
-// isa_nn.cpp for active_isa() and split rows over the OpenMP pool in contiguous blocks (ggml's
-// (ith, nth) row ranges); the double versions are plain serial loops. Dropout and the row
+// isa_nn.cpp for active_isa() (the table of nn_rows.h) and split rows over the OpenMP pool in
+// contiguous blocks (ggml's (ith, nth) row ranges); the double versions are plain serial loops. Dropout and the row
 // gather / scatter-add are integer / memory bound and live here as plain loops for both types.
 #include <omp.h>
 
@@ -12,63 +12,22 @@
 
 #include "core/kernels/isa.h"
 #include "core/kernels/nn_kernels.h"
+#include "core/kernels/nn_rows.h"
 #include "core/parallel.h"
 #include "core/pool.h"
 
 namespace mf {
 
-// The per-ISA bodies (core/kernels/isa_nn.cpp), declared once per namespace.
-#define MF_NN_DECLARE_ISA_KERNELS(ns)                                                                     \
-  namespace ns {                                                                                        \
-  void softmax_forward_rows(float* y, const float* x, int64_t rows, int64_t D);                         \
-  void softmax_backward_rows(float* dx, const float* dy, const float* y, int64_t rows, int64_t D);      \
-  void logsumexp_rows(float* lse, const float* x, int64_t rows, int64_t D);                             \
-  void log_softmax_forward_rows(float* y, const float* x, int64_t rows, int64_t D);                     \
-  void log_softmax_backward_rows(float* dx, const float* dy, const float* y, int64_t rows, int64_t D);  \
-  void softmax_from_lse_accumulate_rows(float* dx, const float* x, const float* lse, const float* coef, \
-                                        int64_t rows, int64_t D);                                       \
-  void layer_norm_forward_rows(float* y, float* mean, float* rstd, const float* x, const float* gamma,  \
-                               const float* beta, int64_t rows, int64_t D, float eps);                  \
-  void layer_norm_backward_input_rows(float* dx, const float* dy, const float* x, const float* mean,    \
-                                      const float* rstd, const float* gamma, int64_t rows, int64_t D);  \
-  void layer_norm_backward_params_rows(float* dgamma, float* dbeta, const float* dy, const float* x,    \
-                                       const float* mean, const float* rstd, int64_t rows, int64_t D);  \
-  void argmin_rows(int32_t* index, const float* d, int64_t rows, int64_t M);                            \
+const NnRowKernels& nn_row_kernels() {
+  switch (active_isa()) {
+    case Isa::Avx512: return isa_avx512::kNnRowKernels;
+    case Isa::Avx2: return isa_avx2::kNnRowKernels;
+    case Isa::Scalar: break;
   }
-MF_NN_DECLARE_ISA_KERNELS(isa_scalar)
-MF_NN_DECLARE_ISA_KERNELS(isa_avx2)
-MF_NN_DECLARE_ISA_KERNELS(isa_avx512)
-#undef MF_NN_DECLARE_ISA_KERNELS
+  return isa_scalar::kNnRowKernels;
+}
 
 namespace {
-
-struct NnIsaKernels {
-  decltype(&isa_scalar::softmax_forward_rows) softmax_forward_rows;
-  decltype(&isa_scalar::softmax_backward_rows) softmax_backward_rows;
-  decltype(&isa_scalar::logsumexp_rows) logsumexp_rows;
-  decltype(&isa_scalar::log_softmax_forward_rows) log_softmax_forward_rows;
-  decltype(&isa_scalar::log_softmax_backward_rows) log_softmax_backward_rows;
-  decltype(&isa_scalar::softmax_from_lse_accumulate_rows) softmax_from_lse_accumulate_rows;
-  decltype(&isa_scalar::layer_norm_forward_rows) layer_norm_forward_rows;
-  decltype(&isa_scalar::layer_norm_backward_input_rows) layer_norm_backward_input_rows;
-  decltype(&isa_scalar::layer_norm_backward_params_rows) layer_norm_backward_params_rows;
-  decltype(&isa_scalar::argmin_rows) argmin_rows;
-};
-
-#define MF_NN_KERNEL_TABLE(ns)                                                                      \
-  NnIsaKernels {                                                                                    \
-    ns::softmax_forward_rows, ns::softmax_backward_rows, ns::logsumexp_rows,                        \
-        ns::log_softmax_forward_rows, ns::log_softmax_backward_rows,                                \
-        ns::softmax_from_lse_accumulate_rows, ns::layer_norm_forward_rows,                          \
-        ns::layer_norm_backward_input_rows, ns::layer_norm_backward_params_rows, ns::argmin_rows    \
-  }
-
-const NnIsaKernels& kernels() {
-  static const std::array<NnIsaKernels, 3> table = {MF_NN_KERNEL_TABLE(isa_scalar), MF_NN_KERNEL_TABLE(isa_avx2),
-                                                    MF_NN_KERNEL_TABLE(isa_avx512)};
-  return table[static_cast<int>(active_isa())];
-}
-#undef MF_NN_KERNEL_TABLE
 
 // Calls f(r0, r1) on contiguous row blocks, one per thread, when rows * cost_per_row is worth
 // it; else f(0, rows) on this thread. f must not throw (it runs inside an OpenMP region).
@@ -106,7 +65,7 @@ struct PoolScratch {
 // softmax / log_softmax / logsumexp
 
 void softmax_forward(float* y, const float* x, int64_t rows, int64_t D) {
-  const auto& k = kernels();
+  const NnRowKernels& k = nn_row_kernels();
   for_row_blocks(rows, 4 * D, [&](int64_t r0, int64_t r1) { k.softmax_forward_rows(y + r0 * D, x + r0 * D, r1 - r0, D); });
 }
 void softmax_forward(double* y, const double* x, int64_t rows, int64_t D) {
@@ -122,7 +81,7 @@ void softmax_forward(double* y, const double* x, int64_t rows, int64_t D) {
 }
 
 void softmax_backward(float* dx, const float* dy, const float* y, int64_t rows, int64_t D) {
-  const auto& k = kernels();
+  const NnRowKernels& k = nn_row_kernels();
   for_row_blocks(rows, 3 * D, [&](int64_t r0, int64_t r1) {
     k.softmax_backward_rows(dx + r0 * D, dy + r0 * D, y + r0 * D, r1 - r0, D);
   });
@@ -138,7 +97,7 @@ void softmax_backward(double* dx, const double* dy, const double* y, int64_t row
 }
 
 void log_softmax_forward(float* y, const float* x, int64_t rows, int64_t D) {
-  const auto& k = kernels();
+  const NnRowKernels& k = nn_row_kernels();
   for_row_blocks(rows, 4 * D, [&](int64_t r0, int64_t r1) { k.log_softmax_forward_rows(y + r0 * D, x + r0 * D, r1 - r0, D); });
 }
 void log_softmax_forward(double* y, const double* x, int64_t rows, int64_t D) {
@@ -156,7 +115,7 @@ void log_softmax_forward(double* y, const double* x, int64_t rows, int64_t D) {
 }
 
 void log_softmax_backward(float* dx, const float* dy, const float* y, int64_t rows, int64_t D) {
-  const auto& k = kernels();
+  const NnRowKernels& k = nn_row_kernels();
   for_row_blocks(rows, 4 * D, [&](int64_t r0, int64_t r1) {
     k.log_softmax_backward_rows(dx + r0 * D, dy + r0 * D, y + r0 * D, r1 - r0, D);
   });
@@ -172,7 +131,7 @@ void log_softmax_backward(double* dx, const double* dy, const double* y, int64_t
 }
 
 void logsumexp_forward(float* lse, const float* x, int64_t rows, int64_t D) {
-  const auto& k = kernels();
+  const NnRowKernels& k = nn_row_kernels();
   for_row_blocks(rows, 3 * D, [&](int64_t r0, int64_t r1) { k.logsumexp_rows(lse + r0, x + r0 * D, r1 - r0, D); });
 }
 void logsumexp_forward(double* lse, const double* x, int64_t rows, int64_t D) {
@@ -189,7 +148,7 @@ void logsumexp_forward(double* lse, const double* x, int64_t rows, int64_t D) {
 
 void softmax_from_lse_accumulate(float* dx, const float* x, const float* lse, const float* coef, int64_t rows,
                                  int64_t D) {
-  const auto& k = kernels();
+  const NnRowKernels& k = nn_row_kernels();
   for_row_blocks(rows, 3 * D, [&](int64_t r0, int64_t r1) {
     k.softmax_from_lse_accumulate_rows(dx + r0 * D, x + r0 * D, lse + r0, coef + r0, r1 - r0, D);
   });
@@ -207,7 +166,7 @@ void softmax_from_lse_accumulate(double* dx, const double* x, const double* lse,
 
 void layer_norm_forward(float* y, float* mean, float* rstd, const float* x, const float* gamma, const float* beta,
                         int64_t rows, int64_t D, float eps) {
-  const auto& k = kernels();
+  const NnRowKernels& k = nn_row_kernels();
   for_row_blocks(rows, 4 * D, [&](int64_t r0, int64_t r1) {
     k.layer_norm_forward_rows(y + r0 * D, mean + r0, rstd + r0, x + r0 * D, gamma, beta, r1 - r0, D, eps);
   });
@@ -238,7 +197,7 @@ void layer_norm_forward(double* y, double* mean, double* rstd, const double* x, 
 
 void layer_norm_backward_input(float* dx, const float* dy, const float* x, const float* mean, const float* rstd,
                                const float* gamma, int64_t rows, int64_t D) {
-  const auto& k = kernels();
+  const NnRowKernels& k = nn_row_kernels();
   for_row_blocks(rows, 6 * D, [&](int64_t r0, int64_t r1) {
     k.layer_norm_backward_input_rows(dx + r0 * D, dy + r0 * D, x + r0 * D, mean + r0, rstd + r0, gamma, r1 - r0, D);
   });
@@ -272,7 +231,7 @@ int64_t layer_norm_param_row_block(int64_t rows) {
 void layer_norm_backward_params(float* dgamma, float* dbeta, const float* dy, const float* x, const float* mean,
                                 const float* rstd, int64_t rows, int64_t D) {
   if ((!dgamma && !dbeta) || rows <= 0 || D <= 0) return;
-  const auto& k = kernels();
+  const NnRowKernels& k = nn_row_kernels();
   const int64_t block = layer_norm_param_row_block(rows);
   const int64_t nblocks = (rows + block - 1) / block;
   if (nblocks == 1) {
@@ -333,7 +292,7 @@ void argmin_rows_forward(int32_t* index, const float* d, int64_t rows, int64_t M
     argmin_rows_plain(index, d, rows, M);
     return;
   }
-  const auto& k = kernels();
+  const NnRowKernels& k = nn_row_kernels();
   for_row_blocks(rows, 2 * M, [&](int64_t r0, int64_t r1) { k.argmin_rows(index + r0, d + r0 * M, r1 - r0, M); });
 }
 void argmin_rows_forward(int32_t* index, const double* d, int64_t rows, int64_t M) {
