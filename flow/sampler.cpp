@@ -7,6 +7,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "core/kernels/guided_posterior.h"
+
 namespace mf::flow {
 
 namespace {
@@ -108,25 +110,7 @@ Tensor guided_posterior(const Tensor& p_null_in, const Tensor& p_cond_in, double
   if (pn.shape() != pc.shape()) throw_shape_error("guided_posterior", "p_null and p_cond differ", pn.shape(), pc.shape());
   const int64_t V = pn.size(-1), rows = pn.numel() / V;
   Tensor out = Tensor::empty(pn.shape());
-  const float a = static_cast<float>(1.0 - g), c = static_cast<float>(g);
-  for (int64_t r = 0; r < rows; ++r) {
-    const float* n = pn.data() + r * V;
-    const float* k = pc.data() + r * V;
-    float* o = out.data() + r * V;
-    bool negative = false;
-    for (int64_t v = 0; v < V; ++v) {
-      o[v] = a * n[v] + c * k[v];
-      negative |= o[v] < 0;
-    }
-    if (!negative) continue;
-    double sum = 0;
-    for (int64_t v = 0; v < V; ++v) sum += (o[v] = std::max(o[v], 0.0f));
-    if (sum > 0) {
-      for (int64_t v = 0; v < V; ++v) o[v] = static_cast<float>(o[v] / sum);
-    } else {
-      std::copy(k, k + V, o);
-    }
-  }
+  guided_posterior_rows(out.data(), pn.data(), pc.data(), rows, V, g);
   return out;
 }
 

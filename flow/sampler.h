@@ -15,7 +15,8 @@
 // the posterior with the same coefficients, so the guided velocity is that of the mixed
 // posterior p = (1 - g) p(null) + g p(c); for g > 1 (or < 0) p can have negative entries: they
 // are clipped to 0 and the row renormalised (a row that clips to all zeros falls back to p(c)).
-// guided_posterior() does this; the model posterior function (flow/retarget.h) calls it.
+// guided_posterior() does this (core/kernels/guided_posterior.h, which infer/engine.cpp calls
+// too); the model posterior function (flow/retarget.h) calls it.
 #pragma once
 #include <cstdint>
 #include <functional>
@@ -58,7 +59,7 @@ IndexTensor euler_sample(const PosteriorFn& posterior, const IndexTensor& x0, in
 int first_step_for_held(double held_share, const KappaScheduler& kappa, int steps);
 
 // p = (1 - g) p_null + g p_cond, clipped at 0 and renormalised per row of the last axis when any
-// entry is negative. p_null, p_cond [..., V] contiguous, same shape.
+// entry is negative (mf::guided_posterior_rows over the rows). p_null, p_cond [..., V], same shape.
 Tensor guided_posterior(const Tensor& p_null, const Tensor& p_cond, double guidance);
 
 }  // namespace mf::flow

@@ -10,6 +10,7 @@
 
 #include "core/kernels/elementwise.h"
 #include "core/kernels/gemm.h"
+#include "core/kernels/guided_posterior.h"
 #include "core/kernels/nn_rows.h"
 
 namespace mf::infer {
@@ -435,26 +436,9 @@ const float* Engine::posterior(const RetargetRequest& req, double q, int64_t cop
             req.reverse ? head_s_b_ : head_t_b_, false);
   rows_.softmax(probs_, logits_, rows, V);
   if (copies == 1) return probs_;
-  // p = (1 - g) p_null + g p_cond, clipped at 0 and renormalised when negative (flow/sampler.h)
-  const float a = static_cast<float>(1.0 - req.guidance), c = static_cast<float>(req.guidance);
-  for (int64_t r = 0; r < L_; ++r) {
-    float* o = guided_ + r * V;
-    const float* n = probs_ + r * V;
-    const float* k = probs_ + (L_ + r) * V;
-    bool negative = false;
-    for (int64_t v = 0; v < V; ++v) {
-      o[v] = a * n[v] + c * k[v];
-      negative |= o[v] < 0;
-    }
-    if (!negative) continue;
-    double sum = 0;
-    for (int64_t v = 0; v < V; ++v) sum += (o[v] = std::max(o[v], 0.0f));
-    if (sum > 0) {
-      for (int64_t v = 0; v < V; ++v) o[v] = static_cast<float>(o[v] / sum);
-    } else {
-      std::copy(k, k + V, o);
-    }
-  }
+  // p = (1 - g) p_null + g p_cond, clipped at 0 and renormalised when negative: rows [0, L) of
+  // probs_ are the null copy's, [L, 2L) the condition's
+  guided_posterior_rows(guided_, probs_, probs_ + L_ * V, L_, V, req.guidance);
   (void)need_null;
   return guided_;
 }

@@ -4,10 +4,15 @@
 // equals the unconditional model; the sampler is deterministic for a seed.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "core/autograd.h"
+#include "core/kernels/guided_posterior.h"
+#include "core/ops/nn.h"
+#include "core/rng.h"
 #include "flow/model.h"
 #include "flow/retarget.h"
 #include "flow/sampler.h"
@@ -100,6 +105,58 @@ TEST_CASE("guided posterior mixes, clips negative mass and renormalises") {
   // gamma 2: row 0 -> (1.3, -0.3) -> clip (1.3, 0) -> (1, 0); row 1 -> (1.0, 0.0) unchanged
   const float two[] = {1.0f, 0.0f, 1.0f, 0.0f};
   CHECK_ALLCLOSE(guided_posterior(pn, pc, 2.0), Tensor::from({2, 2}, two), 1e-6, 0.0);
+}
+
+TEST_CASE("guided posterior: flow's path and infer's engine path give identical bytes, equal to the old loop") {
+  // flow: guided_posterior on [L, V] tensors; infer/engine.cpp: guided_posterior_rows over its
+  // probs buffer [2L, V] (the null copy's rows first, then the condition's). Both are compared with
+  // the loop each carried before they shared one (copied here) on softmaxes of random logits.
+  auto old_loop = [](const float* n0, const float* k0, int64_t rows, int64_t V, double g) {
+    std::vector<float> out(static_cast<size_t>(rows * V));
+    const float a = static_cast<float>(1.0 - g), c = static_cast<float>(g);
+    for (int64_t r = 0; r < rows; ++r) {
+      const float* n = n0 + r * V;
+      const float* k = k0 + r * V;
+      float* o = out.data() + r * V;
+      bool negative = false;
+      for (int64_t v = 0; v < V; ++v) {
+        o[v] = a * n[v] + c * k[v];
+        negative |= o[v] < 0;
+      }
+      if (!negative) continue;
+      double sum = 0;
+      for (int64_t v = 0; v < V; ++v) sum += (o[v] = std::max(o[v], 0.0f));
+      if (sum > 0) {
+        for (int64_t v = 0; v < V; ++v) o[v] = static_cast<float>(o[v] / sum);
+      } else {
+        std::copy(k, k + V, o);
+      }
+    }
+    return out;
+  };
+  Rng rng(23, 4);
+  for (int64_t V : {5, 64, 257}) {
+    const int64_t L = 8;
+    Tensor logits = Tensor::empty({2 * L, V});
+    for (int64_t i = 0; i < logits.numel(); ++i) logits.data()[i] = static_cast<float>(3.0 * rng.normal());
+    const Tensor probs = softmax(logits).contiguous();  // [2L, V]: rows [0, L) null, [L, 2L) condition
+    const Tensor p_null = probs.narrow0(0, L).contiguous(), p_cond = probs.narrow0(L, L).contiguous();
+    for (double g : {0.0, 1.0, 1.5, 2.0, 4.0, -0.5}) {
+      INFO("V " << V << ", guidance " << g);
+      const Tensor flow_path = guided_posterior(p_null, p_cond, g);
+      std::vector<float> infer_path(static_cast<size_t>(L * V));
+      guided_posterior_rows(infer_path.data(), probs.data(), probs.data() + L * V, L, V, g);
+      const std::vector<float> before = old_loop(probs.data(), probs.data() + L * V, L, V, g);
+      CHECK(std::memcmp(flow_path.data(), infer_path.data(), infer_path.size() * sizeof(float)) == 0);
+      CHECK(std::memcmp(infer_path.data(), before.data(), before.size() * sizeof(float)) == 0);
+      // and the formula itself, in double: p = (1 - g) p_null + g p_cond where nothing clips
+      bool clipped = false;
+      for (int64_t i = 0; i < L * V; ++i) clipped |= (1 - g) * p_null.data()[i] + g * p_cond.data()[i] < 0;
+      if (!clipped)
+        for (int64_t i = 0; i < L * V; ++i)
+          CHECK(infer_path[i] == doctest::Approx((1 - g) * p_null.data()[i] + g * p_cond.data()[i]).epsilon(1e-5));
+    }
+  }
 }
 
 TEST_CASE("guidance 0 equals the unconditional model and guidance 1 differs from it") {
