@@ -6,7 +6,7 @@ file(GLOB MF_CORE_ISA_KERNELS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kern
 
 add_library(mf_core STATIC
   pool.cpp tensor.cpp autograd.cpp parallel.cpp version.cpp kernels/isa.cpp
-  kernels/guided_posterior.cpp
+  kernels/guided_posterior.cpp kernels/crossfade.cpp
   ${MF_CORE_OPS} ${MF_CORE_KERNEL_DISPATCH})
 target_include_directories(mf_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(mf_core PRIVATE MF_VERSION="${PROJECT_VERSION}")

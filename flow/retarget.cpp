@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "core/autograd.h"
+#include "core/kernels/crossfade.h"
 #include "core/ops/nn.h"
 #include "flow/continuous_sampler.h"
 #include "kinematics/motion_features.h"
@@ -346,18 +347,12 @@ Tensor crossfade_windows(const Tensor& windows, const std::vector<int64_t>& star
     throw std::invalid_argument("crossfade_windows: " + std::to_string(N) + " windows, " + std::to_string(starts.size()) +
                                 " starts");
   std::vector<double> acc(static_cast<size_t>(T * Do), 0.0), wsum(static_cast<size_t>(T), 0.0);
-  for (int64_t n = 0; n < N; ++n)
-    for (int64_t t = 0; t < W && starts[n] + t < T; ++t) {
-      const double w = double(std::min(t + 1, W - t));
-      const int64_t frame = starts[n] + t;
-      wsum[frame] += w;
-      for (int64_t d = 0; d < Do; ++d) acc[frame * Do + d] += w * out.data()[(n * Do + d) * W + t];
-    }
-  Tensor blended = Tensor::empty({T, Do});
-  for (int64_t t = 0; t < T; ++t) {
+  for (int64_t n = 0; n < N; ++n)  // window n is channel-first [Do, W]: frame step 1, channel step W
+    crossfade_accumulate(acc.data(), wsum.data(), out.data() + n * Do * W, W, Do, 1, W, starts[n], 0, T);
+  for (int64_t t = 0; t < T; ++t)
     if (wsum[t] <= 0) throw std::invalid_argument("crossfade_windows: frame " + std::to_string(t) + " is in no window");
-    for (int64_t d = 0; d < Do; ++d) blended.data()[t * Do + d] = static_cast<float>(acc[t * Do + d] / wsum[t]);
-  }
+  Tensor blended = Tensor::empty({T, Do});
+  crossfade_resolve(blended.data(), acc.data(), wsum.data(), T, Do);
   return blended;
 }
 

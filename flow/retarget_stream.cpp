@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "core/autograd.h"
+#include "core/kernels/crossfade.h"
 #include "kinematics/motion_features.h"
 
 namespace mf::flow {
@@ -80,12 +81,8 @@ void StreamRetargeter::run_window(bool at_end) {
                            .contiguous();  // [1, Do, W]
     const int64_t need = (s + W_ - frames_out_) * out_dim_;
     if (static_cast<int64_t>(blend_.size()) < need) blend_.resize(size_t(need), 0.0), weight_.resize(size_t(need / out_dim_), 0.0);
-    for (int64_t t = 0; t < W_; ++t) {
-      const double w = double(std::min(t + 1, W_ - t));
-      const int64_t at = s + t - frames_out_;
-      weight_[at] += w;
-      for (int64_t d = 0; d < out_dim_; ++d) blend_[at * out_dim_ + d] += w * dec.data()[d * W_ + t];
-    }
+    // the sums hold frames [frames_out_, ...); dec is channel-first: frame step 1, channel step W
+    crossfade_accumulate(blend_.data(), weight_.data(), dec.data(), W_, out_dim_, 1, W_, s, frames_out_, s + W_);
   }
   // keep the frame before the next window onwards
   const int64_t keep = std::min(frames_in_, std::max<int64_t>(0, chain_.windows() * chain_.stride() - 1));
@@ -107,8 +104,7 @@ kin::Motion StreamRetargeter::emit(int64_t upto) {
   const int64_t n = upto - frames_out_, Do = out_dim_;
   Tensor piece = Tensor::empty({n, Do});
   if (o_.stitching == Stitching::tokens) {
-    for (int64_t t = 0; t < n; ++t)
-      for (int64_t d = 0; d < Do; ++d) piece.data()[t * Do + d] = static_cast<float>(blend_[t * Do + d] / weight_[t]);
+    crossfade_resolve(piece.data(), blend_.data(), weight_.data(), n, Do);
     blend_.erase(blend_.begin(), blend_.begin() + n * Do);
     weight_.erase(weight_.begin(), weight_.begin() + n);
   } else {

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "core/kernels/crossfade.h"
 #include "infer/engine.h"
 #include "infer/moreflow.h"
 
@@ -361,34 +362,26 @@ void run_window(mf_stream* s, const float* window) {
   ++s->windows_run;
 }
 
-// Blends the decoded window starting at frame `start` into the accumulator (frames >= emitted).
+// Blends the decoded window starting at frame `start` into the accumulator (frames >= emitted;
+// the triangular cross-fade of retarget_motion, core/kernels/crossfade.h).
 void blend_window(mf_stream* s, int64_t start) {
-  const int64_t W = s->W, Do = s->Dout;
-  for (int64_t t = 0; t < W; ++t) {
-    const int64_t f = start + t;
-    if (f < s->emitted) continue;
-    const double w = double(std::min(t + 1, W - t));
-    const int64_t slot = f - s->emitted;
-    s->wsum[slot] += w;
-    for (int64_t d = 0; d < Do; ++d) s->acc[slot * Do + d] += w * s->window_out[t * Do + d];
-  }
+  // window_out is frame-major [W, Dout]: frame step Dout, channel step 1; acc holds [emitted, emitted + W)
+  mf::crossfade_accumulate(s->acc.data(), s->wsum.data(), s->window_out.data(), s->W, s->Dout, s->Dout, 1, start,
+                           s->emitted, s->emitted + s->W);
 }
 
 // Writes frames [emitted, upto) de-normalised to out and shifts the accumulator.
 int64_t emit(mf_stream* s, int64_t upto, float* out) {
-  const int64_t n = upto - s->emitted, Do = s->Dout, W = s->W;
+  const int64_t n = upto - s->emitted, Do = s->Dout;
   const auto& os = s->r->engine.side(s->req.reverse ? 0 : 1);
+  mf::crossfade_resolve(out, s->acc.data(), s->wsum.data(), n, Do);  // the blended normalised frames
   for (int64_t i = 0; i < n; ++i)
-    for (int64_t d = 0; d < Do; ++d) {
-      const float v = static_cast<float>(s->acc[i * Do + d] / s->wsum[i]);  // as retarget_motion's blend
-      out[i * Do + d] = static_cast<float>(double(v) * os.std[d] + os.mean[d]);
-    }
+    for (int64_t d = 0; d < Do; ++d) out[i * Do + d] = static_cast<float>(double(out[i * Do + d]) * os.std[d] + os.mean[d]);
   std::copy(s->acc.begin() + n * Do, s->acc.end(), s->acc.begin());
   std::fill(s->acc.end() - n * Do, s->acc.end(), 0.0);
   std::copy(s->wsum.begin() + n, s->wsum.end(), s->wsum.begin());
   std::fill(s->wsum.end() - n, s->wsum.end(), 0.0);
   s->emitted = upto;
-  (void)W;
   return n;
 }
 
