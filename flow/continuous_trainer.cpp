@@ -98,58 +98,21 @@ Tensor continuous_x1_hat(const ContinuousFlowModel& model, const Tensor& x_t, co
 
 FlowStepStats ContinuousFlowTrainer::step(int64_t step) {
   const FlowTrainOptions& o = cfg.train;
-  const int64_t B = o.batch, L = cfg.arch.seq_len, C = cfg.arch.code_dim, LC = L * C;
-  const int64_t dirs = o.reverse ? 2 : 1, R = dirs * B;
+  const int64_t B = o.batch, L = cfg.arch.seq_len;
+  const int64_t dirs = o.reverse ? 2 : 1;
   FlowStepStats st;
   st.lr = schedule.lr(step);
   optimizer->set_lr(st.lr);
   const int64_t c = draw_.draw(data_rng, data, *model, st);
   const int64_t dim = data.condition_dims[c];
 
-  // 3. the path batch: rows [0, B) forward, [B, 2B) reverse
-  ContinuousFlowInput in;
-  in.x = Tensor::empty({R, L, C});
-  in.t.resize(static_cast<size_t>(R));
-  in.cond = Tensor::empty({R, model->cond_input_dim()});
-  in.null_mask = Tensor::empty({R, 1});
-  in.direction = IndexTensor::empty({R});
-  Tensor u = Tensor::empty({R, L, C});          // the conditional velocity x1 - x0
-  Tensor one_minus_t = Tensor::empty({R, 1, 1});
-  Tensor keep = Tensor::empty({R});
-  Tensor phi_fwd = Tensor::empty({B, std::max<int64_t>(dim, 1)}), phi_rev = Tensor::empty({B, std::max<int64_t>(dim, 1)});
-  double kept_fwd = 0, kept_rev = 0;
-  for (int64_t dir = 0; dir < dirs; ++dir)
-    for (int64_t i = 0; i < B; ++i) {
-      const int64_t r = dir * B + i;
-      const float* xs = xs_.data() + int64_t(draw_.rows_s[i]) * LC;
-      const float* xt = xt_.data() + int64_t(draw_.rows_t[draw_.pi[i]]) * LC;
-      // forward: x0 = source, x1 = target; reverse: x0 = target, x1 = source
-      const float* x0 = dir == 0 ? xs : xt;
-      const float* x1 = dir == 0 ? xt : xs;
-      const double t = data_rng.uniform_double();
-      const bool dropped = c == 0 || data_rng.uniform_double() < o.p_mask;
-      const float tf = static_cast<float>(t);
-      float* xr = in.x.data() + r * LC;
-      float* ur = u.data() + r * LC;
-      for (int64_t j = 0; j < LC; ++j) {
-        xr[j] = (1.0f - tf) * x0[j] + tf * x1[j];
-        ur[j] = x1[j] - x0[j];
-      }
-      in.t[r] = tf;
-      one_minus_t.data()[r] = 1.0f - tf;
-      in.null_mask.data()[r] = dropped ? 1.0f : 0.0f;
-      keep.data()[r] = dropped ? 0.0f : 1.0f;
-      in.direction.data()[r] = static_cast<int32_t>(dir);
-      // the condition is measured on the input side: source features forward, target reverse
-      const Tensor& F = dir == 0 ? data.source.features[c] : data.target.features[c];
-      const int64_t fr = dir == 0 ? draw_.rows_s[i] : draw_.rows_t[draw_.pi[i]];
-      const float* phi = c == 0 ? nullptr : F.data() + fr * dim;
-      model->condition_input(in.cond.data(), r, 1, c, phi, dim);
-      if (c != 0) {
-        std::copy(phi, phi + dim, (dir == 0 ? phi_fwd : phi_rev).data() + i * dim);
-        (dir == 0 ? kept_fwd : kept_rev) += dropped ? 0.0 : 1.0;
-      }
-    }
+  // 3. the path batch (flow/train_rows.h): rows [0, B) forward, [B, 2B) reverse
+  draw_flow_rows(data_rng, c, o.p_mask, nullptr, dirs, B, L, row_draws_);
+  const FlowLatentRows rows = flow_latent_rows(data, draw_, *model, xs_, xt_, c, row_draws_, dirs, B);
+  const ContinuousFlowInput& in = rows.in;
+  const Tensor& u = rows.u;
+  const Tensor& one_minus_t = rows.one_minus_t;
+  const FlowRowConditions& k = rows.conditions;
 
   // 4. losses
   Tensor hidden = model->encode(in);                                 // [R, L, d]
@@ -162,20 +125,18 @@ FlowStepStats ContinuousFlowTrainer::step(int64_t step) {
   }
   st.fm = loss.item();
   if (c != 0 && o.alpha > 0 && (data.decode_target || data.decode_source)) {
-    const std::vector<float> sd = model->condition_std(c, dim);
-    Tensor inv_std = Tensor::empty({1, dim});
-    for (int64_t j = 0; j < dim; ++j) inv_std.data()[j] = 1.0f / sd[j];
+    const Tensor inv_std = condition_inv_std(*model, c, dim);
     // x1_hat = x_t + (1 - t) v_pred, de-standardised with the output side's statistics
     auto x1_hat = [&](const Tensor& v, int64_t dir) {
       return continuous_x1_hat(*model, in.x.narrow0(dir * B, B), v, one_minus_t.narrow0(dir * B, B), dir);
     };
     Tensor feat;
-    if (data.decode_target && kept_fwd > 0)
-      feat = feature_loss_of_latent(x1_hat(v_f, 0), data.decode_target, c, phi_fwd, inv_std,
-                                    keep.narrow0(0, B), std::max(1.0, kept_fwd) * double(phi_fwd.size(1)));
-    if (o.reverse && data.decode_source && kept_rev > 0) {
-      Tensor fr = feature_loss_of_latent(x1_hat(v_r, 1), data.decode_source, c, phi_rev,
-                                         inv_std, keep.narrow0(B, B), std::max(1.0, kept_rev) * double(phi_rev.size(1)));
+    if (data.decode_target && k.kept[0] > 0)
+      feat = feature_loss_of_latent(x1_hat(v_f, 0), data.decode_target, c, k.phi[0], inv_std,
+                                    k.keep.narrow0(0, B), std::max(1.0, k.kept[0]) * double(k.phi[0].size(1)));
+    if (o.reverse && data.decode_source && k.kept[1] > 0) {
+      Tensor fr = feature_loss_of_latent(x1_hat(v_r, 1), data.decode_source, c, k.phi[1],
+                                         inv_std, k.keep.narrow0(B, B), std::max(1.0, k.kept[1]) * double(k.phi[1].size(1)));
       feat = feat.defined() ? add(feat, fr) : fr;
     }
     if (feat.defined()) {

@@ -50,6 +50,7 @@ class ContinuousFlowTrainer {
  private:
   std::vector<NamedTensor> params_;
   FlowPairDraw draw_;
+  FlowRowDraws row_draws_;  // step 3's draws (flow/train_rows.h)
   Tensor xs_, xt_;  // [N_s, L, C], [N_t, L, C] standardised latents of the two sides
 };
 

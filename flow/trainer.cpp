@@ -310,10 +310,6 @@ void FlowTrainer::set_data_parallel(Communicator& comm, int64_t accumulate) {
   if (plan_.shards() > 1) {
     grads_ = std::make_unique<GradientAccumulator>(params_);
     shard_rngs_ = std::make_unique<ShardRngStreams>(*model);
-    const int64_t R = (cfg.train.reverse ? 2 : 1) * cfg.train.batch;
-    q_.resize(R);
-    drop_.resize(R);
-    take_.resize(R * cfg.arch.seq_len);
   }
 }
 
@@ -321,77 +317,38 @@ FlowStepStats FlowTrainer::step(int64_t step) {
   const FlowTrainOptions& o = cfg.train;
   const int64_t B = o.batch, L = cfg.arch.seq_len;
   const int64_t Vs = cfg.arch.source_vocab;
-  const int64_t dirs = o.reverse ? 2 : 1, R = dirs * B;
+  const int64_t dirs = o.reverse ? 2 : 1;
   FlowStepStats st;
   st.lr = schedule.lr(step);
   optimizer->set_lr(st.lr);
   if (comm_) comm_->set_step(step + 1);
   const int64_t c = draw_.draw(data_rng, data, *model, st);
+  // 3. every row's draws (the same on every rank), then the mixture-path rows (flow/train_rows.h)
+  draw_flow_rows(data_rng, c, o.p_mask, &kappa, dirs, B, L, row_draws_);
   if (plan_.shards() > 1) return step_sharded(step, st, c);
   const int64_t dim = data.condition_dims[c];
-
-  // 3. the mixture-path batch: rows [0, B) forward, [B, 2B) reverse
-  FlowInput in;
-  in.tokens = IndexTensor::empty({R, L});
-  in.q.resize(static_cast<size_t>(R));
-  in.cond = Tensor::empty({R, model->cond_input_dim()});
-  in.null_mask = Tensor::empty({R, 1});
-  in.direction = IndexTensor::empty({R});
-  IndexTensor target_fwd = IndexTensor::empty({B * L}), target_rev = IndexTensor::empty({B * L});
-  Tensor keep = Tensor::empty({R});
-  Tensor phi_fwd = Tensor::empty({B, std::max<int64_t>(dim, 1)}), phi_rev = Tensor::empty({B, std::max<int64_t>(dim, 1)});
-  double kept_fwd = 0, kept_rev = 0;
-  for (int64_t dir = 0; dir < dirs; ++dir)
-    for (int64_t i = 0; i < B; ++i) {
-      const int64_t r = dir * B + i;
-      const int32_t* src = data.source.tokens.data() + int64_t(draw_.rows_s[i]) * L;
-      const int32_t* tgt = data.target.tokens.data() + int64_t(draw_.rows_t[draw_.pi[i]]) * L;
-      const double q = data_rng.uniform_double();
-      const bool dropped = c == 0 || data_rng.uniform_double() < o.p_mask;
-      const double kq = kappa.kappa(q);
-      for (int64_t l = 0; l < L; ++l) {
-        const bool take_x1 = data_rng.uniform_double() < kq;
-        const int32_t s_id = src[l], t_id = static_cast<int32_t>(Vs + tgt[l]);
-        // forward: x0 = source, x1 = target; reverse: x0 = target, x1 = source
-        in.tokens.data()[r * L + l] = dir == 0 ? (take_x1 ? t_id : s_id) : (take_x1 ? s_id : t_id);
-        (dir == 0 ? target_fwd : target_rev).data()[i * L + l] = dir == 0 ? tgt[l] : src[l];
-      }
-      in.q[r] = static_cast<float>(q);
-      in.null_mask.data()[r] = dropped ? 1.0f : 0.0f;
-      keep.data()[r] = dropped ? 0.0f : 1.0f;
-      in.direction.data()[r] = static_cast<int32_t>(dir);
-      // the condition is measured on the input side: source features forward, target reverse
-      const Tensor& F = dir == 0 ? data.source.features[c] : data.target.features[c];
-      const int64_t fr = dir == 0 ? draw_.rows_s[i] : draw_.rows_t[draw_.pi[i]];
-      const float* phi = c == 0 ? nullptr : F.data() + fr * dim;
-      model->condition_input(in.cond.data(), r, 1, c, phi, dim);
-      if (c != 0) {
-        std::copy(phi, phi + dim, (dir == 0 ? phi_fwd : phi_rev).data() + i * dim);
-        (dir == 0 ? kept_fwd : kept_rev) += dropped ? 0.0 : 1.0;
-      }
-    }
+  const FlowTokenRows rows = flow_token_rows(data, draw_, *model, c, row_draws_, dirs, B, 0, B);  // [0, B) fwd, [B, 2B) rev
+  const FlowRowConditions& k = rows.conditions;
 
   // 4. losses
-  Tensor hidden = model->encode(in);  // [R, L, d]
+  Tensor hidden = model->encode(rows.in);  // [R, L, d]
   Tensor logits_f = model->logits_target(hidden.narrow0(0, B));                  // [B, L, Vt]
-  Tensor loss = cross_entropy(logits_f.reshape({B * L, cfg.arch.target_vocab}), target_fwd);
+  Tensor loss = cross_entropy(logits_f.reshape({B * L, cfg.arch.target_vocab}), rows.target[0]);
   Tensor logits_r;
   if (o.reverse) {
     logits_r = model->logits_source(hidden.narrow0(B, B));                       // [B, L, Vs]
-    loss = add(loss, cross_entropy(logits_r.reshape({B * L, Vs}), target_rev));
+    loss = add(loss, cross_entropy(logits_r.reshape({B * L, Vs}), rows.target[1]));
   }
   st.fm = loss.item();
   if (c != 0 && o.alpha > 0 && (data.decode_target || data.decode_source)) {
-    const std::vector<float> sd = model->condition_std(c, dim);
-    Tensor inv_std = Tensor::empty({1, dim});
-    for (int64_t j = 0; j < dim; ++j) inv_std.data()[j] = 1.0f / sd[j];
+    const Tensor inv_std = condition_inv_std(*model, c, dim);
     Tensor feat;
-    if (data.decode_target && kept_fwd > 0)
-      feat = feature_loss(logits_f, data.target_codebook, data.decode_target, c, phi_fwd, inv_std, keep.narrow0(0, B),
-                          std::max(1.0, kept_fwd) * double(phi_fwd.size(1)));
-    if (o.reverse && data.decode_source && kept_rev > 0) {
-      Tensor fr = feature_loss(logits_r, data.source_codebook, data.decode_source, c, phi_rev, inv_std,
-                               keep.narrow0(B, B), std::max(1.0, kept_rev) * double(phi_rev.size(1)));
+    if (data.decode_target && k.kept[0] > 0)
+      feat = feature_loss(logits_f, data.target_codebook, data.decode_target, c, k.phi[0], inv_std, k.keep.narrow0(0, B),
+                          std::max(1.0, k.kept[0]) * double(k.phi[0].size(1)));
+    if (o.reverse && data.decode_source && k.kept[1] > 0) {
+      Tensor fr = feature_loss(logits_r, data.source_codebook, data.decode_source, c, k.phi[1], inv_std,
+                               k.keep.narrow0(B, B), std::max(1.0, k.kept[1]) * double(k.phi[1].size(1)));
       feat = feat.defined() ? add(feat, fr) : fr;
     }
     if (feat.defined()) {
@@ -415,30 +372,12 @@ FlowStepStats FlowTrainer::step_sharded(int64_t step, FlowStepStats st, int64_t 
   const FlowTrainOptions& o = cfg.train;
   const int64_t B = o.batch, L = cfg.arch.seq_len, Vs = cfg.arch.source_vocab, Vt = cfg.arch.target_vocab;
   const int64_t dirs = o.reverse ? 2 : 1;
-  const int64_t b = plan_.shard_rows(B, "train_flow"), S = plan_.shards(), Rm = dirs * b;
+  const int64_t b = plan_.shard_rows(B, "train_flow"), S = plan_.shards();
   const int64_t dim = data.condition_dims[c];
-
-  // 3a. every pair's draws, in the plain step's order (dir outer, pair inner), on every rank
-  double kept_global[2] = {0, 0};
-  for (int64_t dir = 0; dir < dirs; ++dir)
-    for (int64_t i = 0; i < B; ++i) {
-      const int64_t r = dir * B + i;
-      const double q = data_rng.uniform_double();
-      const bool dropped = c == 0 || data_rng.uniform_double() < o.p_mask;
-      const double kq = kappa.kappa(q);
-      for (int64_t l = 0; l < L; ++l) take_[r * L + l] = data_rng.uniform_double() < kq;
-      q_[r] = static_cast<float>(q);
-      drop_[r] = dropped;
-      if (c != 0) kept_global[dir] += dropped ? 0.0 : 1.0;
-    }
+  // 3a. every pair's draws, in the plain step's order, on every rank: row_draws_ (step())
+  const double* kept_global = row_draws_.kept;
   const bool feature_terms = c != 0 && o.alpha > 0 && (data.decode_target || data.decode_source);
-  std::vector<float> sd;
-  Tensor inv_std;
-  if (feature_terms) {
-    sd = model->condition_std(c, dim);
-    inv_std = Tensor::empty({1, dim});
-    for (int64_t j = 0; j < dim; ++j) inv_std.data()[j] = 1.0f / sd[j];
-  }
+  const Tensor inv_std = feature_terms ? condition_inv_std(*model, c, dim) : Tensor();
 
   // 3b-5. this rank's shards: rows [0, b) forward and [b, 2b) reverse of pairs [i0, i0 + b)
   double sums[3] = {0, 0, 0};  // loss, fm, feat over this rank's shards
@@ -446,50 +385,17 @@ FlowStepStats FlowTrainer::step_sharded(int64_t step, FlowStepStats st, int64_t 
   shard_rngs_->begin_step();
   for (int64_t m = 0; m < plan_.accumulate; ++m) {
     const int64_t s = plan_.first_shard() + m, i0 = s * b;
-    FlowInput in;
-    in.tokens = IndexTensor::empty({Rm, L});
-    in.q.resize(static_cast<size_t>(Rm));
-    in.cond = Tensor::empty({Rm, model->cond_input_dim()});
-    in.null_mask = Tensor::empty({Rm, 1});
-    in.direction = IndexTensor::empty({Rm});
-    IndexTensor target_fwd = IndexTensor::empty({b * L}), target_rev = IndexTensor::empty({b * L});
-    Tensor keep = Tensor::empty({Rm});
-    Tensor phi_fwd = Tensor::empty({b, std::max<int64_t>(dim, 1)}), phi_rev = Tensor::empty({b, std::max<int64_t>(dim, 1)});
-    double kept[2] = {0, 0};
-    for (int64_t dir = 0; dir < dirs; ++dir)
-      for (int64_t j = 0; j < b; ++j) {
-        const int64_t i = i0 + j, r = dir * B + i, rr = dir * b + j;
-        const int32_t* src = data.source.tokens.data() + int64_t(draw_.rows_s[i]) * L;
-        const int32_t* tgt = data.target.tokens.data() + int64_t(draw_.rows_t[draw_.pi[i]]) * L;
-        for (int64_t l = 0; l < L; ++l) {
-          const bool take_x1 = take_[r * L + l];
-          const int32_t s_id = src[l], t_id = static_cast<int32_t>(Vs + tgt[l]);
-          in.tokens.data()[rr * L + l] = dir == 0 ? (take_x1 ? t_id : s_id) : (take_x1 ? s_id : t_id);
-          (dir == 0 ? target_fwd : target_rev).data()[j * L + l] = dir == 0 ? tgt[l] : src[l];
-        }
-        const bool dropped = drop_[r];
-        in.q[rr] = q_[r];
-        in.null_mask.data()[rr] = dropped ? 1.0f : 0.0f;
-        keep.data()[rr] = dropped ? 0.0f : 1.0f;
-        in.direction.data()[rr] = static_cast<int32_t>(dir);
-        const Tensor& F = dir == 0 ? data.source.features[c] : data.target.features[c];
-        const int64_t fr = dir == 0 ? draw_.rows_s[i] : draw_.rows_t[draw_.pi[i]];
-        const float* phi = c == 0 ? nullptr : F.data() + fr * dim;
-        model->condition_input(in.cond.data(), rr, 1, c, phi, dim);
-        if (c != 0) {
-          std::copy(phi, phi + dim, (dir == 0 ? phi_fwd : phi_rev).data() + j * dim);
-          kept[dir] += dropped ? 0.0 : 1.0;
-        }
-      }
+    const FlowTokenRows rows = flow_token_rows(data, draw_, *model, c, row_draws_, dirs, B, i0, b);
+    const FlowRowConditions& k = rows.conditions;
 
     shard_rngs_->begin_shard(s);
-    Tensor hidden = model->encode(in);  // [Rm, L, d]
+    Tensor hidden = model->encode(rows.in);  // [dirs * b, L, d]
     Tensor logits_f = model->logits_target(hidden.narrow0(0, b));
-    Tensor loss = cross_entropy(logits_f.reshape({b * L, Vt}), target_fwd);
+    Tensor loss = cross_entropy(logits_f.reshape({b * L, Vt}), rows.target[0]);
     Tensor logits_r;
     if (o.reverse) {
       logits_r = model->logits_source(hidden.narrow0(b, b));
-      loss = add(loss, cross_entropy(logits_r.reshape({b * L, Vs}), target_rev));
+      loss = add(loss, cross_entropy(logits_r.reshape({b * L, Vs}), rows.target[1]));
     }
     const double fm = loss.item();
     double feat_v = 0;
@@ -498,12 +404,12 @@ FlowStepStats FlowTrainer::step_sharded(int64_t step, FlowStepStats st, int64_t 
       const double den_f = std::max(1.0, kept_global[0]) * double(dim) / double(S);
       const double den_r = std::max(1.0, kept_global[1]) * double(dim) / double(S);
       Tensor feat;
-      if (data.decode_target && kept[0] > 0)
-        feat = feature_loss(logits_f, data.target_codebook, data.decode_target, c, phi_fwd, inv_std,
-                            keep.narrow0(0, b), den_f);
-      if (o.reverse && data.decode_source && kept[1] > 0) {
-        Tensor fr = feature_loss(logits_r, data.source_codebook, data.decode_source, c, phi_rev, inv_std,
-                                 keep.narrow0(b, b), den_r);
+      if (data.decode_target && k.kept[0] > 0)
+        feat = feature_loss(logits_f, data.target_codebook, data.decode_target, c, k.phi[0], inv_std,
+                            k.keep.narrow0(0, b), den_f);
+      if (o.reverse && data.decode_source && k.kept[1] > 0) {
+        Tensor fr = feature_loss(logits_r, data.source_codebook, data.decode_source, c, k.phi[1], inv_std,
+                                 k.keep.narrow0(b, b), den_r);
         feat = feat.defined() ? add(feat, fr) : fr;
       }
       if (feat.defined()) {

@@ -49,6 +49,7 @@
 #include "flow/model.h"
 #include "flow/path.h"
 #include "flow/train_data.h"
+#include "flow/train_rows.h"
 #include "nn/distributed.h"
 #include "nn/optim.h"
 #include "nn/schedule.h"
@@ -133,9 +134,7 @@ class FlowTrainer {
   DataParallelPlan plan_;
   std::unique_ptr<GradientAccumulator> grads_;
   std::unique_ptr<ShardRngStreams> shard_rngs_;
-  std::vector<float> q_;            // [dirs * B] per-row q
-  std::vector<unsigned char> drop_; // [dirs * B] condition dropped
-  std::vector<unsigned char> take_; // [dirs * B * L] x_q takes x1 at the position
+  FlowRowDraws row_draws_;  // step 3's draws of every row (flow/train_rows.h), sized on the first step
 };
 
 struct FlowRunOptions {
