@@ -117,7 +117,7 @@ TEST_CASE("crossfade: the shared kernel gives the pre-sharing offline blend's by
   }
 }
 
-TEST_CASE("crossfade: frames outside [first, end) are skipped and the weights are triangular") {
+TEST_CASE("crossfade: frames outside the sums' range are skipped and the weights are triangular") {
   // one window of W = 4 frames of ones starting at frame 2, sums holding frames [3, 5): window
   // frames 1 and 2 land (weights min(t + 1, W - t) = 2, 2); frame 0 is before, frame 3 past the end
   const float ones[4] = {1, 1, 1, 1};
