@@ -10,6 +10,7 @@ find_library(MF_XXHASH_LIBRARY NAMES xxhash REQUIRED)
 
 add_library(mf_core STATIC
   pool.cpp tensor.cpp autograd.cpp parallel.cpp version.cpp binary_io.cpp kernels/isa.cpp
+  kernels/guided_posterior.cpp kernels/crossfade.cpp
   ${MF_CORE_OPS} ${MF_CORE_KERNEL_DISPATCH})
 target_include_directories(mf_core PUBLIC ${PROJECT_SOURCE_DIR} ${MF_XXHASH_INCLUDE_DIR})
 target_link_libraries(mf_core PUBLIC ${MF_XXHASH_LIBRARY})  # also used directly: dataset spec hashes, tests

@@ -9,47 +9,21 @@
 #include <limits>
 
 #include "core/kernels/elementwise.h"
-#include "core/kernels/isa.h"
-
-// core's single-threaded SIMD row kernels (core/kernels/isa_nn.cpp; declared there by a macro
-// in nn_dispatch.cpp): called directly so no OpenMP region is entered whatever the pool size.
-#define MF_INFER_DECLARE_NN_ROWS(ns)                                                                     \
-  namespace mf::ns {                                                                                         \
-  void softmax_forward_rows(float* y, const float* x, int64_t rows, int64_t D);                          \
-  void layer_norm_forward_rows(float* y, float* mean, float* rstd, const float* x, const float* gamma,   \
-                               const float* beta, int64_t rows, int64_t D, float eps);                   \
-  }
-MF_INFER_DECLARE_NN_ROWS(isa_scalar)
-MF_INFER_DECLARE_NN_ROWS(isa_avx2)
-MF_INFER_DECLARE_NN_ROWS(isa_avx512)
-#undef MF_INFER_DECLARE_NN_ROWS
+#include "core/kernels/gemm.h"
+#include "core/kernels/guided_posterior.h"
+#include "core/kernels/nn_rows.h"
 
 namespace mf::infer {
 
 namespace {
 
-const SgemmIsaKernels& direct_kernels() {
-  switch (active_isa()) {
-    case Isa::Avx512: return isa_avx512::kSgemmKernels;
-    case Isa::Avx2: return isa_avx2::kSgemmKernels;
-    case Isa::Scalar: break;
-  }
-  return isa_scalar::kSgemmKernels;
-}
-
 const char* side_key(int s) { return s == 0 ? "source" : "target"; }
 
-}  // namespace
-
-namespace {
-
+// core's single-threaded tables of active_isa() (core/kernels/nn_rows.h, elementwise.h): called
+// directly so that no OpenMP region is entered whatever the pool size.
 RowKernelTable row_kernels() {
-  switch (active_isa()) {
-    case Isa::Avx512: return {mf::isa_avx512::softmax_forward_rows, mf::isa_avx512::layer_norm_forward_rows, &mf::isa_avx512::kElementwiseKernels};
-    case Isa::Avx2: return {mf::isa_avx2::softmax_forward_rows, mf::isa_avx2::layer_norm_forward_rows, &mf::isa_avx2::kElementwiseKernels};
-    case Isa::Scalar: break;
-  }
-  return {mf::isa_scalar::softmax_forward_rows, mf::isa_scalar::layer_norm_forward_rows, &mf::isa_scalar::kElementwiseKernels};
+  const NnRowKernels& nn = nn_row_kernels();
+  return {nn.softmax_forward_rows, nn.layer_norm_forward_rows, &elementwise_isa_kernels()};
 }
 
 }  // namespace
@@ -174,7 +148,7 @@ void Engine::load_side(int s, const nlohmann::json& m) {
 
 Engine::Engine(const std::string& path, int threads, bool map) : threads_(std::max(1, threads)) {
   file_ = std::make_unique<ModelFile>(path, map);
-  kern_ = &direct_kernels();
+  kern_ = &sgemm_isa_kernels();
   rows_ = row_kernels();
   const nlohmann::json& m = file_->meta();
   try {
@@ -462,26 +436,9 @@ const float* Engine::posterior(const RetargetRequest& req, double q, int64_t cop
             req.reverse ? head_s_b_ : head_t_b_, false);
   rows_.softmax(probs_, logits_, rows, V);
   if (copies == 1) return probs_;
-  // p = (1 - g) p_null + g p_cond, clipped at 0 and renormalised when negative (flow/sampler.h)
-  const float a = static_cast<float>(1.0 - req.guidance), c = static_cast<float>(req.guidance);
-  for (int64_t r = 0; r < L_; ++r) {
-    float* o = guided_ + r * V;
-    const float* n = probs_ + r * V;
-    const float* k = probs_ + (L_ + r) * V;
-    bool negative = false;
-    for (int64_t v = 0; v < V; ++v) {
-      o[v] = a * n[v] + c * k[v];
-      negative |= o[v] < 0;
-    }
-    if (!negative) continue;
-    double sum = 0;
-    for (int64_t v = 0; v < V; ++v) sum += (o[v] = std::max(o[v], 0.0f));
-    if (sum > 0) {
-      for (int64_t v = 0; v < V; ++v) o[v] = static_cast<float>(o[v] / sum);
-    } else {
-      std::copy(k, k + V, o);
-    }
-  }
+  // p = (1 - g) p_null + g p_cond, clipped at 0 and renormalised when negative: rows [0, L) of
+  // probs_ are the null copy's, [L, 2L) the condition's
+  guided_posterior_rows(guided_, probs_, probs_ + L_ * V, L_, V, req.guidance);
   (void)need_null;
   return guided_;
 }

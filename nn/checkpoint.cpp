@@ -10,6 +10,7 @@
 #include <set>
 
 #include "core/binary_io.h"
+#include "nn/optim.h"
 
 namespace mf {
 

@@ -10,7 +10,7 @@
 #include "kinematics/character/character.h"
 #include "kinematics/character/motion_features.h"
 #include "kinematics/character/spec.h"
-#include "vq/trainer.h"
+#include "vq/load_tokenizer.h"
 
 namespace mf::vq {
 

@@ -17,7 +17,7 @@ namespace {
 
 // f(i) for i < n, on the pool above worth_parallel (elements are independent).
 template <class F>
-void parallel_for(int64_t n, const F& f) {
+void for_each_element(int64_t n, const F& f) {
   mf::parallel_for(n, worth_parallel(n), [&](int64_t i) { f(i); });
 }
 
@@ -250,50 +250,50 @@ void square_forward(T* y, const T* x, int64_t n) {
 }
 template <class T>
 void square_backward(T* dx, const T* dy, const T* x, int64_t n) {
-  parallel_for(n, [=](int64_t i) { dx[i] += T(2) * x[i] * dy[i]; });
+  for_each_element(n, [=](int64_t i) { dx[i] += T(2) * x[i] * dy[i]; });
 }
 
 // y = sqrt(x)   |   dx += dy / (2 y)
 template <class T>
 void sqrt_forward(T* y, const T* x, int64_t n) {
-  parallel_for(n, [=](int64_t i) { y[i] = std::sqrt(x[i]); });
+  for_each_element(n, [=](int64_t i) { y[i] = std::sqrt(x[i]); });
 }
 template <class T>
 void sqrt_backward(T* dx, const T* dy, const T* y, int64_t n) {
-  parallel_for(n, [=](int64_t i) { dx[i] += dy[i] / (T(2) * y[i]); });
+  for_each_element(n, [=](int64_t i) { dx[i] += dy[i] / (T(2) * y[i]); });
 }
 
 // y = ln x   |   dx += dy / x
 template <class T>
 void log_forward(T* y, const T* x, int64_t n) {
-  parallel_for(n, [=](int64_t i) { y[i] = std::log(x[i]); });
+  for_each_element(n, [=](int64_t i) { y[i] = std::log(x[i]); });
 }
 template <class T>
 void log_backward(T* dx, const T* dy, const T* x, int64_t n) {
-  parallel_for(n, [=](int64_t i) { dx[i] += dy[i] / x[i]; });
+  for_each_element(n, [=](int64_t i) { dx[i] += dy[i] / x[i]; });
 }
 
 // y = |x|   |   dx += dy * sign(x), sign(0) = 0
 template <class T>
 void abs_forward(T* y, const T* x, int64_t n) {
-  parallel_for(n, [=](int64_t i) { y[i] = std::fabs(x[i]); });
+  for_each_element(n, [=](int64_t i) { y[i] = std::fabs(x[i]); });
 }
 template <class T>
 void abs_backward(T* dx, const T* dy, const T* x, int64_t n) {
-  parallel_for(n, [=](int64_t i) { dx[i] += dy[i] * (T(x[i] > T(0)) - T(x[i] < T(0))); });
+  for_each_element(n, [=](int64_t i) { dx[i] += dy[i] * (T(x[i] > T(0)) - T(x[i] < T(0))); });
 }
 
 // y = min(max(x, lo), hi) (NaN passes through)   |   dx += dy * [lo <= x <= hi]
 template <class T>
 void clamp_forward(T* y, const T* x, T lo, T hi, int64_t n) {
-  parallel_for(n, [=](int64_t i) {
+  for_each_element(n, [=](int64_t i) {
     const T v = x[i] < lo ? lo : x[i];
     y[i] = v > hi ? hi : v;
   });
 }
 template <class T>
 void clamp_backward(T* dx, const T* dy, const T* x, T lo, T hi, int64_t n) {
-  parallel_for(n, [=](int64_t i) {
+  for_each_element(n, [=](int64_t i) {
     if (x[i] >= lo && x[i] <= hi) dx[i] += dy[i];
   });
 }
@@ -305,7 +305,7 @@ void pow_forward(T* y, const T* x, T p, int64_t n) {
     square_forward(y, x, n);
     return;
   }
-  parallel_for(n, [=](int64_t i) { y[i] = std::pow(x[i], p); });
+  for_each_element(n, [=](int64_t i) { y[i] = std::pow(x[i], p); });
 }
 template <class T>
 void pow_backward(T* dx, const T* dy, const T* x, T p, int64_t n) {
@@ -314,27 +314,27 @@ void pow_backward(T* dx, const T* dy, const T* x, T p, int64_t n) {
     square_backward(dx, dy, x, n);
     return;
   }
-  parallel_for(n, [=](int64_t i) { dx[i] += dy[i] * p * std::pow(x[i], p - T(1)); });
+  for_each_element(n, [=](int64_t i) { dx[i] += dy[i] * p * std::pow(x[i], p - T(1)); });
 }
 
 // y = sin x   |   dx += dy cos x
 template <class T>
 void sin_forward(T* y, const T* x, int64_t n) {
-  parallel_for(n, [=](int64_t i) { y[i] = std::sin(x[i]); });
+  for_each_element(n, [=](int64_t i) { y[i] = std::sin(x[i]); });
 }
 template <class T>
 void sin_backward(T* dx, const T* dy, const T* x, int64_t n) {
-  parallel_for(n, [=](int64_t i) { dx[i] += dy[i] * std::cos(x[i]); });
+  for_each_element(n, [=](int64_t i) { dx[i] += dy[i] * std::cos(x[i]); });
 }
 
 // y = cos x   |   dx -= dy sin x
 template <class T>
 void cos_forward(T* y, const T* x, int64_t n) {
-  parallel_for(n, [=](int64_t i) { y[i] = std::cos(x[i]); });
+  for_each_element(n, [=](int64_t i) { y[i] = std::cos(x[i]); });
 }
 template <class T>
 void cos_backward(T* dx, const T* dy, const T* x, int64_t n) {
-  parallel_for(n, [=](int64_t i) { dx[i] -= dy[i] * std::sin(x[i]); });
+  for_each_element(n, [=](int64_t i) { dx[i] -= dy[i] * std::sin(x[i]); });
 }
 
 }  // namespace
