@@ -20,6 +20,16 @@ option(MF_SANITIZE_THREAD "Build with -fsanitize=thread (use clang: libomp + Arc
 option(MF_BUILD_TESTS "Build the doctest suite" ON)
 option(MF_BUILD_BENCH "Build moreflow-bench" ON)
 option(MF_BUILD_CLI "Build the moreflow program (the ThreadSanitizer build of scripts/test skips it)" ON)
+# Unity build: each target's sources compiled in batches of up to 8 files per translation unit,
+# so the headers' inline code (CLI11, nlohmann-json, Eigen, doctest, the standard library) is
+# compiled once per batch instead of once per file. scripts/test turns it on for its three builds;
+# off by default (an edit then recompiles its whole batch). The per-ISA kernel copies never take
+# part (cmake/MultiIsa.cmake): each kernel file stays one translation unit, as in every build.
+option(MF_UNITY_BUILD "Compile each target's sources in batches (unity build)" OFF)
+if(MF_UNITY_BUILD)
+  set(CMAKE_UNITY_BUILD ON)
+  set(CMAKE_UNITY_BUILD_BATCH_SIZE 8)
+endif()
 
 # No -march=native: the binaries run on any x86-64 with AVX2; kernels pick their ISA at run time.
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)

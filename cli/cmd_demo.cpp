@@ -26,8 +26,8 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/command_registry.h"
-#include "kinematics/embedded_assets.h"
-#include "kinematics/spec.h"
+#include "kinematics/formats/embedded_assets.h"
+#include "kinematics/character/spec.h"
 
 namespace {
 

@@ -14,9 +14,9 @@
 #include <vector>
 
 #include "cli/command_registry.h"
-#include "kinematics/conditions.h"
-#include "kinematics/resample.h"
-#include "kinematics/spec.h"
+#include "kinematics/character/conditions.h"
+#include "kinematics/dataset/resample.h"
+#include "kinematics/character/spec.h"
 
 namespace {
 

@@ -23,6 +23,16 @@ function(mf_add_test_suite module)
     return()
   endif()
   add_executable(mf_tests_${module} ${srcs})
+  # Unity builds (MF_UNITY_BUILD): these files define file-local helpers under the same names as
+  # another file of their suite (e.g. a toy config or a scratch folder tuned to that file), which
+  # would clash in one translation unit; they compile on their own.
+  set(alone core/test_determinism coupling/test_couple flow/test_flow_accumulate flow/test_pair_draw
+      flow/test_continuous nn/test_resume vq/test_vq_accumulate vq/test_vq_run)
+  foreach(f ${alone})
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${f}.cpp)
+      set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/${f}.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUDE ON)
+    endif()
+  endforeach()
   target_link_libraries(mf_tests_${module} PRIVATE mf_test_main ${ARGN})
   if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
     # GCC 12's -Warray-bounds / -Wstringop-overflow false positives on std::string operator+ with

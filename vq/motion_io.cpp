@@ -4,7 +4,7 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "kinematics/resample.h"
+#include "kinematics/dataset/resample.h"
 
 namespace mf::vq {
 

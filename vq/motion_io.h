@@ -7,10 +7,10 @@
 #include <string>
 
 #include "core/tensor.h"
-#include "kinematics/character.h"
-#include "kinematics/motion_features.h"
-#include "kinematics/spec.h"
-#include "vq/trainer.h"
+#include "kinematics/character/character.h"
+#include "kinematics/character/motion_features.h"
+#include "kinematics/character/spec.h"
+#include "vq/load_tokenizer.h"
 
 namespace mf::vq {
 

@@ -1,4 +1,4 @@
-// Dataset files (kinematics/dataset.h), splits and category lists (splits.h), the .npz writer
+// Dataset files (kinematics/dataset/dataset.h), splits and category lists (splits.h), the .npz writer
 // (npz.h): exact save/load round trip; truncated, corrupted (every sampled byte position),
 // wrong-version and mismatched files fail naming the file; splits disjoint, eval held out,
 // seeded ratio splits deterministic; windows against normalize_features(extract_windows) and
@@ -22,18 +22,19 @@
 
 #include "core/parallel.h"
 #include "core/rng.h"
-#include "kinematics/binary_io.h"
-#include "kinematics/bvh.h"
-#include "kinematics/dataset.h"
-#include "kinematics/dataset_prepare.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/motion_jerk.h"
-#include "kinematics/npz.h"
-#include "kinematics/resample.h"
-#include "kinematics/rotation.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/splits.h"
-#include "kinematics/synth.h"
+#include "core/binary_io.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/dataset/dataset.h"
+#include "kinematics/dataset/dataset_prepare.h"
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/motion_jerk.h"
+#include "kinematics/formats/npz.h"
+#include "kinematics/dataset/resample.h"
+#include "kinematics/character/rotation.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/dataset/splits.h"
+#include "kinematics/synth/synth.h"
+#include "tests/support/temp_dir.h"
 #include "tests/support/check.h"
 
 using namespace mf;
@@ -43,20 +44,6 @@ namespace fs = std::filesystem;
 namespace {
 
 // A fresh, empty folder per test; removed by the destructor.
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name) {
-    path = fs::temp_directory_path() / ("mf_test_dataset_" + std::to_string(::getpid()) + "_" + name);
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string file(const std::string& n) const { return (path / n).string(); }
-};
-
 std::string read_bytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   std::ostringstream ss;
@@ -166,7 +153,7 @@ void check_same_dataset(const Dataset& a, const Dataset& b) {
 // --- file format ---
 
 TEST_CASE("dataset: save/load round trip is exact") {
-  TempDir dir("roundtrip");
+  test::ScopedTempDir dir("mf_test_dataset", "roundtrip");
   const Dataset d = make_dataset(12, {"walk_ünïcode", "a,b \"quoted\""});
   const std::string path = dir.file("human.mfds");
   d.save(path);
@@ -193,7 +180,7 @@ TEST_CASE("dataset: save/load round trip is exact") {
 }
 
 TEST_CASE("dataset: a truncated file fails naming the file") {
-  TempDir dir("truncated");
+  test::ScopedTempDir dir("mf_test_dataset", "truncated");
   const std::string path = dir.file("d.mfds");
   make_dataset(6).save(path);
   const std::string bytes = read_bytes(path);
@@ -218,7 +205,7 @@ TEST_CASE("dataset: a truncated file fails naming the file") {
 }
 
 TEST_CASE("dataset: one flipped byte anywhere fails to load") {
-  TempDir dir("flipped");
+  test::ScopedTempDir dir("mf_test_dataset", "flipped");
   const std::string path = dir.file("d.mfds");
   make_dataset(6).save(path);
   const std::string bytes = read_bytes(path);
@@ -258,7 +245,7 @@ TEST_CASE("dataset: one flipped byte anywhere fails to load") {
 }
 
 TEST_CASE("dataset: another format version is refused") {
-  TempDir dir("version");
+  test::ScopedTempDir dir("mf_test_dataset", "version");
   const std::string path = dir.file("d.mfds");
   make_dataset(3).save(path);
   std::string b = read_bytes(path);
@@ -273,7 +260,7 @@ TEST_CASE("dataset: another format version is refused") {
 }
 
 TEST_CASE("dataset: wrong character or spec hash is a mismatch") {
-  TempDir dir("mismatch");
+  test::ScopedTempDir dir("mf_test_dataset", "mismatch");
   const std::string path = dir.file("human.mfds");
   const Dataset d = make_dataset(4);
   d.save(path);
@@ -460,7 +447,7 @@ TEST_CASE("splits: a seeded ratio split is deterministic") {
 }
 
 TEST_CASE("splits: name lists, the --split option and list files") {
-  TempDir dir("lists");
+  test::ScopedTempDir dir("mf_test_dataset", "lists");
   const std::vector<std::string> names = {"a", "b", "c", "d", "e", "f"};
   SplitLists l;
   l.source = std::vector<std::string>{"a", "b"};
@@ -511,7 +498,7 @@ TEST_CASE("splits: name lists, the --split option and list files") {
 }
 
 TEST_CASE("categories: CSV lists with a name or a file column, aliases") {
-  TempDir dir("categories");
+  test::ScopedTempDir dir("mf_test_dataset", "categories");
   write_text(dir.file("index.csv"),
              "file,source,category,frames\n"
              "mocap/a/locomotion/walk_001.bvh,x,locomotion,10\n"
@@ -626,7 +613,7 @@ Motion swinging_motion(const Character& c, int frames, double fps, double phase)
 }  // namespace
 
 TEST_CASE("dataset: build_skeleton_dataset encodes BVH clips and keeps their raw tracks") {
-  TempDir dir("skeleton");
+  test::ScopedTempDir dir("mf_test_dataset", "skeleton");
   const LoadedCharacter& lc = human();
   const auto& sc = dynamic_cast<const SkeletonCharacter&>(*lc.character);  // checks the raw layout against skeleton()
   std::vector<std::string> files;
@@ -728,7 +715,7 @@ TEST_CASE("dataset: a human dataset from real Bandai clips (shared data)") {
   opt.require_category = true;
   opt.split = parse_split_option("ratio=0.5:0.5:0,seed=1");
   const Dataset d = build_skeleton_dataset(lc, files, opt);
-  TempDir dir("bandai");
+  test::ScopedTempDir dir("mf_test_dataset", "bandai");
   d.save(dir.file("bandai.mfds"));
   const Dataset e = Dataset::load_for_character(dir.file("bandai.mfds"), lc);
   check_same_dataset(d, e);
@@ -753,7 +740,7 @@ TEST_CASE("dataset: a human dataset from real Bandai clips (shared data)") {
 // --- summary ---
 
 TEST_CASE("dataset: the summary names the character, the categories and the split") {
-  TempDir dir("summary");
+  test::ScopedTempDir dir("mf_test_dataset", "summary");
   const std::string path = dir.file("d.mfds");
   const Dataset d = make_dataset(8);
   d.save(path);
@@ -777,7 +764,7 @@ TEST_CASE("dataset: the summary names the character, the categories and the spli
 }
 
 TEST_CASE("dataset: describe_dataset_file gives the summary as text and fails like load") {
-  TempDir dir("describe");
+  test::ScopedTempDir dir("mf_test_dataset", "describe");
   const Dataset d = make_dataset(6);
   d.save(dir.file("d.mfds"));
   const std::string s = describe_dataset_file(dir.file("d.mfds"));
@@ -798,7 +785,7 @@ TEST_CASE("dataset: describe_dataset_file gives the summary as text and fails li
 namespace {
 
 // Synthesised human clips written as BVH files with their clips.csv; returns the files.
-std::vector<std::string> write_synth_folder(const TempDir& dir, int count, const char* kinds) {
+std::vector<std::string> write_synth_folder(const mf::test::ScopedTempDir& dir, int count, const char* kinds) {
   const auto& hs = dynamic_cast<const SkeletonCharacter&>(*human().character);
   const auto clips = synthesize_clips(hs, count, 5, parse_synth_kinds(kinds), 2.0);
   write_synth_clips(hs, clips, dir.path);
@@ -808,7 +795,7 @@ std::vector<std::string> write_synth_folder(const TempDir& dir, int count, const
 }  // namespace
 
 TEST_CASE("prepare: routes, kept split parts, categories and IK reports") {
-  TempDir dir("prepare");
+  test::ScopedTempDir dir("mf_test_dataset", "prepare");
   const std::vector<std::string> files = write_synth_folder(dir, 8, "walk,wave-left,run,clap");
   const CategoryTable tags = read_category_csv(dir.file("clips.csv"));
   const LoadedCharacter half = load_character_by_name("half-human");
@@ -870,7 +857,7 @@ TEST_CASE("prepare: routes, kept split parts, categories and IK reports") {
   const Character& mc = *robot.character;
   const Motion back = motion_from_raw_track(mc, rd, 0);
   // The jerk report is the IK result's own: frames with the stencil, the count over the
-  // threshold and each clip's p99 agree with kinematics/motion_jerk.h on the stored motions.
+  // threshold and each clip's p99 agree with kinematics/character/motion_jerk.h on the stored motions.
   {
     int64_t stencil_frames = 0, over = 0;
     std::vector<double> all;
@@ -909,7 +896,7 @@ TEST_CASE("prepare: routes, kept split parts, categories and IK reports") {
 }
 
 TEST_CASE("prepare: the result is bit-identical with 1 and 2 threads") {
-  TempDir dir("prepare_threads");
+  test::ScopedTempDir dir("mf_test_dataset", "prepare_threads");
   const std::vector<std::string> files = write_synth_folder(dir, 5, "walk,punch");
   const LoadedCharacter robot = load_character_by_name("quadruped-arm");
   PrepareOptions opt;
@@ -930,7 +917,7 @@ TEST_CASE("prepare: the result is bit-identical with 1 and 2 threads") {
 }
 
 TEST_CASE("prepare: bad inputs are refused by name") {
-  TempDir dir("prepare_bad");
+  test::ScopedTempDir dir("mf_test_dataset", "prepare_bad");
   const std::vector<std::string> files = write_synth_folder(dir, 3, "walk");
   PrepareOptions opt;
   opt.require_category = true;
@@ -1100,7 +1087,7 @@ std::vector<std::string> npy_strings(const NpyArray& a) {
 }  // namespace
 
 TEST_CASE("npz: the archive, CRCs, .npy headers and arrays are what numpy expects") {
-  TempDir dir("npz");
+  test::ScopedTempDir dir("mf_test_dataset", "npz");
   const Dataset d = make_dataset(7, {"walk_ünïcode"});
   const int D = d.layout().dim, W = d.raw_layout().width();
   for (bool compress : {true, false}) {
@@ -1180,7 +1167,7 @@ TEST_CASE("npz: headers, empty arrays and writer misuse") {
   CHECK(contains(npy_header("<f8", {2, 5}), "'descr': '<f8', 'fortran_order': False, 'shape': (2, 5), }"));
   for (const auto& h : {npy_header("<f4", {}), npy_header("<i8", {123456789, 7})}) CHECK(h.size() % 64 == 0);
 
-  TempDir dir("npz_misuse");
+  test::ScopedTempDir dir("mf_test_dataset", "npz_misuse");
   const std::string path = dir.file("x.npz");
   {
     NpzWriter w(path);

@@ -15,11 +15,11 @@
 #include <string>
 #include <vector>
 
-#include "kinematics/bvh.h"
-#include "kinematics/dataset.h"
-#include "kinematics/mjcf_character.h"
-#include "kinematics/qpos_csv.h"
-#include "kinematics/spec.h"
+#include "kinematics/formats/bvh.h"
+#include "kinematics/dataset/dataset.h"
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/qpos_csv.h"
+#include "kinematics/character/spec.h"
 #include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
 

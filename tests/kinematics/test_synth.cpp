@@ -1,4 +1,4 @@
-// The procedural motion synthesiser (kinematics/synth.h): planted feet do not slide, the clip
+// The procedural motion synthesiser (kinematics/synth/synth.h): planted feet do not slide, the clip
 // moves at the requested speed, feet stay on or above the ground, motion is smooth, the same
 // params give the same bits, and `moreflow synth`'s files (BVH + clips.csv) read back.
 // Contact and sliding are measured here from world joint positions, independently of
@@ -14,11 +14,12 @@
 #include <string>
 #include <vector>
 
-#include "kinematics/bvh.h"
-#include "kinematics/skeleton_character.h"
-#include "kinematics/spec.h"
-#include "kinematics/splits.h"
-#include "kinematics/synth.h"
+#include "kinematics/formats/bvh.h"
+#include "tests/support/temp_dir.h"
+#include "kinematics/character/skeleton_character.h"
+#include "kinematics/character/spec.h"
+#include "kinematics/dataset/splits.h"
+#include "kinematics/synth/synth.h"
 
 using namespace mf::kin;
 namespace fs = std::filesystem;
@@ -66,19 +67,6 @@ Sliding measure_toe_sliding(const Motion& m) {
   }
   return s;
 }
-
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name) {
-    path = fs::temp_directory_path() / ("mf_test_synth_" + std::to_string(::getpid()) + "_" + name);
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-};
 
 }  // namespace
 
@@ -186,7 +174,7 @@ TEST_CASE("synth: the same params give the same bits, another seed another clip"
 }
 
 TEST_CASE("synth: written BVH files and clips.csv read back with their category tags") {
-  TempDir dir("write");
+  mf::test::ScopedTempDir dir("mf_test_synth", "write");
   const auto clips = synthesize_clips(human(), 4, 8, parse_synth_kinds("run,reach+walk"), 2.0);
   write_synth_clips(human(), clips, dir.path);
   const CategoryTable tags = read_category_csv((dir.path / "clips.csv").string());

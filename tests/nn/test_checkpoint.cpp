@@ -17,6 +17,7 @@
 #include "nn/checkpoint.h"
 #include "nn/module.h"
 #include "nn/optim.h"
+#include "tests/support/temp_dir.h"
 #include "tests/support/check.h"
 
 using namespace mf;
@@ -25,20 +26,6 @@ namespace fs = std::filesystem;
 namespace {
 
 // A per-process scratch directory, removed at the end of each test.
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& tag) {
-    path = fs::temp_directory_path() / ("mf_nn_" + tag + "_" + std::to_string(::getpid()));
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
-
 Tensor filled(const Shape& s, Rng& rng) {
   Tensor t = Tensor::empty(s);
   for (int64_t i = 0; i < t.numel(); ++i) t.data()[i] = rng.uniform(-1, 1);
@@ -119,7 +106,7 @@ bool same_bits(const Tensor& a, const Tensor& b) {
 }  // namespace
 
 TEST_CASE("checkpoint: round trip restores parameters, buffers, optimizer, RNGs, step and extras exactly") {
-  TempDir dir("ckpt_roundtrip");
+  test::ScopedTempDir dir("mf_nn", "ckpt_roundtrip");
   Tiny model(1);
   AdamWOptions o;
   o.lr = 1e-2;
@@ -170,7 +157,7 @@ TEST_CASE("checkpoint: round trip restores parameters, buffers, optimizer, RNGs,
 }
 
 TEST_CASE("checkpoint: a truncated file says where it ends and what length was expected") {
-  TempDir dir("ckpt_trunc");
+  test::ScopedTempDir dir("mf_nn", "ckpt_trunc");
   Tiny model(1);
   AdamW opt(model.named_parameters(), {});
   const std::string path = dir.file("t.mfckpt");
@@ -194,7 +181,7 @@ TEST_CASE("checkpoint: a truncated file says where it ends and what length was e
 }
 
 TEST_CASE("checkpoint: one flipped byte anywhere is detected (checksum, header or magic)") {
-  TempDir dir("ckpt_flip");
+  test::ScopedTempDir dir("mf_nn", "ckpt_flip");
   Tiny model(1);
   AdamW opt(model.named_parameters(), {});
   const std::string path = dir.file("f.mfckpt");
@@ -261,7 +248,7 @@ TEST_CASE("checkpoint: one flipped byte anywhere is detected (checksum, header o
 }
 
 TEST_CASE("checkpoint: not a checkpoint, a future version, a missing file") {
-  TempDir dir("ckpt_misc");
+  test::ScopedTempDir dir("mf_nn", "ckpt_misc");
   const std::string path = dir.file("x.mfckpt");
   write_bytes(path, {'h', 'e', 'l', 'l', 'o', '\n'});
   expect_load_error(path, CheckpointError::Kind::NotACheckpoint, "not a moreflow checkpoint");
@@ -281,7 +268,7 @@ TEST_CASE("checkpoint: not a checkpoint, a future version, a missing file") {
 }
 
 TEST_CASE("checkpoint: a file for another character or architecture names the differing field") {
-  TempDir dir("ckpt_cfg");
+  test::ScopedTempDir dir("mf_nn", "ckpt_cfg");
   Tiny model(1);
   const std::string path = dir.file("c.mfckpt");
   save_checkpoint(path, make_checkpoint(model, nullptr, config_for("human", 512), 10));
@@ -306,7 +293,7 @@ TEST_CASE("checkpoint: a file for another character or architecture names the di
 }
 
 TEST_CASE("checkpoint: missing, extra and mis-shaped parameters are named, the model is left untouched") {
-  TempDir dir("ckpt_params");
+  test::ScopedTempDir dir("mf_nn", "ckpt_params");
   const std::string path = dir.file("p.mfckpt");
   Tiny model(1);
   save_checkpoint(path, make_checkpoint(model, nullptr, {}, 0));
@@ -381,7 +368,7 @@ struct HookReset {
 }  // namespace
 
 TEST_CASE("checkpoint: a failed or killed write never damages the previous checkpoint") {
-  TempDir dir("ckpt_atomic");
+  test::ScopedTempDir dir("mf_nn", "ckpt_atomic");
   HookReset reset;
   const std::string path = dir.file("run.mfckpt");
   Tiny model(1);
@@ -436,7 +423,7 @@ TEST_CASE("checkpoint: a failed or killed write never damages the previous check
 }
 
 TEST_CASE("checkpoint: duplicate names and unwritable paths are rejected") {
-  TempDir dir("ckpt_bad");
+  test::ScopedTempDir dir("mf_nn", "ckpt_bad");
   Checkpoint c;
   c.add_rng("data", Rng(1));
   CHECK_THROWS_AS(c.add_rng("data", Rng(2)), std::invalid_argument);

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "core/autograd.h"
+#include "tests/support/temp_dir.h"
 #include "core/ops/loss.h"
 #include "core/parallel.h"
 #include "nn/checkpoint.h"
@@ -130,25 +131,13 @@ void check_same_bits(const Module& a, const Module& b) {
   }
 }
 
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& tag) {
-    path = fs::temp_directory_path() / ("mf_nn_" + tag + "_" + std::to_string(::getpid()));
-    fs::remove_all(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-};
-
 }  // namespace
 
 TEST_CASE("resume: interrupted at k and continued ends bit-identical to an uninterrupted run (1 and 2 threads)") {
   const int saved_threads = num_threads();
   const int64_t n = 40, k = 17, crash = 22;
   const Data data;
-  TempDir dir("resume");
+  test::ScopedTempDir dir("mf_nn", "resume", /*create=*/false);
 
   // Uninterrupted runs with 1 and with 2 threads.
   RunDir straight_dir((dir.path / "straight").string());

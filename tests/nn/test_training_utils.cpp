@@ -10,26 +10,13 @@
 #include <string>
 
 #include "core/parallel.h"
+#include "tests/support/temp_dir.h"
 #include "nn/training_utils.h"
 
 using namespace mf;
 namespace fs = std::filesystem;
 
 namespace {
-
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& tag) {
-    path = fs::temp_directory_path() / ("mf_nn_" + tag + "_" + std::to_string(::getpid()));
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
 
 std::string read_text(const std::string& path) {
   std::ifstream in(path);
@@ -128,7 +115,7 @@ TEST_CASE("progress: not a terminal prints every N steps and the last, a termina
 }
 
 TEST_CASE("csv log: header, one flushed row per call, resume drops rows after the checkpoint and appends") {
-  TempDir dir("csv");
+  test::ScopedTempDir dir("mf_nn", "csv");
   const std::string path = dir.file("log.csv");
   {
     CsvLog log(path, {"step", "loss", "lr"});
@@ -208,7 +195,7 @@ TEST_CASE("count_non_finite: every float class, awkward sizes, 1 and 2 threads")
 }
 
 TEST_CASE("run_dir: creates the layout and finds the checkpoint to resume from") {
-  TempDir dir("rundir");
+  test::ScopedTempDir dir("mf_nn", "rundir");
   RunDir run(dir.file("runs/vq-human/"));
   CHECK(run.path() == dir.file("runs/vq-human"));
   CHECK(fs::is_directory(run.checkpoint_dir()));

@@ -19,6 +19,7 @@
 #include "tests/support/fixture.h"
 #include "tests/support/restore_guards.h"
 #include "vq/config.h"
+#include "vq/load_tokenizer.h"
 #include "vq/model.h"
 #include "vq/trainer.h"
 
