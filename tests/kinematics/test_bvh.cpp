@@ -13,22 +13,20 @@
 #include "kinematics/dataset/resample.h"
 #include "kinematics/character/rotation.h"
 #include "kinematics/character/skeleton_character.h"
+#include "tests/support/shared_data.h"
 
 using namespace mf::kin;
 namespace fs = std::filesystem;
+
+using mf::test::kBandaiWalk;
+using mf::test::kCmuWalk;
+using mf::test::shared_file;
+using mf::test::have_shared;
 
 namespace {
 constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
 std::string data_file(const std::string& name) { return std::string(MF_SOURCE_DIR) + "/tests/kinematics/data/" + name; }
-std::string shared_file(const std::string& rel) { return std::string(MF_SHARED_DATA_DIR) + "/" + rel; }
-bool have_shared(const std::string& rel) {
-  if (fs::exists(shared_file(rel))) return true;
-  MESSAGE("skipped: " << shared_file(rel) << " is absent (the shared data folder ../shared/data is not checked out)");
-  return false;
-}
-const char* kBandaiWalk = "mocap/bandai_namco/locomotion/dataset-1_walk_normal_001.bvh";
-const char* kCmuWalk = "mocap/cmu_mb/locomotion/02_01.bvh";
 
 Eigen::Matrix3d R(int axis, double deg) { return Eigen::AngleAxisd(deg * kDeg, Eigen::Vector3d::Unit(axis)).toRotationMatrix(); }
 

@@ -19,21 +19,19 @@
 #include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
 #include "tests/support/gradcheck.h"
+#include "tests/support/shared_data.h"
 
 using namespace mf;
 using namespace mf::kin;
 namespace fs = std::filesystem;
 
+using mf::test::kBandaiWalk;
+using mf::test::shared_file;
+using mf::test::have_shared;
+using mf::test::characters_dir;
+
 namespace {
 
-const char* kBandaiWalk = "mocap/bandai_namco/locomotion/dataset-1_walk_normal_001.bvh";
-std::string shared_file(const std::string& rel) { return std::string(MF_SHARED_DATA_DIR) + "/" + rel; }
-bool have_shared(const std::string& rel) {
-  if (fs::exists(shared_file(rel))) return true;
-  MESSAGE("skipped: " << shared_file(rel) << " is absent (the shared data folder ../shared/data is not checked out)");
-  return false;
-}
-fs::path characters_dir() { return fs::path(MF_SOURCE_DIR) / "assets" / "characters"; }
 
 struct WalkOptions {
   double speed = 1.2, yaw_rate = 0.0, yaw0 = 0.3;

@@ -36,10 +36,13 @@
 #include "kinematics/synth/synth.h"
 #include "tests/support/temp_dir.h"
 #include "tests/support/check.h"
+#include "tests/support/shared_data.h"
 
 using namespace mf;
 using namespace mf::kin;
 namespace fs = std::filesystem;
+
+using mf::test::contains;
 
 namespace {
 
@@ -79,7 +82,6 @@ DatasetError::Kind dataset_error_kind(F&& f, std::string* message = nullptr) {
   return DatasetError::Kind::Io;
 }
 
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
 const LoadedCharacter& human() {
   static const LoadedCharacter lc = load_character_by_name("human");

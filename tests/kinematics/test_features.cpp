@@ -19,21 +19,20 @@
 #include "kinematics/character/spec.h"
 #include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
+#include "tests/support/shared_data.h"
 
 using namespace mf;
 using namespace mf::kin;
 namespace fs = std::filesystem;
 
+using mf::test::kBandaiWalk;
+using mf::test::kCmuWalk;
+using mf::test::shared_file;
+using mf::test::have_shared;
+using mf::test::characters_dir;
+
 namespace {
 
-const char* kBandaiWalk = "mocap/bandai_namco/locomotion/dataset-1_walk_normal_001.bvh";
-std::string shared_file(const std::string& rel) { return std::string(MF_SHARED_DATA_DIR) + "/" + rel; }
-bool have_shared(const std::string& rel) {
-  if (fs::exists(shared_file(rel))) return true;
-  MESSAGE("skipped: " << shared_file(rel) << " is absent (the shared data folder ../shared/data is not checked out)");
-  return false;
-}
-fs::path characters_dir() { return fs::path(MF_SOURCE_DIR) / "assets" / "characters"; }
 
 // A synthetic clip: the root follows p_{t+1} = p_t + Rz(yaw_t) (speed, 0, 0) / fps with
 // yaw_{t+1} = yaw_t + yaw_rate / fps, bobbing in height, every ball joint swinging about its own axis.
@@ -363,7 +362,6 @@ SpecSearchPaths shared_roots() {
   return roots;
 }
 
-const char* kCmuWalk = "mocap/cmu_mb/locomotion/02_01.bvh";
 
 }  // namespace
 

@@ -22,10 +22,13 @@
 #include "kinematics/character/spec.h"
 #include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
+#include "tests/support/shared_data.h"
 
 using namespace mf;
 using namespace mf::kin;
 namespace fs = std::filesystem;
+
+using mf::test::contains;
 
 namespace {
 
@@ -68,7 +71,6 @@ std::string message_of(const std::function<void()>& f) {
   return "";
 }
 
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
 const char* const kCharacters[] = {"human", "half-human", "small-humanoid", "quadruped-arm"};
 bool is_skeleton(const std::string& name) { return name == "human" || name == "half-human"; }
