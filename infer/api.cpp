@@ -5,6 +5,7 @@
 // blend accumulator, both allocated at mf_stream_create.
 #include <algorithm>
 #include <cstdio>
+#include <cmath>
 #include <cstring>
 #include <new>
 #include <string>
@@ -78,11 +79,24 @@ mf_status guard(const char* fn, F&& body) {
 
 bool valid_side(mf_side s) { return s == MF_SOURCE || s == MF_TARGET; }
 
+// Refuses a NaN or infinite number among x[0, n) (caller's features, Phi): MF_ERR_ARGUMENT
+// naming `what` and the first bad entry as (row, column) of rows `width` wide. No allocation.
+mf_status check_finite(const char* fn, const char* what, const float* x, int64_t n, int64_t width) {
+  for (int64_t i = 0; i < n; ++i)
+    if (!std::isfinite(x[i])) {
+      std::snprintf(g_error, sizeof g_error, "%s: %s [%lld, %lld] is not finite (%g)", fn, what,
+                    static_cast<long long>(i / width), static_cast<long long>(i % width), static_cast<double>(x[i]));
+      return MF_ERR_ARGUMENT;
+    }
+  return MF_OK;
+}
+
 // Checks options against the model and fills a request; no allocation on success.
 mf_status make_request(const char* fn, const mf_retargeter* r, const mf_retarget_options* o, mf::infer::RetargetRequest* req) {
   const mf_retarget_options def = mf_retarget_options_default();
   if (!o) o = &def;
   if (o->steps < 1) return fail(MF_ERR_ARGUMENT, fn, "options.steps must be >= 1");
+  if (!std::isfinite(o->guidance)) return fail(MF_ERR_ARGUMENT, fn, "options.guidance is not finite");
   if (o->reverse && !r->engine.has_reverse())
     return fail(MF_ERR_UNSUPPORTED, fn, "reverse asked, but the model file holds the forward halves only "
                                         "(export it from a run trained with reverse)");
@@ -106,6 +120,8 @@ mf_status make_request(const char* fn, const mf_retargeter* r, const mf_retarget
                   static_cast<long long>(want), o->phi_dim, (want > 0 && !o->phi) ? " and phi is NULL" : "");
     return MF_ERR_FRAME_SIZE;
   }
+  if (want > 0)
+    if (const mf_status st = check_finite(fn, "options.phi", o->phi, want, want)) return st;
   req->condition = c;
   req->phi = want > 0 ? o->phi : nullptr;
   req->phi_dim = want;
@@ -232,7 +248,8 @@ mf_status mf_retargeter_condition_name(const mf_retargeter* r, int32_t index, co
 }
 
 mf_status mf_retargeter_condition_dim(const mf_retargeter* r, const char* condition, mf_side input, int32_t* dim) {
-  if (!r || !dim || !valid_side(input)) return fail(MF_ERR_ARGUMENT, "mf_retargeter_condition_dim", "NULL argument or bad side");
+  if (!r || !condition || !dim || !valid_side(input))
+    return fail(MF_ERR_ARGUMENT, "mf_retargeter_condition_dim", "NULL argument or bad side");
   return guard("mf_retargeter_condition_dim", [&] {
     *dim = static_cast<int32_t>(r->engine.conditions()[static_cast<size_t>(r->engine.condition_index(condition))].dim[input]);
     return MF_OK;
@@ -269,6 +286,7 @@ mf_status retarget_one_window(const char* fn, mf_retargeter* r, const mf_retarge
                   static_cast<long long>(e.window()), static_cast<long long>(Dout));
     return MF_ERR_FRAME_SIZE;
   }
+  if (const mf_status st = check_finite(fn, "input frame", input, e.window() * Din, Din)) return st;
   if (held) {  // checked before anything is written; the message without allocating
     const int64_t L = r->engine.tokens_per_window(), V = r->engine.output_vocab(req.reverse);
     for (int64_t l = 0; l < L; ++l)
@@ -399,6 +417,8 @@ mf_status mf_stream_push(mf_stream* s, const float* frames, int32_t count, int32
                   static_cast<long long>(s->Din));
     return MF_ERR_FRAME_SIZE;
   }
+  if (count > 0)
+    if (const mf_status st = check_finite(fn, "frame", frames, int64_t(count) * s->Din, s->Din)) return st;
   // the most this call can emit: every complete window frees `stride` frames
   const int64_t can = ((s->pushed + count - s->W) >= s->next_start)
                           ? ((s->pushed + count - s->W - s->next_start) / s->stride + 1) * s->stride

@@ -12,6 +12,8 @@
 #include <cstring>
 #include <filesystem>
 
+#include "core/binary_io.h"
+
 namespace mf::infer {
 
 namespace {
@@ -75,36 +77,12 @@ void ModelFileWriter::write(const std::string& path) const {
   put_u64(buf.data() + 40, data_offset);
   put_u64(buf.data() + 48, XXH64(buf.data() + kModelHeaderBytes, file_bytes - kModelHeaderBytes, 0));
 
-  const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  if (fd < 0) throw std::runtime_error(tmp + ": cannot create (" + std::strerror(errno) + ")");
-  size_t done = 0;
-  while (done < buf.size()) {
-    const ssize_t w = ::write(fd, buf.data() + done, buf.size() - done);
-    if (w < 0) {
-      if (errno == EINTR) continue;
-      const std::string why = std::strerror(errno);
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      throw std::runtime_error(tmp + ": write failed (" + why + ")");
-    }
-    done += static_cast<size_t>(w);
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    ::unlink(tmp.c_str());
-    throw std::runtime_error(tmp + ": fsync/close failed (" + std::strerror(errno) + ")");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    ::unlink(tmp.c_str());
-    throw std::runtime_error(path + ": rename from " + tmp + " failed (" + std::strerror(errno) + ")");
-  }
-  std::string dir = std::filesystem::path(path).parent_path().string();
-  if (dir.empty()) dir = ".";
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
-  if (dfd >= 0) {
-    ::fsync(dfd);
-    ::close(dfd);
-  }
+  // Written atomically by core's writer (temporary file, fsync, rename, directory fsync): a
+  // crash leaves the previous model file intact. Its own XXH3 digest is not used here (the
+  // model file's checksum is the XXH64 above).
+  io::AtomicFileWriter out(path, "model file '" + path + "'");
+  out.write_unhashed(buf.data(), buf.size());
+  out.commit();
 }
 
 ModelFile::ModelFile(const std::string& path, bool map) : path_(path) {

@@ -51,7 +51,10 @@ typedef enum mf_status {
 
 typedef enum mf_side {
   MF_SOURCE = 0, /* the source character (forward input, reverse output) */
-  MF_TARGET = 1
+  MF_TARGET = 1,
+  /* Not a side: makes the enum's range all of int32, so a bad value from a C caller is a defined
+   * value the functions refuse (MF_ERR_ARGUMENT), not undefined behaviour in the C++ library. */
+  MF_SIDE_INT32_MAX = 0x7fffffff
 } mf_side;
 
 /* mf_retargeter_open flags */

@@ -38,7 +38,9 @@ mf_status open_status(const std::string& path) {
 TEST_CASE("model file: a written file loads read and mapped and leaves no temp file") {
   const std::string p = mf::test::tiny_model_path("ok");
   mf::test::write_tiny_model(p);
-  CHECK_FALSE(std::filesystem::exists(p + ".tmp"));
+  // Nothing but the file itself is left in its folder (the writer's "<path>.tmp.<pid>" is gone).
+  for (const auto& e : std::filesystem::directory_iterator(std::filesystem::path(p).parent_path()))
+    CHECK(e.path().string().rfind(p + ".tmp", 0) != 0);
   for (uint32_t flags : {0u, unsigned(MF_OPEN_MMAP)}) {
     mf_retargeter* r = nullptr;
     REQUIRE(mf_retargeter_open(p.c_str(), 1, flags, &r) == MF_OK);
