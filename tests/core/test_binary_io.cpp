@@ -14,25 +14,12 @@
 #include <vector>
 
 #include "core/binary_io.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 using namespace mf::io;
 
 namespace {
-
-struct ScratchDir {
-  fs::path path;
-  ScratchDir() {
-    path = fs::temp_directory_path() / ("mf_core_binary_io_" + std::to_string(::getpid()));
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~ScratchDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
 
 std::string slurp(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -56,7 +43,7 @@ uint64_t u64_at(const std::string& b, size_t at) {
 }  // namespace
 
 TEST_CASE("binary_io: a framed file has the documented layout, byte for byte") {
-  ScratchDir dir;
+  mf::test::ScopedTempDir dir("mf_core_binary_io", "t");
   const std::string path = dir.file("a.bin");
   write_framed_file(path, "MFTEST01", 3, two_sections);
   const std::string b = slurp(path);
@@ -108,7 +95,7 @@ TEST_CASE("binary_io: a framed file has the documented layout, byte for byte") {
 }
 
 TEST_CASE("binary_io: a failed write leaves the previous file and no temporary behind") {
-  ScratchDir dir;
+  mf::test::ScopedTempDir dir("mf_core_binary_io", "t");
   const std::string path = dir.file("keep.bin");
   write_framed_file(path, "MFTEST01", 1, two_sections);
   const std::string before = slurp(path);
@@ -137,7 +124,7 @@ TEST_CASE("binary_io: a failed write leaves the previous file and no temporary b
 }
 
 TEST_CASE("binary_io: the reader names the file and the check that failed") {
-  ScratchDir dir;
+  mf::test::ScopedTempDir dir("mf_core_binary_io", "t");
   const std::string path = dir.file("r.bin");
   write_framed_file(path, "MFTEST01", 2, two_sections);
   const std::string good = slurp(path);
