@@ -525,6 +525,11 @@ void load_optimizer_state(const Checkpoint& ckpt, AdamW& opt) {
   for (size_t i = 0; i < opt.size(); ++i) opt.set_state(opt.name(i), AdamWParamState{});
   for (const auto& e : ckpt.optimizer_state) opt.set_state(e.name, AdamWParamState{e.step, e.exp_avg, e.exp_avg_sq});
   opt.set_num_steps(ckpt.optimizer_steps);
+  // The learning rate it held when saved (the schedule's value at its last step): a run resumed
+  // where it ended, which saves again before any step, then writes what the uninterrupted run
+  // wrote (found by the real-kill test, tests/vq/test_vq_kill.cpp).
+  if (ckpt.optimizer_options.contains("lr") && ckpt.optimizer_options["lr"].is_number())
+    opt.set_lr(ckpt.optimizer_options["lr"].get<double>());
 }
 
 }  // namespace mf
