@@ -21,6 +21,7 @@
 #include "flow/trainer.h"
 #include "nn/distributed.h"
 #include "tests/support/thread_ranks.h"
+#include "tests/support/toy_flow.h"
 
 using namespace mf;
 using namespace mf::flow;
@@ -28,56 +29,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr int64_t kVocab = 12, kLen = 8, kPool = 64, kCode = 4;
-
-FlowTrainData toy_data() {
-  FlowTrainData d;
-  Rng rng(11);
-  d.condition_names = {"null", "per-position"};
-  d.condition_dims = {0, kLen};
-  for (FlowSide* side : {&d.source, &d.target}) {
-    side->tokens = IndexTensor::empty({kPool, kLen});
-    for (int64_t i = 0; i < side->tokens.numel(); ++i) side->tokens.data()[i] = static_cast<int32_t>(rng.below(kVocab));
-    side->vocab = kVocab;
-    side->features.resize(2);
-    side->features[1] = Tensor::empty({kPool, kLen});
-    for (int64_t i = 0; i < kPool * kLen; ++i)
-      side->features[1].data()[i] = 0.3f * float(side->tokens.data()[i]) + 0.1f * rng.uniform(-1, 1);
-  }
-  d.source_codebook = Tensor::empty({kVocab, kCode});
-  d.target_codebook = Tensor::empty({kVocab, kCode});
-  for (int64_t i = 0; i < kVocab * kCode; ++i) {
-    d.source_codebook.data()[i] = rng.uniform(-1, 1);
-    d.target_codebook.data()[i] = rng.uniform(-1, 1);
-  }
-  // "decoder": Phi [B, L] = sum over code channels of z [B, C, L] (differentiable in z, no state)
-  d.decode_target = [](const Tensor& z, int64_t) { return sum(z, 1); };
-  d.decode_source = d.decode_target;
-  return d;
-}
-
-FlowConfig toy_config(int64_t iterations) {
-  FlowConfig c;
-  c.name = "toy";
-  c.arch.d_model = 16;
-  c.arch.layers = 1;
-  c.arch.heads = 2;
-  c.arch.d_ff = 32;
-  c.arch.dropout = 0.1;  // the dropout streams must give each shard the same masks on any rank
-  c.train.iterations = iterations;
-  c.train.batch = 8;
-  c.train.coupling = "ot";
-  c.train.coupling_k = 12;
-  c.train.lr = 3e-3;
-  c.train.warmup = 2;
-  c.train.min_lr = 2e-4;
-  c.train.p_mask = 0.3;
-  c.train.alpha = 0.5;
-  c.train.seed = 3;
-  c.train.log_every = 1;
-  c.train.checkpoint_every = 2;
-  return c;
-}
+using test::toy_flow_config;
+using test::toy_flow_data;
 
 std::string temp_dir(const std::string& name) { return test::fresh_temp_dir("mf_flow_accum_test", name); }
 
@@ -107,8 +60,8 @@ FlowTrainResult train_on_thread_ranks(const FlowConfig& cfg, const FlowTrainData
 
 TEST_CASE("train_flow --accumulate 2 equals 2 thread ranks bit for bit with dropout and the feature loss") {
   set_num_threads(1);
-  const FlowTrainData data = toy_data();
-  const FlowConfig cfg = toy_config(6);
+  const FlowTrainData data = toy_flow_data();
+  const FlowConfig cfg = toy_flow_config(6);
   FlowRunOptions o = quiet(temp_dir("acc2"));
   o.accumulate = 2;
   const FlowTrainResult acc = train_flow(cfg, data, o);
@@ -131,8 +84,8 @@ TEST_CASE("train_flow: the accumulated loss is the mean of the shards and the fe
   // One step with 1 shard and with 4 (no dropout, no masking): the losses agree to float
   // rounding, the feature term included (it is divided by the global kept count / shards).
   set_num_threads(1);
-  const FlowTrainData data = toy_data();
-  FlowConfig cfg = toy_config(4);
+  const FlowTrainData data = toy_flow_data();
+  FlowConfig cfg = toy_flow_config(4);
   cfg.arch.dropout = 0.0;
   cfg.train.p_mask = 0.0;
   bool saw_feat = false;
@@ -153,8 +106,8 @@ TEST_CASE("train_flow: the accumulated loss is the mean of the shards and the fe
 
 TEST_CASE("train_flow: 2 thread ranks stopped at step 3 resume as 1 process with --accumulate 2 bit-identically") {
   set_num_threads(1);
-  const FlowTrainData data = toy_data();
-  const FlowConfig cfg = toy_config(6);
+  const FlowTrainData data = toy_flow_data();
+  const FlowConfig cfg = toy_flow_config(6);
   FlowRunOptions full = quiet(temp_dir("full"));
   full.accumulate = 2;
   const FlowTrainResult ref = train_flow(cfg, data, full);
@@ -175,7 +128,7 @@ TEST_CASE("train_flow: 2 thread ranks stopped at step 3 resume as 1 process with
 TEST_CASE("train_flow: a batch that does not split into ranks x micro-batches is refused with the numbers") {
   FlowRunOptions o = quiet(temp_dir("bad"));
   o.accumulate = 3;
-  CHECK_THROWS_WITH_AS(train_flow(toy_config(4), toy_data(), o), doctest::Contains("the batch of 8 rows does not split"),
+  CHECK_THROWS_WITH_AS(train_flow(toy_flow_config(4), toy_flow_data(), o), doctest::Contains("the batch of 8 rows does not split"),
                        std::invalid_argument);
   fs::remove_all(o.run_dir);
 }
