@@ -18,6 +18,7 @@
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
 #include "tests/support/restore_guards.h"
+#include "tests/support/tiny_vq.h"
 #include "vq/config.h"
 #include "vq/load_tokenizer.h"
 #include "vq/model.h"
@@ -328,18 +329,6 @@ TEST_CASE("vq configs: built-in paper and cpu, Spot override, bad fields throw")
 namespace {
 
 // A tiny run: D = 6 (channels 0..2 are "positions"), windows of 8 frames, width 8.
-VqConfig tiny_config(int64_t iterations) {
-  nlohmann::json j = {
-      {"name", "tiny"},
-      {"arch", {{"nb_code", 16}, {"code_dim", 4}, {"width", 8}, {"depth", 2}, {"down_t", 2}, {"stride_t", 2}}},
-      {"train",
-       {{"batch", 4}, {"iterations", iterations}, {"window", 8}, {"lr", 1e-3}, {"warmup", 2}, {"milestones", {4}},
-        {"log_every", 1}, {"checkpoint_every", 2}, {"seed", 5}}}};
-  VqConfig c = parse_vq_config(j, "test", "tiny");
-  c.arch.input_dim = 6;
-  return c;
-}
-
 VqTrainData tiny_data() {
   VqTrainData d;
   d.train = Tensor::empty({20, 6, 8});
@@ -372,7 +361,7 @@ void check_same_state(const VqVae& a, const VqVae& b) {
 
 TEST_CASE("train_vq: interrupted at step k and resumed ends bit-identical, with 1 and 2 threads") {
   test::ThreadRestore tg;
-  const VqConfig cfg = tiny_config(6);
+  const VqConfig cfg = test::tiny_vq_config(6);
   const VqTrainData data = tiny_data();
   VqRunOptions o;
   o.progress_out = nullptr;
@@ -407,7 +396,7 @@ TEST_CASE("train_vq: interrupted at step k and resumed ends bit-identical, with 
   check_same_state(*full.model, *rest.model);
 
   // resuming with another architecture is refused, naming the field
-  VqConfig other = tiny_config(6);
+  VqConfig other = test::tiny_vq_config(6);
   other.arch.width = 16;
   CHECK_THROWS_WITH_AS(train_vq(other, data, o), doctest::Contains("arch.width"), CheckpointError);
 
@@ -422,7 +411,7 @@ TEST_CASE("train_vq: interrupted at step k and resumed ends bit-identical, with 
 }
 
 TEST_CASE("train_vq stops on NaN with a message naming the step and the tensor") {
-  const VqConfig cfg = tiny_config(4);
+  const VqConfig cfg = test::tiny_vq_config(4);
   const VqTrainData data = tiny_data();
   VqRunOptions o;
   o.progress_out = nullptr;

@@ -20,6 +20,7 @@
 #include "nn/checkpoint.h"
 #include "nn/distributed.h"
 #include "tests/support/thread_ranks.h"
+#include "tests/support/tiny_vq.h"
 #include "vq/config.h"
 #include "vq/trainer.h"
 
@@ -33,18 +34,6 @@ std::string temp_dir(const std::string& name) { return test::fresh_temp_dir("mf_
 
 // nb_code 16 with 4 windows x 2 latent frames = 8 rows < 16: the codebook initialisation tiles
 // with noise (draws from the quantizer stream) and dead codes are reset every step.
-VqConfig tiny_config(int64_t iterations) {
-  nlohmann::json j = {
-      {"name", "tiny"},
-      {"arch", {{"nb_code", 16}, {"code_dim", 4}, {"width", 8}, {"depth", 2}, {"down_t", 2}, {"stride_t", 2}}},
-      {"train",
-       {{"batch", 4}, {"iterations", iterations}, {"window", 8}, {"lr", 1e-3}, {"warmup", 2}, {"milestones", {4}},
-        {"log_every", 1}, {"checkpoint_every", 2}, {"seed", 5}}}};
-  VqConfig c = parse_vq_config(j, "test", "tiny");
-  c.arch.input_dim = 6;
-  return c;
-}
-
 VqTrainData tiny_data() {
   VqTrainData d;
   d.train = Tensor::empty({20, 6, 8});
@@ -88,7 +77,7 @@ VqTrainResult train_on_thread_ranks(const VqConfig& cfg, const VqTrainData& data
 
 TEST_CASE("train_vq --accumulate 2 equals 2 thread ranks bit for bit and differs from the plain step") {
   set_num_threads(1);
-  const VqConfig cfg = tiny_config(5);
+  const VqConfig cfg = test::tiny_vq_config(5);
   const VqTrainData data = tiny_data();
 
   VqRunOptions o = quiet(temp_dir("acc2"));
@@ -120,7 +109,7 @@ TEST_CASE("train_vq: the quantizer is updated once per step from the global batc
   // With 4 shards of one window each, the EMA statistics after step 1 must be those of one
   // update over all 4 windows' rows: code_count sums to mu * K + (1 - mu) * rows.
   set_num_threads(1);
-  const VqConfig cfg = tiny_config(1);
+  const VqConfig cfg = test::tiny_vq_config(1);
   VqRunOptions o = quiet(temp_dir("global"));
   o.accumulate = 4;
   const VqTrainResult r = train_vq(cfg, tiny_data(), o);
@@ -135,7 +124,7 @@ TEST_CASE("train_vq: the quantizer is updated once per step from the global batc
 
 TEST_CASE("train_vq: 2 thread ranks stopped at step 3 resume as 1 process with --accumulate 2 bit-identically") {
   set_num_threads(1);
-  const VqConfig cfg = tiny_config(6);
+  const VqConfig cfg = test::tiny_vq_config(6);
   const VqTrainData data = tiny_data();
   VqRunOptions full = quiet(temp_dir("full"));
   full.accumulate = 2;
@@ -158,7 +147,7 @@ TEST_CASE("train_vq: 2 thread ranks stopped at step 3 resume as 1 process with -
 TEST_CASE("train_vq: a batch that does not split into ranks x micro-batches is refused with the numbers") {
   VqRunOptions o = quiet(temp_dir("bad"));
   o.accumulate = 3;
-  CHECK_THROWS_WITH_AS(train_vq(tiny_config(1), tiny_data(), o), doctest::Contains("does not split into 1 ranks x 3"),
+  CHECK_THROWS_WITH_AS(train_vq(test::tiny_vq_config(1), tiny_data(), o), doctest::Contains("does not split into 1 ranks x 3"),
                        std::invalid_argument);
   fs::remove_all(o.run_dir);
 }

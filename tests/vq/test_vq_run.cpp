@@ -29,6 +29,7 @@
 #include "vq/load_tokenizer.h"
 #include "vq/model.h"
 #include "vq/trainer.h"
+#include "tests/support/tiny_vq.h"
 
 using namespace mf;
 using namespace mf::vq;
@@ -72,31 +73,6 @@ void check_resnet(const Module& m, int64_t W, const std::string& where) {
     check_conv(*b.conv1, W, W, 3, 1, dil[i], dil[i], where + ".model." + std::to_string(i) + ".conv1");
     check_conv(*b.conv2, W, W, 1, 1, 0, 1, where + ".model." + std::to_string(i) + ".conv2");
   }
-}
-
-VqConfig tiny_config(int64_t iterations) {
-  nlohmann::json j = {
-      {"name", "tiny"},
-      {"arch", {{"nb_code", 16}, {"code_dim", 4}, {"width", 8}, {"depth", 2}, {"down_t", 2}, {"stride_t", 2}}},
-      {"train",
-       {{"batch", 4}, {"iterations", iterations}, {"window", 8}, {"lr", 1e-3}, {"warmup", 2}, {"milestones", {4}},
-        {"log_every", 1}, {"checkpoint_every", 2}, {"seed", 5}}}};
-  VqConfig c = parse_vq_config(j, "test", "tiny");
-  c.arch.input_dim = 6;
-  return c;
-}
-
-VqTrainData tiny_data() {
-  VqTrainData d;
-  d.train = Tensor::empty({20, 6, 8});
-  d.eval = Tensor::empty({5, 6, 8});
-  Rng r(9);
-  for (int64_t i = 0; i < d.train.numel(); ++i) d.train.data()[i] = std::cos(0.4f * float(i % 8)) + 0.3f * r.uniform(-1.0f, 1.0f);
-  for (int64_t i = 0; i < d.eval.numel(); ++i) d.eval.data()[i] = std::cos(0.4f * float(i % 8)) + 0.3f * r.uniform(-1.0f, 1.0f);
-  d.position_offset = 0;
-  d.position_count = 3;
-  d.position_std = {0.5, 0.5, 0.5};
-  return d;
 }
 
 const NamedTensor& find_named(const std::vector<NamedTensor>& v, const std::string& name) {
@@ -209,8 +185,8 @@ TEST_CASE("position_error_sum: joint-position error de-normalised with each chan
 }
 
 TEST_CASE("train_vq: checkpoints carry the quantizer state, resume does not re-initialise, others are refused") {
-  const VqConfig cfg = tiny_config(6);
-  const VqTrainData data = tiny_data();
+  const VqConfig cfg = test::tiny_vq_config(6);
+  const VqTrainData data = test::tiny_vq_data();
   VqRunOptions o;
   o.progress_out = nullptr;
   o.identity = {{"character", "test"}};
@@ -258,7 +234,7 @@ TEST_CASE("train_vq: checkpoints carry the quantizer state, resume does not re-i
   other.identity = {{"character", "spot"}};
   CHECK_THROWS_WITH_AS(train_vq(cfg, data, other), doctest::Contains("identity.character"), CheckpointError);
   // another code count: the differing architecture field is named
-  VqConfig wide = tiny_config(6);
+  VqConfig wide = test::tiny_vq_config(6);
   wide.arch.nb_code = 32;
   CHECK_THROWS_WITH_AS(train_vq(wide, data, o), doctest::Contains("arch.nb_code"), CheckpointError);
 
@@ -279,9 +255,9 @@ TEST_CASE("train_vq: checkpoints carry the quantizer state, resume does not re-i
 }
 
 TEST_CASE("train_vq: log.csv has one row per log step with perplexity and codes used, the progress line its parts") {
-  VqConfig cfg = tiny_config(6);
+  VqConfig cfg = test::tiny_vq_config(6);
   cfg.train.log_every = 2;
-  const VqTrainData data = tiny_data();
+  const VqTrainData data = test::tiny_vq_data();
   VqRunOptions o;
   o.identity = {{"character", "test"}};
   o.run_dir = temp_dir("log");
