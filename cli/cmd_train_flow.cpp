@@ -83,6 +83,7 @@ void run_train_flow(const TrainFlowArgs& a) {
   const std::string src_abs = fs::absolute(a.src_tok).lexically_normal().string();
   const std::string tgt_abs = fs::absolute(a.tgt_tok).lexically_normal().string();
   FlowPair pair = load_flow_pair(src_abs, tgt_abs, cfg.train.conditions);
+  pair.condition_segments = condition_segments_of(cfg.train);
   const kin::Dataset sds = kin::Dataset::load(a.src_data);
   const kin::Dataset tds = kin::Dataset::load(a.tgt_data);
   FlowTrainData data = build_flow_train_data(pair, sds, tds, cfg.train);  // latents too when train.latent is continuous

@@ -66,6 +66,11 @@ struct FlowTrainOptions {
   // more about its coupled target's (docs/flow.md "Coupling segments"). The condition input and
   // L_feat stay whole-window. Must divide the window length.
   int64_t coupling_segments = 1;
+  // true (coupling_segments S > 1 only): the condition input also holds Phi_c of those S segments,
+  // [Phi(window) ; Phi(segment 1) ; ... ; Phi(segment S)], (1 + S) dim_c values, so that the model
+  // sees what the coupled pairs agree on (docs/flow.md "Segment condition"). L_feat, the candidates'
+  // ranking and guidance stay whole-window. Discrete flows only.
+  bool segment_condition = false;
   std::vector<std::string> conditions;  // empty: the target spec's list
   // Relative frequency of each condition in the per-step draw (name -> weight >= 0; a condition
   // not named has weight 1). Empty: uniform (the paper). Names must be in the run's condition set.

@@ -36,6 +36,10 @@ FlowPair load_flow_pair(const std::string& src_path, const std::string& tgt_path
   return p;
 }
 
+int64_t condition_segments_of(const FlowTrainOptions& train) {
+  return train.segment_condition ? train.coupling_segments : 1;
+}
+
 Tensor dataset_windows(const kin::Dataset& ds, const kin::FeatureStats& stats, kin::SplitPart part, int64_t window,
                        int64_t stride) {
   std::vector<int> clips = ds.clip_indices(part);
@@ -90,7 +94,9 @@ FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& wi
   if (segments < 1 || W % segments)
     throw std::invalid_argument("coupling_segments " + std::to_string(segments) + " does not divide the window of " +
                                 std::to_string(W) + " frames");
-  const int64_t Wseg = W / segments;
+  if (pair.condition_segments > 1 && pair.condition_segments != segments)
+    throw std::invalid_argument("segment condition of " + std::to_string(pair.condition_segments) +
+                                " segments, but the coupling's are " + std::to_string(segments));
   if (segments > 1) {
     side.segment_features.resize(pair.conditions.size());
     for (size_t c = 1; c < pair.conditions.size(); ++c)
@@ -114,20 +120,70 @@ FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& wi
       Tensor phi = kin::condition_features(xw, stats, *lc.character, term, pair.fps).contiguous();
       std::copy(phi.data(), phi.data() + phi.numel(), side.features[c].data() + s * term.dim());
     }
-    for (int64_t g = 0; segments > 1 && g < segments; ++g) {
-      Tensor seg = Tensor::empty({n, Wseg, D});  // frames [g Wseg, (g + 1) Wseg) of each window
-      for (int64_t i = 0; i < n; ++i)
-        std::copy(xw.data() + (i * W + g * Wseg) * D, xw.data() + (i * W + (g + 1) * Wseg) * D, seg.data() + i * Wseg * D);
-      for (size_t c = 1; c < pair.conditions.size(); ++c) {
-        const kin::ConditionTerm& term = target_side ? pair.conditions[c].target : pair.conditions[c].source;
-        const int64_t dim = term.dim(), w = segments * dim;
-        Tensor phi = kin::condition_features(seg, stats, *lc.character, term, pair.fps).contiguous();
-        for (int64_t i = 0; i < n; ++i)
-          std::copy(phi.data() + i * dim, phi.data() + (i + 1) * dim, side.segment_features[c].data() + (s + i) * w + g * dim);
+    for (size_t c = 1; segments > 1 && c < pair.conditions.size(); ++c) {
+      const kin::ConditionTerm& term = target_side ? pair.conditions[c].target : pair.conditions[c].source;
+      const Tensor seg = segment_condition_features(xw, stats, *lc.character, term, pair.fps, segments);
+      std::copy(seg.data(), seg.data() + seg.numel(), side.segment_features[c].data() + s * seg.size(1));
+    }
+  }
+  if (pair.condition_segments > 1) {
+    // the condition input: [whole-window Phi ; the S segments' Phi] per row
+    side.input_features.resize(pair.conditions.size());
+    for (size_t c = 1; c < pair.conditions.size(); ++c) {
+      const int64_t dim = side.features[c].size(1), w = segments * dim, wi = dim + w;
+      Tensor in = Tensor::empty({N, wi});
+      for (int64_t i = 0; i < N; ++i) {
+        std::copy(side.features[c].data() + i * dim, side.features[c].data() + (i + 1) * dim, in.data() + i * wi);
+        std::copy(side.segment_features[c].data() + i * w, side.segment_features[c].data() + (i + 1) * w,
+                  in.data() + i * wi + dim);
       }
+      side.input_features[c] = in;
     }
   }
   return side;
+}
+
+Tensor segment_condition_features(const Tensor& xw_in, const kin::FeatureStats& stats, const kin::Character& character,
+                                  const kin::ConditionTerm& term, double fps, int64_t segments) {
+  const Tensor xw = xw_in.contiguous();
+  const int64_t n = xw.size(0), W = xw.size(1), D = xw.size(2), dim = term.dim();
+  if (segments < 1 || W % segments)
+    throw std::invalid_argument("segment_condition_features: " + std::to_string(segments) +
+                                " segments do not divide the window of " + std::to_string(W) + " frames");
+  const int64_t Wseg = W / segments, w = segments * dim;
+  Tensor out = Tensor::empty({n, w});
+  Tensor seg = Tensor::empty({n, Wseg, D});
+  for (int64_t g = 0; g < segments; ++g) {
+    for (int64_t i = 0; i < n; ++i)  // frames [g Wseg, (g + 1) Wseg) of each window
+      std::copy(xw.data() + (i * W + g * Wseg) * D, xw.data() + (i * W + (g + 1) * Wseg) * D, seg.data() + i * Wseg * D);
+    const Tensor phi = kin::condition_features(seg, stats, character, term, fps).contiguous();
+    for (int64_t i = 0; i < n; ++i) std::copy(phi.data() + i * dim, phi.data() + (i + 1) * dim, out.data() + i * w + g * dim);
+  }
+  return out;
+}
+
+Tensor condition_input_features(const FlowPair& pair, bool input_is_target, const Tensor& xw_in, int64_t c) {
+  const kin::ConditionTerm& term = input_is_target ? pair.conditions[c].target : pair.conditions[c].source;
+  const kin::FeatureStats& stats = input_is_target ? pair.target_stats : pair.source_stats;
+  const kin::Character& character = *(input_is_target ? pair.target_lc : pair.source_lc).character;
+  const Tensor xw = xw_in.contiguous();
+  const Tensor phi = kin::condition_features(xw, stats, character, term, pair.fps).contiguous();
+  const int64_t S = pair.condition_segments;
+  if (S <= 1) return phi;
+  const Tensor seg = segment_condition_features(xw, stats, character, term, pair.fps, S);
+  const int64_t n = phi.size(0), dim = phi.size(1), w = seg.size(1);
+  Tensor out = Tensor::empty({n, dim + w});
+  for (int64_t i = 0; i < n; ++i) {
+    std::copy(phi.data() + i * dim, phi.data() + (i + 1) * dim, out.data() + i * (dim + w));
+    std::copy(seg.data() + i * w, seg.data() + (i + 1) * w, out.data() + i * (dim + w) + dim);
+  }
+  return out;
+}
+
+int64_t condition_input_dim(const FlowPair& pair, int64_t c) {
+  if (c == 0) return 0;
+  const int64_t dim = pair.conditions[c].source.dim();
+  return pair.condition_segments > 1 ? (1 + pair.condition_segments) * dim : dim;
 }
 
 FeatureDecoder make_feature_decoder(const FlowPair& pair, bool target_side) {
@@ -167,6 +223,8 @@ FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& sr
   for (const kin::PairCondition& pc : pair.conditions) {
     d.condition_names.push_back(pc.name);
     d.condition_dims.push_back(pc.source.dim());
+    if (pair.condition_segments > 1)
+      d.condition_input_dims.push_back(condition_input_dim(pair, int64_t(d.condition_dims.size()) - 1));
     if (pc.source.dim() != pc.target.dim())
       throw std::runtime_error("condition '" + pc.name + "': " + std::to_string(pc.source.dim()) + " source features but " +
                                std::to_string(pc.target.dim()) + " target features");
@@ -181,6 +239,10 @@ FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& sr
 FlowTrainData build_flow_train_data(const FlowPair& pair, const kin::Dataset& src_ds, const kin::Dataset& tgt_ds,
                                     const FlowTrainOptions& train, std::FILE* log) {
   if (train.continuous()) continuous_code_dim(pair);  // throws when the widths differ
+  if (pair.condition_segments != condition_segments_of(train))
+    throw std::invalid_argument("build_flow_train_data: the pair's condition_segments (" +
+                                std::to_string(pair.condition_segments) + ") is not the recipe's (" +
+                                std::to_string(condition_segments_of(train)) + ")");
   return build_flow_train_data(pair, src_ds, tgt_ds, train.window_stride, log, train.continuous(), train.coupling_segments);
 }
 

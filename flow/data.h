@@ -28,7 +28,24 @@ struct FlowPair {
   double fps = 30.0;
   int64_t window = 32;                          // frames per window (the tokenizers')
   std::vector<kin::PairCondition> conditions;   // "null" first
+  // S > 1: the flow model's condition input holds Phi of the whole window and of its S equal
+  // segments (train.segment_condition; set by load_flow_run and train-flow from the config)
+  int64_t condition_segments = 1;
 };
+
+// Phi_c of each of S equal segments of windows xw [n, W, D] (normalised, frame-major) of one
+// side: [n, S dim_c], segment-major. Throws std::invalid_argument when S does not divide W.
+Tensor segment_condition_features(const Tensor& xw, const kin::FeatureStats& stats, const kin::Character& character,
+                                  const kin::ConditionTerm& term, double fps, int64_t segments);
+// What the flow model's condition input is given for condition c >= 1, from windows xw
+// [n, W, D] of the input side (the target's when input_is_target): Phi_c of the whole window
+// [n, dim_c] and, when pair.condition_segments S > 1, Phi_c of its S segments after it:
+// [n, (1 + S) dim_c]. The first dim_c columns are always the whole window's Phi.
+Tensor condition_input_features(const FlowPair& pair, bool input_is_target, const Tensor& xw, int64_t c);
+// The width of condition_input_features for condition c (0 for null).
+int64_t condition_input_dim(const FlowPair& pair, int64_t c);
+// FlowPair::condition_segments for a recipe: coupling_segments with train.segment_condition, else 1.
+int64_t condition_segments_of(const FlowTrainOptions& train);
 
 // Loads both tokenizers (frozen, eval mode) and their characters, and builds the condition set
 // (names empty: the target spec's list). Throws naming the tokenizer path when the two

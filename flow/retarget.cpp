@@ -35,6 +35,10 @@ FlowRun load_flow_run(const std::string& path) {
   const nlohmann::json& id = ck.config.at("identity");
   r.pair = load_flow_pair(id.at("source_tokenizer").get<std::string>(), id.at("target_tokenizer").get<std::string>(),
                           id.at("conditions").get<std::vector<std::string>>());
+  {
+    const nlohmann::json& t = ck.config.at("train");
+    r.pair.condition_segments = t.value("segment_condition", false) ? t.value("coupling_segments", int64_t{1}) : 1;
+  }
   const FlowArch arch = flow_arch_from_json(ck.config.at("arch"), file);
   // train.latent alone decides (a discrete checkpoint may carry a stray arch.code_dim)
   const bool continuous = ck.config.at("train").value("latent", std::string("discrete")) == "continuous";
@@ -141,14 +145,9 @@ const char* stitching_name(Stitching s) {
 EncodedWindows encode_windows(FlowRun& run, const Tensor& windows, const RetargetOptions& o) {
   NoGradGuard ng;
   const vq::LoadedTokenizer& in_tok = o.reverse ? run.pair.target_tok : run.pair.source_tok;
-  const kin::LoadedCharacter& in_lc = input_character(run, o.reverse);
-  const kin::FeatureStats& in_stats = o.reverse ? run.pair.target_stats : run.pair.source_stats;
   const int64_t c = condition_index(run, o.condition);
   EncodedWindows e;
-  if (c != 0) {
-    const kin::ConditionTerm& term = o.reverse ? run.pair.conditions[c].target : run.pair.conditions[c].source;
-    e.phi = kin::condition_features(windows.transpose_last2().contiguous(), in_stats, *in_lc.character, term, run.pair.fps);
-  }
+  if (c != 0) e.phi = condition_input_features(run.pair, o.reverse, windows.transpose_last2().contiguous(), c);
   if (!run.continuous) e.codes = in_tok.model->encode(windows);
   return e;
 }
@@ -166,15 +165,18 @@ void pick_best_candidates(FlowRun& run, const Tensor& phi, int64_t c, const Reta
   const kin::LoadedCharacter& out_lc = output_character(run, o.reverse);
   const kin::FeatureStats& out_stats = o.reverse ? run.pair.source_stats : run.pair.target_stats;
   const kin::ConditionTerm& out_term = o.reverse ? run.pair.conditions[c].source : run.pair.conditions[c].target;
-  const int64_t N = r.input_codes.size(0), L = r.input_codes.size(1), K = o.candidates, dim = phi.size(1);
+  // phi is the condition input (condition_input_features): its first dim columns are the whole
+  // window's Phi, which the ranking compares; `stride` columns per row
+  const int64_t N = r.input_codes.size(0), L = r.input_codes.size(1), K = o.candidates, stride = phi.size(1);
+  const int64_t dim = out_term.dim();
   r.output = r.output.contiguous();
   const int64_t Do = r.output.size(1), W = r.output.size(2);
   IndexTensor codes = IndexTensor::empty({(K - 1) * N, L}), held;
   if (fixed) held = IndexTensor::empty({(K - 1) * N, L});
-  Tensor phis = Tensor::empty({(K - 1) * N, dim});
+  Tensor phis = Tensor::empty({(K - 1) * N, stride});
   for (int64_t k = 0; k + 1 < K; ++k) {
     std::copy(r.input_codes.data(), r.input_codes.data() + N * L, codes.data() + k * N * L);
-    std::copy(phi.data(), phi.data() + N * dim, phis.data() + k * N * dim);
+    std::copy(phi.data(), phi.data() + N * stride, phis.data() + k * N * stride);
     if (fixed) std::copy(fixed->data(), fixed->data() + N * L, held.data() + k * N * L);
   }
   RetargetOptions so = o;
@@ -191,7 +193,7 @@ void pick_best_candidates(FlowRun& run, const Tensor& phi, int64_t c, const Reta
   auto error = [&](const Tensor& f, int64_t row, int64_t n) {
     double e = 0;
     for (int64_t j = 0; j < dim; ++j) {
-      const double d = (double(f.data()[row * dim + j]) - double(phi.data()[n * dim + j])) / sd[j];
+      const double d = (double(f.data()[row * dim + j]) - double(phi.data()[n * stride + j])) / sd[j];
       e += d * d;
     }
     return e;

@@ -101,8 +101,9 @@ IndexTensor sample_codes(FlowModel& model, const IndexTensor& codes, int64_t c, 
 IndexTensor retarget_tokens(FlowRun& run, const IndexTensor& codes, const Tensor& phi, const RetargetOptions& o,
                             const IndexTensor* fixed = nullptr, int first_step = 0);
 
-// The input codes [N, L] of normalised input windows [N, D_in, W] and their condition features
-// phi [N, dim] (undefined for the null condition).
+// The input codes [N, L] of normalised input windows [N, D_in, W] and their condition input
+// phi [N, condition_input_dim] (flow/data.h condition_input_features: the whole window's Phi
+// [N, dim_c], then the segments' with train.segment_condition; undefined for the null condition).
 struct EncodedWindows {
   IndexTensor codes;
   Tensor phi;

@@ -18,6 +18,10 @@ struct FlowSide {
   // coupling_segments S > 1 only: per condition c, [N, S * dim_c] raw Phi of the window's S equal
   // segments (segment-major); empty when S = 1 (the coupling then uses `features`)
   std::vector<Tensor> segment_features;
+  // train.segment_condition only: per condition c, [N, (1 + S) dim_c] the model's condition input
+  // features, [features ; segment_features] (flow/data.h condition_input_features); empty: the
+  // condition input is `features`
+  std::vector<Tensor> input_features;
   int64_t vocab = 0;
   Tensor latents;                // [N, C_code, L] pre-quantisation encoder output (continuous variant only)
   // N: the window count (tokens' rows, else latents' rows)
@@ -32,6 +36,15 @@ struct FlowTrainData {
   FlowSide source, target;
   std::vector<std::string> condition_names;  // [C], "null" first
   std::vector<int64_t> condition_dims;       // [C], 0 for null
+  // [C] width of the condition input's features (input_features); empty: condition_dims
+  std::vector<int64_t> condition_input_dims;
+  int64_t condition_input_dim(size_t c) const {
+    return condition_input_dims.empty() ? condition_dims[c] : condition_input_dims[c];
+  }
+  // The condition input's raw features of condition c >= 1 on one side, [N, condition_input_dim(c)].
+  static const Tensor& input_features_of(const FlowSide& side, size_t c) {
+    return side.input_features.empty() ? side.features[c] : side.input_features[c];
+  }
   Tensor source_codebook, target_codebook;   // [V, C_code] (feature loss only)
   FeatureDecoder decode_target;              // forward rows' feature loss; empty: none
   FeatureDecoder decode_source;              // reverse rows' feature loss; empty: none

@@ -32,7 +32,7 @@ void draw_flow_rows(Rng& rng, int64_t c, double p_mask, const KappaScheduler* ka
 FlowRowConditions flow_row_conditions(const FlowTrainData& data, const FlowPairDraw& draw, const FlowBackbone& model,
                                       int64_t c, const FlowRowDraws& draws, int64_t dirs, int64_t B, int64_t i0,
                                       int64_t b) {
-  const int64_t dim = data.condition_dims[c], R = dirs * b;
+  const int64_t dim = data.condition_dims[c], dim_in = data.condition_input_dim(c), R = dirs * b;
   FlowRowConditions k;
   k.cond = Tensor::empty({R, model.cond_input_dim()});
   k.null_mask = Tensor::empty({R, 1});
@@ -47,10 +47,11 @@ FlowRowConditions flow_row_conditions(const FlowTrainData& data, const FlowPairD
       k.keep.data()[rr] = dropped ? 0.0f : 1.0f;
       k.direction.data()[rr] = static_cast<int32_t>(dir);
       // the condition is measured on the input side: source features forward, target reverse
-      const Tensor& F = dir == 0 ? data.source.features[c] : data.target.features[c];
+      const FlowSide& side = dir == 0 ? data.source : data.target;
       const int64_t fr = dir == 0 ? draw.rows_s[i] : draw.rows_t[draw.pi[i]];
-      const float* phi = c == 0 ? nullptr : F.data() + fr * dim;
-      model.condition_input(k.cond.data(), rr, 1, c, phi, dim);
+      const float* phi = c == 0 ? nullptr : side.features[c].data() + fr * dim;
+      const float* phi_in = c == 0 ? nullptr : FlowTrainData::input_features_of(side, c).data() + fr * dim_in;
+      model.condition_input(k.cond.data(), rr, 1, c, phi_in, dim_in);
       if (c != 0) {
         std::copy(phi, phi + dim, k.phi[dir].data() + j * dim);
         k.kept[dir] += dropped ? 0.0 : 1.0;

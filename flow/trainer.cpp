@@ -25,11 +25,11 @@ void flow_condition_stats(const FlowTrainData& d, std::vector<std::vector<double
   mean.assign(C, {});
   stdv.assign(C, {});
   for (size_t c = 1; c < C; ++c) {
-    const int64_t dim = d.condition_dims[c];
+    const int64_t dim = d.condition_input_dim(c);
     std::vector<double> s(dim, 0.0), s2(dim, 0.0);
     int64_t n = 0;
     for (const FlowSide* side : {&d.source, &d.target}) {
-      const Tensor& f = side->features[c];
+      const Tensor& f = FlowTrainData::input_features_of(*side, c);
       for (int64_t r = 0; r < f.size(0); ++r, ++n)
         for (int64_t j = 0; j < dim; ++j) {
           const double v = f.data()[r * dim + j];
@@ -60,6 +60,16 @@ void check_flow_conditions(const FlowTrainData& d) {
         throw std::invalid_argument(std::string("FlowTrainData: ") + who + " features of '" + d.condition_names[c] +
                                     "' are " + side->features[c].shape().str() + ", expected [" +
                                     std::to_string(side->rows()) + ", " + std::to_string(d.condition_dims[c]) + "]");
+    if (d.condition_input_dims.empty()) continue;
+    if (d.condition_input_dims.size() != C || side->input_features.size() != C)
+      throw std::invalid_argument(std::string("FlowTrainData: ") + who + " has condition inputs for " +
+                                  std::to_string(side->input_features.size()) + " conditions, expected " + std::to_string(C));
+    for (size_t c = 1; c < C; ++c)
+      if (side->input_features[c].shape() != Shape{side->rows(), d.condition_input_dims[c]})
+        throw std::invalid_argument(std::string("FlowTrainData: ") + who + " condition inputs of '" +
+                                    d.condition_names[c] + "' are " + side->input_features[c].shape().str() +
+                                    ", expected [" + std::to_string(side->rows()) + ", " +
+                                    std::to_string(d.condition_input_dims[c]) + "]");
   }
 }
 
@@ -157,7 +167,8 @@ FlowPairDraw::FlowPairDraw(const FlowTrainOptions& o, const FlowTrainData& data)
       }
     }
   }
-  fs_.resize(static_cast<size_t>(k_ * segments_ * std::max<int64_t>(1, flow_cond_max_dim(data))));
+  const int64_t widest = data.condition_dims.empty() ? 0 : *std::max_element(data.condition_dims.begin(), data.condition_dims.end());
+  fs_.resize(static_cast<size_t>(k_ * segments_ * std::max<int64_t>(1, widest)));
   ft_.resize(fs_.size());
 }
 
@@ -277,7 +288,9 @@ Tensor feature_loss(const Tensor& logits, const Tensor& codebook, const FeatureD
 }  // namespace
 
 int64_t flow_cond_max_dim(const FlowTrainData& d) {
-  return d.condition_dims.empty() ? 0 : *std::max_element(d.condition_dims.begin(), d.condition_dims.end());
+  int64_t widest = 0;
+  for (size_t c = 0; c < d.condition_dims.size(); ++c) widest = std::max(widest, d.condition_input_dim(c));
+  return widest;
 }
 
 FlowTrainer::FlowTrainer(const FlowConfig& c, const FlowTrainData& d)

@@ -159,9 +159,10 @@ struct FlowTrainResult {
 // --- shared by FlowTrainer and ContinuousFlowTrainer ---
 // Throws std::invalid_argument when the condition set or the sides' features are inconsistent.
 void check_flow_conditions(const FlowTrainData& d);
-// The widest condition feature vector (max of condition_dims; 0 for an empty set).
+// The widest condition input (max of condition_input_dim: condition_dims, or the segment
+// condition's (1 + S) dim_c; 0 for an empty set): the model's cond_max_dim.
 int64_t flow_cond_max_dim(const FlowTrainData& d);
-// Mean and std (population) of each condition's feature columns over both sides' rows.
+// Mean and std (population) of each condition input column over both sides' rows.
 void flow_condition_stats(const FlowTrainData& d, std::vector<std::vector<double>>& mean,
                           std::vector<std::vector<double>>& stdv);
 // AdamW over the model's parameters (no weight decay on vectors and norms) and the cosine schedule.

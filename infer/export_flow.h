@@ -124,6 +124,11 @@ inline void export_flow_run(const flow::FlowRun& run, const std::string& path, b
     throw std::invalid_argument("export-model: " + run.path +
                                 " is a continuous-latent flow run (train.latent \"continuous\"); the model file format and the "
                                 "C inference library support only the discrete codebook flow");
+  if (run.pair.condition_segments > 1)
+    throw std::invalid_argument("export-model: " + run.path + " feeds the condition input Phi of " +
+                                std::to_string(run.pair.condition_segments) +
+                                " window segments (train.segment_condition); the model file format and the C inference "
+                                "library take the whole window's Phi only");
   const flow::FlowModel& m = *run.model;
   ModelFileWriter w;
   nlohmann::json& meta = w.meta();

@@ -12,6 +12,7 @@
 #include "flow/data.h"
 #include "flow/retarget.h"
 #include "flow/retarget_stream.h"
+#include "flow/trainer.h"
 #include "kinematics/character/motion_jerk.h"
 #include "kinematics/character/conditions.h"
 #include "kinematics/character/motion_features.h"
@@ -194,6 +195,96 @@ TEST_CASE("make_flow_side with coupling segments: each segment's features are Ph
         CHECK(side.segment_features[1].data()[i * 4 * dim + g * dim + j] == phi.data()[i * dim + j]);
   }
   CHECK_THROWS_WITH_AS(make_flow_side(run.pair, false, w, false, 5), doctest::Contains("does not divide"), std::invalid_argument);
+}
+
+TEST_CASE("segment condition: the condition input is the window's Phi then its segments', in training and retargeting") {
+  FlowRun run = random_run();
+  const int64_t D = run.pair.source_tok.model->arch.input_dim;
+  const Tensor w = random_windows(3, D, 5);
+  const FlowSide plain = make_flow_side(run.pair, false, w, false, 4);
+  CHECK(plain.input_features.empty());  // whole-window condition input: no copy
+  run.pair.condition_segments = 4;
+  const FlowSide side = make_flow_side(run.pair, false, w, false, 4);
+  const int64_t dim = run.pair.conditions[1].source.dim();
+  REQUIRE(side.input_features.size() == 3);
+  REQUIRE(side.input_features[1].shape() == Shape{3, 5 * dim});
+  CHECK(condition_input_dim(run.pair, 1) == 5 * dim);
+  CHECK(condition_input_dim(run.pair, 0) == 0);
+  for (int64_t i = 0; i < 3; ++i)
+    for (int64_t j = 0; j < 5 * dim; ++j) {
+      const float want = j < dim ? side.features[1].data()[i * dim + j] : side.segment_features[1].data()[i * 4 * dim + j - dim];
+      CHECK(side.input_features[1].data()[i * 5 * dim + j] == want);
+    }
+  // retargeting measures the same input on the same windows
+  const Tensor at_inference = condition_input_features(run.pair, false, w.transpose_last2().contiguous(), 1);
+  CHECK_ALLCLOSE(at_inference, side.input_features[1], 0.0, 0.0);
+  CHECK_THROWS_WITH_AS(make_flow_side(run.pair, false, w, false, 2), doctest::Contains("coupling's are 2"),
+                       std::invalid_argument);
+
+  // a model over the wider input: retargeting (also with candidates, ranked on the first dim columns) runs
+  kin::FeatureStats st[2];
+  for (int s = 0; s < 2; ++s) st[s] = s ? run.pair.target_stats : run.pair.source_stats;
+  FlowRun wide = std::move(*test::random_flow_run("human", "half-human", st[0], st[1], {"null", "root-vel", "world-z"}, 5 * dim));
+  wide.pair.condition_segments = 4;
+  RetargetOptions o = root_vel_options(4);
+  const EncodedWindows e = encode_windows(wide, w, o);
+  CHECK(e.phi.shape() == Shape{3, 5 * dim});
+  const WindowResult one = retarget_windows(wide, w, o);
+  CHECK(one.output_codes.shape() == Shape{3, 8});
+  o.candidates = 4;
+  const WindowResult best = retarget_windows(wide, w, o);
+  CHECK(best.output_codes.shape() == Shape{3, 8});
+  // the model is told the segments: other segment features (same whole-window Phi) change its posterior
+  Tensor phi2 = e.phi.clone();
+  for (int64_t i = 0; i < 3; ++i) phi2.data()[i * 5 * dim + dim] += 1.0f;
+  const Tensor p1 = model_posterior(*wide.model, false, 1, e.phi, 1.0)(e.codes, 0.0);
+  const Tensor p2 = model_posterior(*wide.model, false, 1, phi2, 1.0)(e.codes, 0.0);
+  double diff = 0;
+  for (int64_t i = 0; i < p1.numel(); ++i) diff += std::fabs(p1.data()[i] - p2.data()[i]);
+  CHECK(diff > 1e-4);
+}
+
+TEST_CASE("segment condition: the trainer's model takes the wider input, whose first columns keep the window's statistics") {
+  FlowRun run = random_run();
+  run.pair.condition_segments = 4;
+  const int64_t Ds = run.pair.source_tok.model->arch.input_dim, Dt = run.pair.target_tok.model->arch.input_dim;
+  FlowTrainData d;
+  d.source = make_flow_side(run.pair, false, random_windows(40, Ds, 1), false, 4);
+  d.target = make_flow_side(run.pair, true, random_windows(40, Dt, 2), false, 4);
+  for (size_t c = 0; c < run.pair.conditions.size(); ++c) {
+    d.condition_names.push_back(run.pair.conditions[c].name);
+    d.condition_dims.push_back(run.pair.conditions[c].source.dim());
+    d.condition_input_dims.push_back(condition_input_dim(run.pair, int64_t(c)));
+  }
+  FlowConfig cfg;
+  cfg.arch.d_model = 32;
+  cfg.arch.layers = 1;
+  cfg.arch.heads = 2;
+  cfg.arch.d_ff = 64;
+  cfg.train.iterations = 3;
+  cfg.train.batch = 16;
+  cfg.train.coupling_k = 32;
+  cfg.train.warmup = 0;
+  cfg.train.coupling_segments = 4;
+  cfg.train.segment_condition = true;
+  FlowTrainer t(cfg, d);
+  CHECK(t.model->arch.cond_max_dim == 5 * 6);  // root-vel's 6 features, whole window and 4 segments
+  FlowTrainData whole = d;
+  whole.condition_input_dims.clear();
+  whole.source.input_features.clear();
+  whole.target.input_features.clear();
+  std::vector<std::vector<double>> m5, s5, m1, s1;
+  flow_condition_stats(d, m5, s5);
+  flow_condition_stats(whole, m1, s1);
+  REQUIRE(m5[1].size() == 30);
+  for (int64_t j = 0; j < 6; ++j) {
+    CHECK(m5[1][j] == m1[1][j]);
+    CHECK(s5[1][j] == s1[1][j]);
+  }
+  for (int64_t k = 0; k < 3; ++k) CHECK(std::isfinite(t.step(k).loss));
+  FlowTrainData bad = d;
+  bad.source.input_features[1] = Tensor::zeros({40, 3});
+  CHECK_THROWS_WITH_AS(FlowTrainer(cfg, bad), doctest::Contains("condition inputs of 'root-vel'"), std::invalid_argument);
 }
 
 namespace {

@@ -24,6 +24,7 @@
 #include "core/ops/elementwise.h"
 #include "core/ops/reduce.h"
 #include "core/parallel.h"
+#include "flow/data.h"
 #include "flow/retarget.h"
 #include "flow/train_flow.h"
 #include "flow/trainer.h"
@@ -342,4 +343,23 @@ TEST_CASE("flow config: coupling random and coupling_metric cosine parse and bad
   CHECK(parse_flow_config(nlohmann::json{{"train", seg.train.to_json()}}, "rt.json").train.coupling_segments == 2);
   j["train"]["coupling_segments"] = 0;
   CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("coupling_segments"), std::invalid_argument);
+  // segment_condition: off by default and then absent from the saved config; needs segments; discrete only
+  CHECK_FALSE(seg.train.segment_condition);
+  CHECK_FALSE(seg.train.to_json().contains("segment_condition"));
+  j["train"]["coupling_segments"] = 4;
+  j["train"]["segment_condition"] = true;
+  const FlowConfig sc = parse_flow_config(j, "test.json");
+  CHECK(sc.train.segment_condition);
+  CHECK(parse_flow_config(nlohmann::json{{"train", sc.train.to_json()}}, "rt.json").train.segment_condition);
+  CHECK(condition_segments_of(sc.train) == 4);
+  CHECK(condition_segments_of(seg.train) == 1);
+  j["train"]["coupling_segments"] = 1;
+  CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("'segment_condition' needs coupling_segments"),
+                       std::invalid_argument);
+  j["train"]["coupling_segments"] = 4;
+  j["train"]["latent"] = "continuous";
+  CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("discrete flow only"), std::invalid_argument);
+  j["train"]["latent"] = "discrete";
+  j["train"]["segment_condition"] = "yes";
+  CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("segment_condition"), std::invalid_argument);
 }
