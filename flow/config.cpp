@@ -89,6 +89,10 @@ nlohmann::json FlowTrainOptions::to_json() const {
   if (latent != "discrete") j["latent"] = latent;  // discrete checkpoints keep their config
   if (coupling_segments != 1) j["coupling_segments"] = coupling_segments;  // so do unsegmented runs
   if (segment_condition) j["segment_condition"] = true;                       // and whole-window inputs
+  if (!coupling_base.empty()) {                                                // and c-only couplings
+    j["coupling_base"] = coupling_base;
+    j["coupling_base_weight"] = coupling_base_weight;
+  }
   if (!condition_weights.empty()) j["condition_weights"] = condition_weights;  // and uniformly drawn ones
   return j;
 }
@@ -113,6 +117,7 @@ void FlowTrainOptions::validate(const std::string& origin) const {
   if (coupling_segments < 1) bad("coupling_segments", "must be >= 1");
   if (segment_condition && coupling_segments < 2) bad("segment_condition", "needs coupling_segments >= 2 (the segments it feeds)");
   if (segment_condition && latent != "discrete") bad("segment_condition", "applies to the discrete flow only (latent \"discrete\")");
+  if (!(coupling_base_weight >= 0) || !std::isfinite(coupling_base_weight)) bad("coupling_base_weight", "must be finite and >= 0");
   for (const auto& [name, w] : condition_weights)  // names are checked against the run's set by FlowPairDraw
     if (!(w >= 0) || !std::isfinite(w)) bad("condition_weights", "must map names to finite weights >= 0 ('" + name + "')");
   if (log_every < 1) bad("log_every", "must be >= 1");
@@ -140,7 +145,7 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
     check_keys(t, {"iterations", "batch", "coupling", "coupling_metric", "coupling_k", "lr", "min_lr", "warmup", "beta1", "beta2",
                    "weight_decay", "grad_clip", "alpha", "p_mask", "kappa_exponent", "reverse", "window_stride",
                    "conditions", "seed", "log_every", "checkpoint_every", "latent", "coupling_segments",
-                   "segment_condition", "condition_weights"}, where);
+                   "segment_condition", "coupling_base", "coupling_base_weight", "condition_weights"}, where);
     FlowTrainOptions& o = c.train;
     read(t, "iterations", o.iterations, where);
     read(t, "batch", o.batch, where);
@@ -166,6 +171,8 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
     read(t, "latent", o.latent, where);
     read(t, "coupling_segments", o.coupling_segments, where);
     read(t, "segment_condition", o.segment_condition, where);
+    read(t, "coupling_base", o.coupling_base, where);
+    read(t, "coupling_base_weight", o.coupling_base_weight, where);
     read(t, "condition_weights", o.condition_weights, where);
   }
   c.train.validate(origin);

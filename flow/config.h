@@ -71,6 +71,15 @@ struct FlowTrainOptions {
   // sees what the coupled pairs agree on (docs/flow.md "Segment condition"). L_feat, the candidates'
   // ranking and guidance stay whole-window. Discrete flows only.
   bool segment_condition = false;
+  // Conditions whose whole-window Phi is added to every step's coupling cost, whatever c is drawn
+  // (c = null included, which then pairs on these alone instead of at random), each normalised
+  // column weighted by coupling_base_weight: the pairs then also agree on the motion these
+  // describe (e.g. local-ee:both-arms and local-ee:legs: the limbs' pose), so that the source
+  // window says more about its coupled target (docs/flow.md "Coupling base"). Names must be in
+  // the run's condition set (a condition_weights entry of 0 keeps one from being drawn itself).
+  // Empty (the default): the paper's coupling on c alone.
+  std::vector<std::string> coupling_base;
+  double coupling_base_weight = 1.0;
   std::vector<std::string> conditions;  // empty: the target spec's list
   // Relative frequency of each condition in the per-step draw (name -> weight >= 0; a condition
   // not named has weight 1). Empty: uniform (the paper). Names must be in the run's condition set.

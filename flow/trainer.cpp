@@ -168,7 +168,20 @@ FlowPairDraw::FlowPairDraw(const FlowTrainOptions& o, const FlowTrainData& data)
     }
   }
   const int64_t widest = data.condition_dims.empty() ? 0 : *std::max_element(data.condition_dims.begin(), data.condition_dims.end());
-  fs_.resize(static_cast<size_t>(k_ * segments_ * std::max<int64_t>(1, widest)));
+  int64_t base_width = 0;
+  for (const std::string& name : o.coupling_base) {
+    const auto it = std::find(data.condition_names.begin(), data.condition_names.end(), name);
+    if (it == data.condition_names.end() || it == data.condition_names.begin()) {
+      std::string all;
+      for (size_t c = 1; c < data.condition_names.size(); ++c) all += (all.empty() ? "" : ", ") + data.condition_names[c];
+      throw std::invalid_argument("train.coupling_base: '" + name + "' is not a condition of the run's set (" + all + ")");
+    }
+    base_.push_back(it - data.condition_names.begin());
+    base_width += data.condition_dims[static_cast<size_t>(base_.back())];
+  }
+  base_scale_ = static_cast<float>(std::sqrt(o.coupling_base_weight));
+  base_width_ = base_width;
+  fs_.resize(static_cast<size_t>(k_ * (segments_ * std::max<int64_t>(1, widest) + base_width)));
   ft_.resize(fs_.size());
 }
 
@@ -198,43 +211,64 @@ int64_t FlowPairDraw::draw(Rng& rng, const FlowTrainData& data, const FlowBackbo
   else
     for (int64_t i = 0; i < k; ++i) rows_t[i] = static_cast<int32_t>(rng.below(static_cast<uint64_t>(Nt)));
 
-  // 2. coupling on normalised condition features
+  // 2. coupling on normalised condition features, then the base conditions' (coupling_base)
   const int64_t dim = data.condition_dims[c];
   if (c == 0 || paired_) {
     for (int64_t i = 0; i < k; ++i) pi[i] = static_cast<int32_t>(i);
   }
+  if (c == 0 && base_.empty()) return c;
+  const int64_t wc = c == 0 ? 0 : (segments_ == 1 ? dim : segments_ * dim);  // c's columns
+  const int64_t w = wc + base_width_;                                       // row width
   if (c != 0) {
     const float* Fs = data.source.features[c].data();
     const float* Ft = data.target.features[c].data();
-    int64_t w = dim;  // coupling columns
     if (segments_ == 1) {
       for (int64_t i = 0; i < k; ++i) {
-        model.normalize_condition(fs_.data() + i * dim, Fs + int64_t(rows_s[i]) * dim, c, dim);
-        model.normalize_condition(ft_.data() + i * dim, Ft + int64_t(rows_t[i]) * dim, c, dim);
+        model.normalize_condition(fs_.data() + i * w, Fs + int64_t(rows_s[i]) * dim, c, dim);
+        model.normalize_condition(ft_.data() + i * w, Ft + int64_t(rows_t[i]) * dim, c, dim);
       }
     } else {
-      w = segments_ * dim;
       const float* Ss = data.source.segment_features[c].data();
       const float* St = data.target.segment_features[c].data();
       const float* mean = seg_mean_[c].data();
       const float* sd = seg_std_[c].data();
       for (int64_t i = 0; i < k; ++i)
-        for (int64_t j = 0; j < w; ++j) {
-          fs_[i * w + j] = (Ss[int64_t(rows_s[i]) * w + j] - mean[j]) / sd[j];
-          ft_[i * w + j] = (St[int64_t(rows_t[i]) * w + j] - mean[j]) / sd[j];
+        for (int64_t j = 0; j < wc; ++j) {
+          fs_[i * w + j] = (Ss[int64_t(rows_s[i]) * wc + j] - mean[j]) / sd[j];
+          ft_[i * w + j] = (St[int64_t(rows_t[i]) * wc + j] - mean[j]) / sd[j];
         }
     }
-    if (!paired_) pi = couple(fs_.data(), k, ft_.data(), k, w, coupling_, metric_);
-    double cost = 0;
-    for (int64_t i = 0; i < B; ++i)
-      for (int64_t j = 0; j < w; ++j) {
-        const double dd = fs_[i * w + j] - ft_[int64_t(pi[i]) * w + j];
-        cost += dd * dd;
-      }
-    st.coupling_cost = cost / double(B);
-    if (data.condition_names[c].rfind("root-vel", 0) == 0) pair_speed_stats(Fs, Ft, dim, B, st);
   }
+  add_base_columns(data, model, k, wc, w);
+  if (!paired_) pi = couple(fs_.data(), k, ft_.data(), k, w, coupling_, metric_);
+  double cost = 0;
+  for (int64_t i = 0; i < B; ++i)
+    for (int64_t j = 0; j < w; ++j) {
+      const double dd = fs_[i * w + j] - ft_[int64_t(pi[i]) * w + j];
+      cost += dd * dd;
+    }
+  st.coupling_cost = cost / double(B);
+  if (c != 0 && data.condition_names[c].rfind("root-vel", 0) == 0)
+    pair_speed_stats(data.source.features[c].data(), data.target.features[c].data(), dim, B, st);
   return c;
+}
+
+void FlowPairDraw::add_base_columns(const FlowTrainData& data, const FlowBackbone& model, int64_t k, int64_t first,
+                                    int64_t stride) {
+  int64_t col = first;
+  for (const int64_t b : base_) {
+    const int64_t db = data.condition_dims[static_cast<size_t>(b)];
+    const float* Fs = data.source.features[static_cast<size_t>(b)].data();
+    const float* Ft = data.target.features[static_cast<size_t>(b)].data();
+    for (int64_t i = 0; i < k; ++i) {
+      float* rs = fs_.data() + i * stride + col;
+      float* rt = ft_.data() + i * stride + col;
+      model.normalize_condition(rs, Fs + int64_t(rows_s[i]) * db, b, db);
+      model.normalize_condition(rt, Ft + int64_t(rows_t[i]) * db, b, db);
+      for (int64_t j = 0; j < db; ++j) rs[j] *= base_scale_, rt[j] *= base_scale_;
+    }
+    col += db;
+  }
 }
 
 // Mean source / target vx (column 0, raw m/s) of the first B pairs and their correlation.

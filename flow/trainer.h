@@ -74,7 +74,9 @@ class ContinuousFlowModel;
 // whose cumulative weight share exceeds one uniform draw); k source rows, then k target rows, each
 // below(N_side); for c != null, the coupling pi of the normalised features of c (model's
 // condition statistics), coupling_cost = mean over the first `batch` pairs of |f_s - f_t(pi)|^2;
-// for c = null, pi = identity (the independent coupling). Also the pair_vx_* statistics.
+// for c = null, pi = identity (the independent coupling). With train.coupling_base every
+// coupling (c = null too) also compares those conditions' normalised Phi, times
+// sqrt(coupling_base_weight), and coupling_cost includes them. Also the pair_vx_* statistics.
 // Coupling "paired" (the oracle): no target draw, rows_t = rows_s and pi = identity for every c
 // (the two sides must have the same window count: checked by FlowTrainer).
 class FlowPairDraw {
@@ -96,7 +98,13 @@ class FlowPairDraw {
   bool paired_;  // coupling "paired": rows_t = rows_s (no target draw), pi = identity
   CouplingMethod coupling_;
   CostMetric metric_;
-  std::vector<float> fs_, ft_;  // [k, dim] normalised features (scratch, sized once)
+  std::vector<int64_t> base_;   // coupling_base: condition indices whose Phi every coupling adds
+  int64_t base_width_ = 0;      // their columns (sum of dim_b)
+  float base_scale_ = 1.0f;     // sqrt(coupling_base_weight): the base columns' factor
+  std::vector<float> fs_, ft_;  // [k, columns] normalised coupling features (scratch, sized once)
+  // Writes the base conditions' normalised, scaled Phi of the k rows rows_s / rows_t into
+  // columns [first, first + base_width_) of fs_ / ft_ (rows of `stride` values).
+  void add_base_columns(const FlowTrainData& data, const FlowBackbone& model, int64_t k, int64_t first, int64_t stride);
   std::vector<double> cumulative_;  // condition_weights: cumulative share per condition (empty: uniform)
   int64_t conditions_ = 0;
   void pair_speed_stats(const float* Fs, const float* Ft, int64_t dim, int64_t B, FlowStepStats& st) const;

@@ -188,3 +188,52 @@ TEST_CASE("flow pair draw: condition weights set how often each condition is dra
   nlohmann::json doc = {{"name", "w"}, {"train", j}};
   CHECK(parse_flow_config(doc, "w.json").train.condition_weights == cfg.train.condition_weights);
 }
+
+TEST_CASE("flow pair draw: a coupling base adds its conditions' features to every coupling, null included") {
+  FlowTrainData d = speed_data();
+  Rng rng(23);  // condition 2 ("other") becomes a descriptor unrelated to the speed
+  for (FlowSide* side : {&d.source, &d.target})
+    for (int64_t i = 0; i < side->features[2].numel(); ++i) side->features[2].data()[i] = static_cast<float>(rng.uniform(-1, 1));
+  // mean squared distance of the first `batch` pairs on a condition's raw features
+  auto pair_distance = [&](const FlowPairDraw& draw, int c, int64_t B) {
+    double s = 0;
+    for (int64_t i = 0; i < B; ++i)
+      for (int64_t j = 0; j < kDim; ++j) {
+        const double a = d.source.features[c].data()[int64_t(draw.rows_s[i]) * kDim + j];
+        const double b = d.target.features[c].data()[int64_t(draw.rows_t[draw.pi[i]]) * kDim + j];
+        s += (a - b) * (a - b);
+      }
+    return s / double(B);
+  };
+  const FlowConfig nn = speed_config("nn");
+  FlowConfig based = nn;
+  based.train.coupling_base = {"other"};
+  based.train.coupling_base_weight = 100.0;  // the base dominates the cost
+  const int64_t B = nn.train.batch;
+  FlowPairDraw plain_draw(nn.train, d), base_draw(based.train, d);
+  const FlowStepStats sp = draw_condition(nn, d, 1, plain_draw);
+  const FlowStepStats sb = draw_condition(based, d, 1, base_draw);
+  REQUIRE(base_draw.rows_s == plain_draw.rows_s);  // the same draws, another coupling
+  CHECK(pair_distance(base_draw, 2, B) < 0.5 * pair_distance(plain_draw, 2, B));  // pairs agree on the base
+  CHECK(sb.pair_vx_corr < sp.pair_vx_corr);                                        // and less on speed
+  CHECK(sb.coupling_cost > sp.coupling_cost);                                      // the cost counts the base columns
+  // null: paired on the base instead of at random
+  FlowPairDraw null_plain(nn.train, d), null_base(based.train, d);
+  draw_condition(nn, d, 0, null_plain);
+  draw_condition(based, d, 0, null_base);
+  for (int64_t i = 0; i < nn.train.coupling_k; ++i) CHECK(null_plain.pi[i] == i);
+  CHECK(pair_distance(null_base, 2, B) < 0.5 * pair_distance(null_plain, 2, B));
+  // weight 0: the plain coupling
+  FlowConfig zero = based;
+  zero.train.coupling_base_weight = 0.0;
+  FlowPairDraw zero_draw(zero.train, d);
+  draw_condition(zero, d, 1, zero_draw);
+  CHECK(zero_draw.pi == plain_draw.pi);
+  // names must be conditions of the run (not null)
+  FlowConfig bad = nn;
+  bad.train.coupling_base = {"local-ee:legs"};
+  CHECK_THROWS_WITH_AS(FlowPairDraw(bad.train, d), doctest::Contains("'local-ee:legs' is not a condition of the run's set"),
+                       std::invalid_argument);
+  bad.train.coupling_base = {"null"};
+  CHECK_THROWS_WITH_AS(FlowPairDraw(bad.train, d), doctest::Contains("coupling_base"), std::invalid_argument);
+}

@@ -360,6 +360,18 @@ TEST_CASE("flow config: coupling random and coupling_metric cosine parse and bad
   j["train"]["latent"] = "continuous";
   CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("discrete flow only"), std::invalid_argument);
   j["train"]["latent"] = "discrete";
+  j["train"]["segment_condition"] = false;
+  // coupling_base: absent from unbased configs; saved with its weight; the weight must be >= 0
+  CHECK_FALSE(sc.train.to_json().contains("coupling_base"));
+  j["train"]["coupling_base"] = {"local-ee:legs"};
+  j["train"]["coupling_base_weight"] = 0.5;
+  const FlowConfig cb = parse_flow_config(j, "test.json");
+  const FlowConfig cb2 = parse_flow_config(nlohmann::json{{"train", cb.train.to_json()}}, "rt.json");
+  CHECK(cb2.train.coupling_base == std::vector<std::string>{"local-ee:legs"});
+  CHECK(cb2.train.coupling_base_weight == 0.5);
+  j["train"]["coupling_base_weight"] = -1;
+  CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("coupling_base_weight"), std::invalid_argument);
+  j["train"]["coupling_base_weight"] = 1;
   j["train"]["segment_condition"] = "yes";
   CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("segment_condition"), std::invalid_argument);
 }
