@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <filesystem>
 #include <stdexcept>
 
 #include "core/autograd.h"
@@ -11,24 +10,12 @@
 #include "core/ops/nn.h"
 #include "flow/continuous_sampler.h"
 #include "kinematics/character/motion_features.h"
-#include "nn/checkpoint.h"
-#include "nn/training_utils.h"
+#include "nn/run_checkpoint.h"
 
 namespace mf::flow {
 
 FlowRun load_flow_run(const std::string& path) {
-  namespace fs = std::filesystem;
-  std::string file = path;
-  if (fs::is_directory(path)) {
-    RunDir run(path, false);
-    auto p = run.find_resume_checkpoint();
-    if (!p) throw std::runtime_error(path + ": no checkpoint in " + run.checkpoint_dir() + " (is it a train-flow run directory?)");
-    file = *p;
-  }
-  Checkpoint ck = load_checkpoint(file);
-  if (!ck.config.is_object() || ck.config.value("kind", "") != "flow")
-    throw std::runtime_error(file + ": not a flow checkpoint (config kind '" +
-                             (ck.config.is_object() ? ck.config.value("kind", "") : std::string()) + "', expected 'flow')");
+  const auto [ck, file] = load_run_checkpoint(path, "flow", "flow", "train-flow");
   FlowRun r;
   r.path = file;
   r.config = ck.config;

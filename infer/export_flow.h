@@ -16,6 +16,7 @@
 #include "flow/retarget.h"
 #include "infer/model_file.h"
 #include "kinematics/character/motion_features.h"
+#include "vq/load_tokenizer.h"
 #include "vq/model.h"
 
 namespace mf::infer {
@@ -180,15 +181,7 @@ inline flow::FlowRun random_flow_run(const std::string& source, const std::strin
   run.pair.target_lc = kin::load_character_by_name(target);
   auto tok = [&](const kin::LoadedCharacter& lc, vq::VqArch arch, uint64_t s, kin::FeatureStats& st) {
     arch.input_dim = kin::make_feature_layout(*lc.character).dim;
-    vq::LoadedTokenizer t;
-    t.model = std::make_shared<vq::VqVae>(arch, s);
-    Tensor cb = Tensor::empty({arch.nb_code, arch.code_dim});
-    Rng r(s + 100);
-    for (int64_t i = 0; i < cb.numel(); ++i) cb.data()[i] = r.uniform(-1, 1);
-    t.model->quantizer->set_codebook(cb);
-    t.model->eval();
-    t.model->freeze();
-    t.path = "random-" + lc.character->name();
+    vq::LoadedTokenizer t = vq::random_tokenizer(arch, s, s + 100, lc.character->name());
     st.mean.assign(static_cast<size_t>(arch.input_dim), 0.0);
     st.std.assign(static_cast<size_t>(arch.input_dim), 1.0);
     return t;

@@ -1,28 +1,15 @@
 // Loading a trained tokenizer from its run directory or a checkpoint (see load_tokenizer.h).
 #include "vq/load_tokenizer.h"
 
-#include <filesystem>
 #include <stdexcept>
 
-#include "nn/checkpoint.h"
-#include "nn/training_utils.h"
+#include "core/rng.h"
+#include "nn/run_checkpoint.h"
 
 namespace mf::vq {
 
 LoadedTokenizer load_tokenizer(const std::string& path) {
-  namespace fs = std::filesystem;
-  std::string file = path;
-  if (fs::is_directory(path)) {
-    RunDir run(path, false);
-    auto p = run.find_resume_checkpoint();
-    if (!p) throw std::runtime_error(path + ": no checkpoint in " + run.checkpoint_dir() + " (is it a train-vq run directory?)");
-    file = *p;
-  }
-  Checkpoint ck = load_checkpoint(file);
-  if (!ck.config.is_object() || ck.config.value("kind", "") != "vq-tokenizer")
-    throw std::runtime_error(file + ": not a tokenizer checkpoint (config kind '" +
-                             (ck.config.is_object() ? ck.config.value("kind", "") : std::string()) +
-                             "', expected 'vq-tokenizer')");
+  const auto [ck, file] = load_run_checkpoint(path, "vq-tokenizer", "tokenizer", "train-vq");
   VqArch arch;
   const auto& a = ck.config.at("arch");
   arch.input_dim = a.at("input_dim").get<int64_t>();
@@ -41,6 +28,20 @@ LoadedTokenizer load_tokenizer(const std::string& path) {
   t.config = ck.config;
   t.step = ck.step;
   t.path = file;
+  return t;
+}
+
+LoadedTokenizer random_tokenizer(const VqArch& arch, uint64_t model_seed, uint64_t codebook_seed,
+                                 const std::string& character) {
+  LoadedTokenizer t;
+  t.model = std::make_shared<VqVae>(arch, model_seed);
+  Tensor cb = Tensor::empty({arch.nb_code, arch.code_dim});
+  Rng r(codebook_seed);
+  for (int64_t i = 0; i < cb.numel(); ++i) cb.data()[i] = r.uniform(-1, 1);
+  t.model->quantizer->set_codebook(cb);
+  t.model->eval();
+  t.model->freeze();
+  t.path = "random-" + character;
   return t;
 }
 

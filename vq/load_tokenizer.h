@@ -22,4 +22,10 @@ struct LoadedTokenizer {
 // Throws std::runtime_error naming the path when there is no checkpoint or it is not a tokenizer's.
 LoadedTokenizer load_tokenizer(const std::string& run_dir_or_checkpoint);
 
+// An untrained stand-in for tests, benchmarks and the export check: VqVae(arch, model_seed)
+// frozen in eval mode, its codebook uniform in [-1, 1) from Rng(codebook_seed), path
+// "random-<character>"; no config, step 0.
+LoadedTokenizer random_tokenizer(const VqArch& arch, uint64_t model_seed, uint64_t codebook_seed,
+                                 const std::string& character);
+
 }  // namespace mf::vq

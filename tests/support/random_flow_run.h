@@ -11,6 +11,7 @@
 #include "kinematics/character/motion_features.h"
 #include "kinematics/character/spec.h"
 #include "vq/config.h"
+#include "vq/load_tokenizer.h"
 
 namespace mf::test {
 
@@ -22,16 +23,7 @@ inline vq::LoadedTokenizer random_tokenizer(const kin::LoadedCharacter& lc, uint
   arch.code_dim = 16;
   arch.width = 16;
   arch.depth = 1;
-  vq::LoadedTokenizer t;
-  t.model = std::make_shared<vq::VqVae>(arch, seed);
-  Tensor cb = Tensor::empty({arch.nb_code, arch.code_dim});
-  Rng r(seed + 1);
-  for (int64_t i = 0; i < cb.numel(); ++i) cb.data()[i] = r.uniform(-1, 1);
-  t.model->quantizer->set_codebook(cb);
-  t.model->eval();
-  t.model->freeze();
-  t.path = "random-" + lc.character->name();
-  return t;
+  return vq::random_tokenizer(arch, seed, seed + 1, lc.character->name());
 }
 
 // source -> target with random tokenizers (seeds 1, 2) and a random 1-layer flow (d 32, seed 9)
