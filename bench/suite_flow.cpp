@@ -10,7 +10,6 @@
 //     randomly initialised cpu-config tokenizers (human -> half-human); then frames per second of
 //     a long synthetic clip (T frames, windows every 16 frames, stitched, decoded to a motion).
 // Results are validated (finite, decreasing loss; valid codes) before timing.
-#include <sys/resource.h>
 #include <time.h>
 
 #include <algorithm>
@@ -31,17 +30,12 @@
 #include "kinematics/character/motion_features.h"
 #include "kinematics/character/spec.h"
 #include "vq/config.h"
+#include "vq/load_tokenizer.h"
 
 namespace {
 
 using namespace mf;
 using namespace mf::flow;
-
-double peak_rss_mb() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return u.ru_maxrss / 1024.0;
-}
 
 FlowTrainData synthetic_data(int64_t n, int64_t vocab, int64_t L, int64_t dim, uint64_t seed) {
   FlowTrainData d;
@@ -100,11 +94,11 @@ int run_flow_train(const bench::Args& a) {
     if (a.json)
       std::printf("{\"suite\":\"flow-train\",\"config\":\"%s\",\"threads\":%d,\"batch\":%lld,\"ours_ms\":%.3f,"
                   "\"min_ms\":%.3f,\"peak_rss_mb\":%.1f,\"coupling_nn512_ms\":%.3f,\"coupling_ot256_ms\":%.3f}\n",
-                  config.c_str(), threads, (long long)cfg.train.batch, t.median_ms, t.min_ms, peak_rss_mb(), nn512, ot256);
+                  config.c_str(), threads, (long long)cfg.train.batch, t.median_ms, t.min_ms, bench::peak_rss_mb(), nn512, ot256);
     else
       std::printf("flow-train %-6s threads %d batch %lld: %.2f ms/step (min %.2f), peak RSS %.0f MB; coupling nn k=512 "
                   "%.3f ms, ot k=256 %.3f ms\n", config.c_str(), threads, (long long)cfg.train.batch, t.median_ms, t.min_ms,
-                  peak_rss_mb(), nn512, ot256);
+                  bench::peak_rss_mb(), nn512, ot256);
   }
   return 0;
 }
@@ -112,16 +106,7 @@ int run_flow_train(const bench::Args& a) {
 vq::LoadedTokenizer random_tokenizer(const kin::LoadedCharacter& lc, uint64_t seed) {
   vq::VqConfig vc = vq::load_vq_config("cpu", lc.character->name());
   vc.arch.input_dim = kin::make_feature_layout(*lc.character).dim;
-  vq::LoadedTokenizer t;
-  t.model = std::make_shared<vq::VqVae>(vc.arch, seed);
-  Tensor cb = Tensor::empty({vc.arch.nb_code, vc.arch.code_dim});
-  Rng r(seed + 1);
-  for (int64_t i = 0; i < cb.numel(); ++i) cb.data()[i] = r.uniform(-1, 1);
-  t.model->quantizer->set_codebook(cb);
-  t.model->eval();
-  t.model->freeze();
-  t.path = "random-" + lc.character->name();
-  return t;
+  return vq::random_tokenizer(vc.arch, seed, seed + 1, lc.character->name());
 }
 
 int run_retarget(const bench::Args& a) {

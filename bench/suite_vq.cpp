@@ -7,7 +7,6 @@
 //     (vq/fast_infer.h, "ours_ms") and the model's autograd-op path ("graph_ms").
 // bench/vq_torch_peer.py runs the same architecture in PyTorch, alternating with vq-train.
 // Results are validated (finite loss that decreases over the warm-up steps) before timing.
-#include <sys/resource.h>
 
 #include <algorithm>
 #include <cmath>
@@ -31,12 +30,6 @@ namespace {
 
 using namespace mf;
 using namespace mf::vq;
-
-double peak_rss_mb() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return u.ru_maxrss / 1024.0;
-}
 
 VqConfig bench_config(const bench::Args& a, int64_t* input_dim) {
   const std::string character = a.get("--character", "human");
@@ -98,11 +91,11 @@ int run_vq_train(const bench::Args& a) {
       std::printf("{\"suite\": \"vq-train\", \"config\": \"%s\", \"threads\": %d, \"batch\": %lld, \"input_dim\": %lld, "
                   "\"width\": %lld, \"ours_ms\": %.3f, \"ours_min_ms\": %.3f, \"peak_rss_mb\": %.1f}\n",
                   cfg.name.c_str(), threads, (long long)B, (long long)D, (long long)cfg.arch.width, t.median_ms, t.min_ms,
-                  peak_rss_mb());
+                  bench::peak_rss_mb());
     else
       std::printf("vq-train %-6s threads %d batch %lld D %lld width %lld: %.2f ms/step (min %.2f), peak RSS %.1f MB\n",
                   cfg.name.c_str(), threads, (long long)B, (long long)D, (long long)cfg.arch.width, t.median_ms, t.min_ms,
-                  peak_rss_mb());
+                  bench::peak_rss_mb());
     std::fflush(stdout);
   }
   return 0;

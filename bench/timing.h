@@ -1,6 +1,9 @@
 // Timing helpers for benchmarks: run a callable `repeats` times after a warm-up and report the
-// median / min / max in milliseconds. Benchmarks validate results before timing them.
+// median / min / max in milliseconds, and the process's peak RSS. Benchmarks validate results
+// before timing them.
 #pragma once
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <chrono>
 #include <vector>
@@ -27,6 +30,13 @@ Timing time_repeats(int repeats, F&& f, int warmup = 1) {
   t.max_ms = ms.back();
   t.median_ms = ms.size() % 2 ? ms[ms.size() / 2] : 0.5 * (ms[ms.size() / 2 - 1] + ms[ms.size() / 2]);
   return t;
+}
+
+// The process's peak resident set size so far, in MiB (getrusage's ru_maxrss is in KiB on Linux).
+inline double peak_rss_mb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_maxrss / 1024.0;
 }
 
 }  // namespace mf::bench

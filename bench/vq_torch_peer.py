@@ -17,23 +17,11 @@ Prints one JSON line per thread count:
    "ours_peak_rss_mb":…,"torch_peak_rss_mb":…}
 (medians over rounds of the per-process medians).
 """
-import argparse
-import json
-import os
-import pathlib
-import resource
-import statistics
-import subprocess
-import sys
-import time
-
-HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent
+from torch_peer import config_json, drive, driver_parser, print_worker_result, time_steps
 
 
 def load_config(name, character):
-    path = ROOT / "assets" / "configs" / f"vq-{name}.json" if not name.endswith(".json") else pathlib.Path(name)
-    cfg = json.loads(path.read_text())
+    cfg = config_json("vq", name)
     arch = dict(cfg["arch"])
     for o in cfg.get("overrides", []):
         if character in o.get("characters", []):
@@ -137,71 +125,29 @@ def worker(args):
         last = step()
     assert last < first, (first, last)
     step()
-    ms = []
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        step()
-        ms.append((time.perf_counter() - t0) * 1e3)
-    print(json.dumps({"torch_ms": statistics.median(ms), "torch_min_ms": min(ms),
-                      "torch_peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-                      "torch": torch.__version__, "mkldnn": bool(torch.backends.mkldnn.is_available()),
-                      "torch_threads": torch.get_num_threads()}))
-
-
-def find_bench(explicit):
-    if explicit:
-        return explicit
-    for d in sorted(ROOT.glob("build*/bench/moreflow-bench")):
-        return str(d)
-    sys.exit("vq_torch_peer.py: no moreflow-bench found; pass --bench")
+    print_worker_result(torch, time_steps(step, args.repeats),
+                        {"mkldnn": bool(torch.backends.mkldnn.is_available())})
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", default="cpu")
+    p = driver_parser(__doc__)
     p.add_argument("--character", default="human")
-    p.add_argument("--threads", default="2", help="comma-separated thread counts")
-    p.add_argument("--rounds", type=int, default=3)
-    p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--batch", type=int, default=0)
     p.add_argument("--input-dim", type=int, default=0)
-    p.add_argument("--bench", default="")
-    p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
-    if args.worker:
-        args.threads = int(args.threads)
-        return worker(args)
-    bench = find_bench(args.bench)
-    for threads in [int(t) for t in args.threads.split(",")]:
-        ours, theirs, ours_rss, their_rss = [], [], [], []
-        input_dim = args.input_dim
-        for _ in range(args.rounds):
-            cmd = [bench, "vq-train", "--json", "--threads", str(threads), "--repeats", str(args.repeats),
-                   "--config", args.config, "--character", args.character]
-            if args.batch:
-                cmd += ["--batch", str(args.batch)]
-            if input_dim:
-                cmd += ["--input-dim", str(input_dim)]
-            line = [l for l in subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()
-                    if l.startswith("{")][-1]
-            o = json.loads(line)
-            ours.append(o["ours_ms"])
-            ours_rss.append(o["peak_rss_mb"])
-            input_dim = o["input_dim"]
-            env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")}
-            env["OMP_NUM_THREADS"] = str(threads)
-            wcmd = [sys.executable, __file__, "--worker", "--threads", str(threads), "--config", args.config,
-                    "--character", args.character, "--input-dim", str(input_dim), "--repeats", str(args.repeats),
-                    "--batch", str(args.batch or o["batch"])]
-            t = json.loads(subprocess.run(wcmd, check=True, capture_output=True, text=True, env=env).stdout.splitlines()[-1])
-            theirs.append(t["torch_ms"])
-            their_rss.append(t["torch_peak_rss_mb"])
-        om, tm = statistics.median(ours), statistics.median(theirs)
-        print(json.dumps({"suite": "vq-train", "config": args.config, "threads": threads, "batch": o["batch"],
-                          "input_dim": input_dim, "ours_ms": round(om, 3), "torch_ms": round(tm, 3),
-                          "speedup": round(tm / om, 3), "ours_peak_rss_mb": max(ours_rss),
-                          "torch_peak_rss_mb": max(their_rss), "torch": t["torch"], "mkldnn": t["mkldnn"],
-                          "rounds": args.rounds}), flush=True)
+
+    def ours_args(prev):  # the first round's input width: --input-dim (0: the bench's); later ones: the bench's
+        input_dim = prev["input_dim"] if prev else args.input_dim
+        return (["--config", args.config, "--character", args.character] +
+                (["--batch", str(args.batch)] if args.batch else []) +
+                (["--input-dim", str(input_dim)] if input_dim else []))
+
+    drive(args, __file__, "vq-train", worker, ours_args,
+          worker_args=lambda o: ["--config", args.config, "--character", args.character,
+                                 "--input-dim", str(o["input_dim"]), "--repeats", str(args.repeats),
+                                 "--batch", str(args.batch or o["batch"])],
+          summary=lambda threads, o, t, measured: {"suite": "vq-train", "config": args.config, "threads": threads,
+                                                   "batch": o["batch"], "input_dim": o["input_dim"], **measured,
+                                                   "torch": t["torch"], "mkldnn": t["mkldnn"], "rounds": args.rounds})
 
 
 if __name__ == "__main__":
