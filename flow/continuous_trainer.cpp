@@ -9,6 +9,7 @@
 #include "core/autograd.h"
 #include "core/ops/elementwise.h"
 #include "core/ops/loss.h"
+#include "flow/train_step.h"
 #include "nn/training_utils.h"
 
 namespace mf::flow {
@@ -130,29 +131,15 @@ FlowStepStats ContinuousFlowTrainer::step(int64_t step) {
     auto x1_hat = [&](const Tensor& v, int64_t dir) {
       return continuous_x1_hat(*model, in.x.narrow0(dir * B, B), v, one_minus_t.narrow0(dir * B, B), dir);
     };
-    Tensor feat;
-    if (data.decode_target && k.kept[0] > 0)
-      feat = feature_loss_of_latent(x1_hat(v_f, 0), data.decode_target, c, k.phi[0], inv_std,
-                                    k.keep.narrow0(0, B), std::max(1.0, k.kept[0]) * double(k.phi[0].size(1)));
-    if (o.reverse && data.decode_source && k.kept[1] > 0) {
-      Tensor fr = feature_loss_of_latent(x1_hat(v_r, 1), data.decode_source, c, k.phi[1],
-                                         inv_std, k.keep.narrow0(B, B), std::max(1.0, k.kept[1]) * double(k.phi[1].size(1)));
-      feat = feat.defined() ? add(feat, fr) : fr;
-    }
-    if (feat.defined()) {
-      st.feat = feat.item();
-      loss = add(loss, mul_scalar(feat, static_cast<float>(o.alpha)));
-    }
+    st.feat = add_feature_term(loss, data, k, o.reverse, o.alpha, [&](int64_t dir) {
+      return feature_loss_of_latent(x1_hat(dir == 0 ? v_f : v_r, dir), data.decoder_of_output(dir), c, k.phi[dir],
+                                    inv_std, k.keep.narrow0(dir * B, B),
+                                    std::max(1.0, k.kept[dir]) * double(k.phi[dir].size(1)));
+    });
   }
-  st.loss = loss.item();
-  check_finite(st.loss, "loss", step + 1);
 
   // 5. update
-  optimizer->zero_grad();
-  backward(loss);
-  check_finite_gradients(params_, step + 1);
-  st.grad_norm = o.grad_clip > 0 ? clip_grad_norm(params_, o.grad_clip) : grad_norm(model->parameters());
-  optimizer->step();
+  apply_flow_update(loss, *optimizer, params_, o.grad_clip, step, st);
   return st;
 }
 

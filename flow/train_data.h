@@ -35,6 +35,9 @@ struct FlowTrainData {
   Tensor source_codebook, target_codebook;   // [V, C_code] (feature loss only)
   FeatureDecoder decode_target;              // forward rows' feature loss; empty: none
   FeatureDecoder decode_source;              // reverse rows' feature loss; empty: none
+  // Direction dir's output side (0 forward: the target, 1 reverse: the source): its codebook and decoder.
+  const Tensor& codebook_of_output(int64_t dir) const { return dir == 0 ? target_codebook : source_codebook; }
+  const FeatureDecoder& decoder_of_output(int64_t dir) const { return dir == 0 ? decode_target : decode_source; }
 };
 
 }  // namespace mf::flow

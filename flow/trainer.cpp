@@ -13,6 +13,7 @@
 #include "core/ops/linalg.h"
 #include "core/ops/nn.h"
 #include "core/ops/reduce.h"
+#include "flow/train_step.h"
 #include "nn/checkpoint.h"
 #include "nn/training_utils.h"
 
@@ -342,29 +343,15 @@ FlowStepStats FlowTrainer::step(int64_t step) {
   st.fm = loss.item();
   if (c != 0 && o.alpha > 0 && (data.decode_target || data.decode_source)) {
     const Tensor inv_std = condition_inv_std(*model, c, dim);
-    Tensor feat;
-    if (data.decode_target && k.kept[0] > 0)
-      feat = feature_loss(logits_f, data.target_codebook, data.decode_target, c, k.phi[0], inv_std, k.keep.narrow0(0, B),
-                          std::max(1.0, k.kept[0]) * double(k.phi[0].size(1)));
-    if (o.reverse && data.decode_source && k.kept[1] > 0) {
-      Tensor fr = feature_loss(logits_r, data.source_codebook, data.decode_source, c, k.phi[1], inv_std,
-                               k.keep.narrow0(B, B), std::max(1.0, k.kept[1]) * double(k.phi[1].size(1)));
-      feat = feat.defined() ? add(feat, fr) : fr;
-    }
-    if (feat.defined()) {
-      st.feat = feat.item();
-      loss = add(loss, mul_scalar(feat, static_cast<float>(o.alpha)));
-    }
+    st.feat = add_feature_term(loss, data, k, o.reverse, o.alpha, [&](int64_t dir) {
+      return feature_loss(dir == 0 ? logits_f : logits_r, data.codebook_of_output(dir), data.decoder_of_output(dir),
+                          c, k.phi[dir], inv_std, k.keep.narrow0(dir * B, B),
+                          std::max(1.0, k.kept[dir]) * double(k.phi[dir].size(1)));
+    });
   }
-  st.loss = loss.item();
-  check_finite(st.loss, "loss", step + 1);
 
   // 5. update
-  optimizer->zero_grad();
-  backward(loss);
-  check_finite_gradients(params_, step + 1);
-  st.grad_norm = o.grad_clip > 0 ? clip_grad_norm(params_, o.grad_clip) : grad_norm(model->parameters());
-  optimizer->step();
+  apply_flow_update(loss, *optimizer, params_, o.grad_clip, step, st);
   return st;
 }
 
@@ -403,19 +390,10 @@ FlowStepStats FlowTrainer::step_sharded(int64_t step, FlowStepStats st, int64_t 
       // the global batch's denominator over S shards: the shards' mean is the batch's L_feat
       const double den_f = std::max(1.0, kept_global[0]) * double(dim) / double(S);
       const double den_r = std::max(1.0, kept_global[1]) * double(dim) / double(S);
-      Tensor feat;
-      if (data.decode_target && k.kept[0] > 0)
-        feat = feature_loss(logits_f, data.target_codebook, data.decode_target, c, k.phi[0], inv_std,
-                            k.keep.narrow0(0, b), den_f);
-      if (o.reverse && data.decode_source && k.kept[1] > 0) {
-        Tensor fr = feature_loss(logits_r, data.source_codebook, data.decode_source, c, k.phi[1], inv_std,
-                                 k.keep.narrow0(b, b), den_r);
-        feat = feat.defined() ? add(feat, fr) : fr;
-      }
-      if (feat.defined()) {
-        feat_v = feat.item();
-        loss = add(loss, mul_scalar(feat, static_cast<float>(o.alpha)));
-      }
+      feat_v = add_feature_term(loss, data, k, o.reverse, o.alpha, [&](int64_t dir) {
+        return feature_loss(dir == 0 ? logits_f : logits_r, data.codebook_of_output(dir), data.decoder_of_output(dir),
+                            c, k.phi[dir], inv_std, k.keep.narrow0(dir * b, b), dir == 0 ? den_f : den_r);
+      });
     }
     const double lv = loss.item();
     check_finite(lv, "loss", step + 1);
@@ -432,7 +410,7 @@ FlowStepStats FlowTrainer::step_sharded(int64_t step, FlowStepStats st, int64_t 
   st.feat = sums[2] / double(S);
   grads_->finish(*comm_, S);
   check_finite_gradients(params_, step + 1);
-  st.grad_norm = o.grad_clip > 0 ? clip_grad_norm(params_, o.grad_clip) : grad_norm(model->parameters());
+  st.grad_norm = clip_grad_norm(params_, o.grad_clip);  // grad_clip 0: the norm alone, nothing scaled
   optimizer->step();
   return st;
 }
@@ -466,14 +444,7 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
       std::fprintf(progress_out, "train-flow: --resume: no checkpoint in %s, starting fresh\n", run.path().c_str());
     }
   }
-  if (sharded) {  // every rank must have found the same checkpoint (a shared or copied run directory)
-    double st = static_cast<double>(step), st0 = st;
-    comm.broadcast(&st0, 1, 0);
-    if (st0 != st)
-      throw std::runtime_error("train_flow: rank " + std::to_string(comm.rank()) + " resumes at step " +
-                               std::to_string(step) + " but rank 0 at step " + std::to_string(int64_t(st0)) +
-                               " (every rank needs the same run directory " + run.path() + ")");
-  }
+  if (sharded) check_same_resume_step(comm, step, "train_flow", run.path());
   if (root) {
     std::ofstream cj(run.config_json());
     cj << ckpt_config.dump(2) << "\n";

@@ -23,21 +23,18 @@ void sum_rows_in_rank_order(T* data, const T* rows, int ranks, int64_t n) {
 
 }  // namespace
 
-void Communicator::allreduce_sum(float* data, int64_t n) {
+// Every rank's data gathered as rows [size(), n] into the scratch buffer, then summed in rank order.
+template <class T>
+void Communicator::allreduce_sum_in_rank_order(T* data, int64_t n) {
   if (size() == 1 || n == 0) return;
-  gather_scratch_.resize(static_cast<size_t>(size()) * n * sizeof(float));
-  float* rows = reinterpret_cast<float*>(gather_scratch_.data());
-  allgather_bytes(data, n * static_cast<int64_t>(sizeof(float)), rows);
+  gather_scratch_.resize(static_cast<size_t>(size()) * n * sizeof(T));
+  T* rows = reinterpret_cast<T*>(gather_scratch_.data());
+  allgather_bytes(data, n * static_cast<int64_t>(sizeof(T)), rows);
   sum_rows_in_rank_order(data, rows, size(), n);
 }
 
-void Communicator::allreduce_sum(double* data, int64_t n) {
-  if (size() == 1 || n == 0) return;
-  gather_scratch_.resize(static_cast<size_t>(size()) * n * sizeof(double));
-  double* rows = reinterpret_cast<double*>(gather_scratch_.data());
-  allgather_bytes(data, n * static_cast<int64_t>(sizeof(double)), rows);
-  sum_rows_in_rank_order(data, rows, size(), n);
-}
+void Communicator::allreduce_sum(float* data, int64_t n) { allreduce_sum_in_rank_order(data, n); }
+void Communicator::allreduce_sum(double* data, int64_t n) { allreduce_sum_in_rank_order(data, n); }
 
 void LocalCommunicator::allgather_bytes(const void* in, int64_t bytes, void* out) {
   if (bytes > 0 && in != out) std::memmove(out, in, static_cast<size_t>(bytes));
@@ -128,6 +125,16 @@ Communicator& local_communicator() {
   static LocalCommunicator comm;
   return comm;
 }
+
+void check_same_resume_step(Communicator& comm, int64_t step, const std::string& who, const std::string& run_path) {
+  double st = static_cast<double>(step), st0 = st;
+  comm.broadcast(&st0, 1, 0);
+  if (st0 != st)
+    throw std::runtime_error(who + ": rank " + std::to_string(comm.rank()) + " resumes at step " +
+                             std::to_string(step) + " but rank 0 at step " + std::to_string(int64_t(st0)) +
+                             " (every rank needs the same run directory " + run_path + ")");
+}
+
 
 int64_t DataParallelPlan::shard_rows(int64_t B, const std::string& what) const {
   if (ranks < 1 || accumulate < 1)

@@ -62,6 +62,8 @@ class Communicator {
   int64_t step_ = 0;
 
  private:
+  template <class T>
+  void allreduce_sum_in_rank_order(T* data, int64_t n);
   std::vector<unsigned char> gather_scratch_;
 };
 
@@ -112,6 +114,11 @@ class ThreadCommunicator final : public Communicator {
 
 // The process-wide single-process communicator (what trainers use when given none).
 Communicator& local_communicator();
+
+// A resumed data-parallel run: throws std::runtime_error unless every rank resumes at rank 0's
+// `step`, i.e. found the same checkpoint (a shared or copied run directory `run_path`); `who`
+// names the trainer in the message ("train_vq"). Collective: every rank calls it.
+void check_same_resume_step(Communicator& comm, int64_t step, const std::string& who, const std::string& run_path);
 
 // How a global batch of B rows is split: `shards` = ranks * accumulate micro-batches of
 // B / shards rows each; rank r runs shards [r * accumulate, (r + 1) * accumulate).

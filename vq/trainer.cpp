@@ -212,14 +212,7 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
       std::fprintf(progress_out, "train-vq: --resume: no checkpoint in %s, starting fresh\n", run.path().c_str());
     }
   }
-  if (S > 1) {  // every rank must have found the same checkpoint (a shared or copied run directory)
-    double st = static_cast<double>(step), st0 = st;
-    comm.broadcast(&st0, 1, 0);
-    if (st0 != st)
-      throw std::runtime_error("train_vq: rank " + std::to_string(comm.rank()) + " resumes at step " +
-                               std::to_string(step) + " but rank 0 at step " + std::to_string(int64_t(st0)) +
-                               " (every rank needs the same run directory " + run.path() + ")");
-  }
+  if (S > 1) check_same_resume_step(comm, step, "train_vq", run.path());
   if (root) {
     std::ofstream cj(run.config_json());
     cj << cfg.document.dump(2) << "\n";
