@@ -254,31 +254,21 @@ void ByteReader::read(void* dst, uint64_t n, const std::string& what) {
   if (n) std::memcpy(dst, p, n);
 }
 
-uint8_t ByteReader::u8(const std::string& what) {
-  uint8_t v;
-  read(&v, 1, what);
+namespace {
+// One value of a fixed-size type, little endian as the host stores it (the static_assert above).
+template <class V>
+V read_value(ByteReader& r, const std::string& what) {
+  V v;
+  r.read(&v, sizeof v, what);
   return v;
 }
-uint32_t ByteReader::u32(const std::string& what) {
-  uint32_t v;
-  read(&v, 4, what);
-  return v;
-}
-uint64_t ByteReader::u64(const std::string& what) {
-  uint64_t v;
-  read(&v, 8, what);
-  return v;
-}
-int64_t ByteReader::i64(const std::string& what) {
-  int64_t v;
-  read(&v, 8, what);
-  return v;
-}
-double ByteReader::f64(const std::string& what) {
-  double v;
-  read(&v, 8, what);
-  return v;
-}
+}  // namespace
+
+uint8_t ByteReader::u8(const std::string& what) { return read_value<uint8_t>(*this, what); }
+uint32_t ByteReader::u32(const std::string& what) { return read_value<uint32_t>(*this, what); }
+uint64_t ByteReader::u64(const std::string& what) { return read_value<uint64_t>(*this, what); }
+int64_t ByteReader::i64(const std::string& what) { return read_value<int64_t>(*this, what); }
+double ByteReader::f64(const std::string& what) { return read_value<double>(*this, what); }
 std::string ByteReader::str(const std::string& what) {
   const uint32_t n = u32(what + " length");
   const char* p = take(n, what);

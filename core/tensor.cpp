@@ -54,6 +54,16 @@ void add_into(T* dst, const T* src, int64_t n) {
   for (int64_t i = 0; i < n; ++i) dst[i] += src[i];
 }
 
+// `out` holds x's elements in x's logical order (a copy or a view), so its gradient flows back to x
+// as it is: the node `name` adds g to x's gradient. Nothing when x needs none.
+template <class T>
+void attach_identity_grad(BasicTensor<T>& out, const char* name, const BasicTensor<T>& x) {
+  if (!needs_grad(x)) return;
+  attach_grad_fn(out, name, {x}, [x](const BasicTensor<T>& g) {
+    if (T* d = grad_buffer(x)) add_into(d, g.data(), g.numel());
+  });
+}
+
 }  // namespace
 
 template <class T>
@@ -115,12 +125,7 @@ BasicTensor<T> BasicTensor<T>::contiguous() const {
   if (is_contiguous()) return *this;
   BasicTensor out = empty(shape());
   strided_copy(out.data(), data(), shape(), strides());
-  if (needs_grad(*this)) {
-    BasicTensor self = *this;
-    attach_grad_fn(out, "contiguous", {self}, [self](const BasicTensor& g) {
-      if (T* d = grad_buffer(self)) add_into(d, g.data(), g.numel());
-    });
-  }
+  attach_identity_grad(out, "contiguous", *this);
   return out;
 }
 
@@ -128,12 +133,7 @@ template <class T>
 BasicTensor<T> BasicTensor<T>::clone() const {
   BasicTensor out = empty(shape());
   strided_copy(out.data(), data(), shape(), strides());
-  if (needs_grad(*this)) {
-    BasicTensor self = *this;
-    attach_grad_fn(out, "clone", {self}, [self](const BasicTensor& g) {
-      if (T* d = grad_buffer(self)) add_into(d, g.data(), g.numel());
-    });
-  }
+  attach_identity_grad(out, "clone", *this);
   return out;
 }
 
@@ -162,12 +162,7 @@ BasicTensor<T> BasicTensor<T>::reshape(const Shape& new_shape_in) const {
   impl->shape = ns;
   impl->strides = contiguous_strides(ns);
   BasicTensor out(impl);
-  if (needs_grad(*this)) {
-    BasicTensor self = *this;
-    attach_grad_fn(out, "reshape", {self}, [self](const BasicTensor& g) {
-      if (T* d = grad_buffer(self)) add_into(d, g.data(), g.numel());
-    });
-  }
+  attach_identity_grad(out, "reshape", *this);
   return out;
 }
 

@@ -12,6 +12,7 @@
 #include "core/kernels/gemm.h"
 #include "core/kernels/guided_posterior.h"
 #include "core/kernels/nn_rows.h"
+#include "core/kernels/time_major_rows.h"
 
 namespace mf::infer {
 
@@ -322,10 +323,8 @@ void Engine::conv(const ConvOp& cv, Buf& in, Buf& out, bool relu, bool accumulat
 
 void Engine::res_blocks(const std::vector<ResBlockOp>& blocks, Buf& x) {
   for (const ResBlockOp& b : blocks) {
-    h_.shape(x.T, x.C);  // h = relu(x)
-    const float* src = x.rows();
-    float* dst = h_.rows();
-    for (int64_t i = 0; i < x.T * x.C; ++i) dst[i] = src[i] > 0.0f ? src[i] : 0.0f;
+    h_.shape(x.T, x.C);
+    relu_copy(h_.rows(), x.rows(), x.T * x.C);  // h = relu(x)
     conv(b.conv1, h_, r_, true, false);  // r = relu(conv1(h))
     conv(b.conv2, r_, x, false, true);   // x += conv2(r)
   }
@@ -363,11 +362,8 @@ void Engine::decode(const CharacterSide& s, const int32_t* codes, float* normali
   conv(s.decoder.first, a_, b_, true, false);
   for (const StageOp& st : s.decoder.stages) {
     res_blocks(st.blocks, b_);
-    a_.shape(2 * b_.T, b_.C);  // nearest x2: rows 2t and 2t+1 = row t
-    for (int64_t t = 0; t < b_.T; ++t) {
-      std::memcpy(a_.rows() + (2 * t) * b_.C, b_.rows() + t * b_.C, b_.C * sizeof(float));
-      std::memcpy(a_.rows() + (2 * t + 1) * b_.C, b_.rows() + t * b_.C, b_.C * sizeof(float));
-    }
+    a_.shape(2 * b_.T, b_.C);
+    upsample_rows_nearest_x2(a_.rows(), b_.rows(), b_.T, b_.C);
     conv(st.conv, a_, b_, false, false);
   }
   conv(s.decoder.mid, b_, a_, true, false);

@@ -9,6 +9,7 @@
 
 #include "core/error.h"
 #include "core/kernels/gemm.h"
+#include "core/kernels/time_major_rows.h"
 
 namespace mf::vq {
 
@@ -110,10 +111,8 @@ void FastTokenizer::conv(const Conv& cv, Buffer& in, Buffer& out, bool relu, boo
 
 void FastTokenizer::res_blocks(const std::vector<Block>& blocks, Buffer& x) {
   for (const Block& b : blocks) {
-    h_.shape(x.T, x.C);  // h = relu(x)
-    const float* src = x.rows();
-    float* dst = h_.rows();
-    for (int64_t i = 0; i < x.T * x.C; ++i) dst[i] = src[i] > 0.0f ? src[i] : 0.0f;
+    h_.shape(x.T, x.C);
+    relu_copy(h_.rows(), x.rows(), x.T * x.C);  // h = relu(x)
     conv(b.conv1, h_, r_, /*relu=*/true, false);   // r = relu(conv1(h))
     conv(b.conv2, r_, x, /*relu=*/false, true);    // x += conv2(r)
   }
@@ -159,11 +158,8 @@ Tensor FastTokenizer::decode(const std::vector<int32_t>& codes) {
   conv(dec_in_, a_, b_, true, false);
   for (const Stage& s : dec_stages_) {
     res_blocks(s.blocks, b_);
-    a_.shape(2 * b_.T, b_.C);  // nearest x2: rows 2t and 2t+1 = row t
-    for (int64_t t = 0; t < b_.T; ++t) {
-      std::memcpy(a_.rows() + (2 * t) * b_.C, b_.rows() + t * b_.C, b_.C * sizeof(float));
-      std::memcpy(a_.rows() + (2 * t + 1) * b_.C, b_.rows() + t * b_.C, b_.C * sizeof(float));
-    }
+    a_.shape(2 * b_.T, b_.C);
+    upsample_rows_nearest_x2(a_.rows(), b_.rows(), b_.T, b_.C);
     conv(s.conv, a_, b_, false, false);
   }
   conv(dec_mid_, b_, a_, true, false);

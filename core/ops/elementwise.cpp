@@ -213,28 +213,17 @@ BasicTensor<T> scalar_op(BinaryOp op, const char* name, const BasicTensor<T>& x_
 // ---------------------------------------------------------------------------------------------
 // Unary ops: y = f(x), backward dx += dy * f'(saved). `forward(y, x, n)`, `backward(dx, dy, s, n)`.
 
-// Saves the input x for backward.
-template <class T, class Forward, class Backward>
-BasicTensor<T> unary_saving_input(const char* name, const BasicTensor<T>& x_in, Forward forward, Backward backward) {
-  const BasicTensor<T> x = x_in.contiguous();
-  BasicTensor<T> y = BasicTensor<T>::empty(x.shape());
-  forward(y.data(), x.data(), x.numel());
-  if (needs_grad(x)) {
-    attach_grad_fn(y, name, {x}, [x, backward](const BasicTensor<T>& dy) {
-      if (T* dx = grad_buffer(x)) backward(dx, dy.data(), x.data(), x.numel());
-    });
-  }
-  return y;
-}
+// What backward reads: the input x, or the output y (detached: a node must not own its output).
+enum class Saved { Input, Output };
 
-// Saves the output y (detached: a node must not own its output) for backward.
-template <class T, class Forward, class Backward>
-BasicTensor<T> unary_saving_output(const char* name, const BasicTensor<T>& x_in, Forward forward, Backward backward) {
+template <Saved kSaved, class T, class Forward, class Backward>
+BasicTensor<T> unary_op(const char* name, const BasicTensor<T>& x_in, Forward forward, Backward backward) {
   const BasicTensor<T> x = x_in.contiguous();
   BasicTensor<T> y = BasicTensor<T>::empty(x.shape());
   forward(y.data(), x.data(), x.numel());
   if (needs_grad(x)) {
-    attach_grad_fn(y, name, {x}, [x, saved = y.detach(), backward](const BasicTensor<T>& dy) {
+    const BasicTensor<T> saved = kSaved == Saved::Input ? x : y.detach();
+    attach_grad_fn(y, name, {x}, [x, saved, backward](const BasicTensor<T>& dy) {
       if (T* dx = grad_buffer(x)) backward(dx, dy.data(), saved.data(), x.numel());
     });
   }
@@ -418,53 +407,53 @@ BasicTensor<T> clamp(const BasicTensor<T>& x_in, std::type_identity_t<T> lo, std
 // --- unary math ---
 template <class T>
 BasicTensor<T> square(const BasicTensor<T>& x) {
-  return unary_saving_input("square", x, square_forward<T>, square_backward<T>);
+  return unary_op<Saved::Input>("square", x, square_forward<T>, square_backward<T>);
 }
 template <class T>
 BasicTensor<T> sqrt(const BasicTensor<T>& x) {
-  return unary_saving_output("sqrt", x, sqrt_forward<T>, sqrt_backward<T>);
+  return unary_op<Saved::Output>("sqrt", x, sqrt_forward<T>, sqrt_backward<T>);
 }
 template <class T>
 BasicTensor<T> exp(const BasicTensor<T>& x) {
-  return unary_saving_output("exp", x, exp_forward<T>, exp_backward<T>);
+  return unary_op<Saved::Output>("exp", x, exp_forward<T>, exp_backward<T>);
 }
 template <class T>
 BasicTensor<T> log(const BasicTensor<T>& x) {
-  return unary_saving_input("log", x, log_forward<T>, log_backward<T>);
+  return unary_op<Saved::Input>("log", x, log_forward<T>, log_backward<T>);
 }
 template <class T>
 BasicTensor<T> abs(const BasicTensor<T>& x) {
-  return unary_saving_input("abs", x, abs_forward<T>, abs_backward<T>);
+  return unary_op<Saved::Input>("abs", x, abs_forward<T>, abs_backward<T>);
 }
 template <class T>
 BasicTensor<T> sin(const BasicTensor<T>& x) {
-  return unary_saving_input("sin", x, sin_forward<T>, sin_backward<T>);
+  return unary_op<Saved::Input>("sin", x, sin_forward<T>, sin_backward<T>);
 }
 template <class T>
 BasicTensor<T> cos(const BasicTensor<T>& x) {
-  return unary_saving_input("cos", x, cos_forward<T>, cos_backward<T>);
+  return unary_op<Saved::Input>("cos", x, cos_forward<T>, cos_backward<T>);
 }
 
 // --- activations ---
 template <class T>
 BasicTensor<T> relu(const BasicTensor<T>& x) {
-  return unary_saving_input("relu", x, relu_forward<T>, relu_backward<T>);
+  return unary_op<Saved::Input>("relu", x, relu_forward<T>, relu_backward<T>);
 }
 template <class T>
 BasicTensor<T> gelu(const BasicTensor<T>& x) {
-  return unary_saving_input("gelu", x, gelu_forward<T>, gelu_backward<T>);
+  return unary_op<Saved::Input>("gelu", x, gelu_forward<T>, gelu_backward<T>);
 }
 template <class T>
 BasicTensor<T> silu(const BasicTensor<T>& x) {
-  return unary_saving_input("silu", x, silu_forward<T>, silu_backward<T>);
+  return unary_op<Saved::Input>("silu", x, silu_forward<T>, silu_backward<T>);
 }
 template <class T>
 BasicTensor<T> tanh(const BasicTensor<T>& x) {
-  return unary_saving_output("tanh", x, tanh_forward<T>, tanh_backward<T>);
+  return unary_op<Saved::Output>("tanh", x, tanh_forward<T>, tanh_backward<T>);
 }
 template <class T>
 BasicTensor<T> sigmoid(const BasicTensor<T>& x) {
-  return unary_saving_output("sigmoid", x, sigmoid_forward<T>, sigmoid_backward<T>);
+  return unary_op<Saved::Output>("sigmoid", x, sigmoid_forward<T>, sigmoid_backward<T>);
 }
 
 #define MF_INSTANTIATE_ELEMENTWISE_OPS(T)                                                        \

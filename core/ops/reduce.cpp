@@ -54,16 +54,25 @@ void sum_axis_backward(T* dx, const T* dy, T divisor, int64_t outer, int64_t len
   });
 }
 
-// y[o, k, i] = sum_{j <= k} x[o, j, i], k ascending
-template <class T>
-void cumsum_forward(T* y, const T* x, int64_t outer, int64_t len, int64_t inner) {
+// The work items of both cumulative sums over [outer, len, inner]: for each outer slice o and
+// block of up to kCumsumColumns columns from c0, f(offset, width) with offset = (o len + 0) inner
+// + c0 of the block's first element at k = 0; in parallel, each column summed by one item.
+template <class F>
+void for_each_cumsum_block(int64_t outer, int64_t len, int64_t inner, F f) {
   if (outer * len * inner == 0) return;
   const int64_t chunks = (inner + kCumsumColumns - 1) / kCumsumColumns;
   parallel_for(outer * chunks, worth_parallel(outer * len * inner), [&](int64_t it) {
     const int64_t o = it / chunks, c0 = (it % chunks) * kCumsumColumns;
-    const int64_t width = std::min(kCumsumColumns, inner - c0);
-    const T* src = x + o * len * inner + c0;
-    T* dst = y + o * len * inner + c0;
+    f(o * len * inner + c0, std::min(kCumsumColumns, inner - c0));
+  });
+}
+
+// y[o, k, i] = sum_{j <= k} x[o, j, i], k ascending
+template <class T>
+void cumsum_forward(T* y, const T* x, int64_t outer, int64_t len, int64_t inner) {
+  for_each_cumsum_block(outer, len, inner, [&](int64_t offset, int64_t width) {
+    const T* src = x + offset;
+    T* dst = y + offset;
     for (int64_t i = 0; i < width; ++i) dst[i] = src[i];
     for (int64_t k = 1; k < len; ++k)
       for (int64_t i = 0; i < width; ++i) dst[k * inner + i] = dst[(k - 1) * inner + i] + src[k * inner + i];
@@ -73,13 +82,9 @@ void cumsum_forward(T* y, const T* x, int64_t outer, int64_t len, int64_t inner)
 // dx[o, k, i] += sum_{j >= k} dy[o, j, i], k descending (running sums in a stack buffer)
 template <class T>
 void cumsum_backward(T* dx, const T* dy, int64_t outer, int64_t len, int64_t inner) {
-  if (outer * len * inner == 0) return;
-  const int64_t chunks = (inner + kCumsumColumns - 1) / kCumsumColumns;
-  parallel_for(outer * chunks, worth_parallel(outer * len * inner), [&](int64_t it) {
-    const int64_t o = it / chunks, c0 = (it % chunks) * kCumsumColumns;
-    const int64_t width = std::min(kCumsumColumns, inner - c0);
-    const T* g = dy + o * len * inner + c0;
-    T* d = dx + o * len * inner + c0;
+  for_each_cumsum_block(outer, len, inner, [&](int64_t offset, int64_t width) {
+    const T* g = dy + offset;
+    T* d = dx + offset;
     T running[kCumsumColumns];
     for (int64_t i = 0; i < width; ++i) running[i] = T(0);
     for (int64_t k = len - 1; k >= 0; --k)

@@ -19,44 +19,44 @@ void last_axis_rows(const BasicTensor<T>& x, int64_t& rows, int64_t& D) {
 }
 }  // namespace
 
-// y = softmax(x) over the last axis; backward dx += y * (dy - sum(dy * y)) from the saved y.
+namespace {
+// y = f(x) row by row over the last axis with the gradient from the saved y:
+// forward(y, x, rows, D), backward(dx, dy, y, rows, D) accumulating into dx. `name` is the op
+// (node and message); `why` ends the message for a tensor without dims.
 template <class T>
-BasicTensor<T> softmax(const BasicTensor<T>& x_in) {
+BasicTensor<T> last_axis_op_saving_output(const char* name, const char* why, const BasicTensor<T>& x_in,
+                                          void (*forward)(T*, const T*, int64_t, int64_t),
+                                          void (*backward)(T*, const T*, const T*, int64_t, int64_t)) {
   if (!x_in.defined() || x_in.ndim() < 1)
-    throw ShapeError("softmax: expected a tensor with at least 1 dim (softmax runs over the last axis)" +
+    throw ShapeError(std::string(name) + ": expected a tensor with at least 1 dim (" + why + ")" +
                      std::string(x_in.defined() ? ", got " + x_in.shape().str() : ", got an undefined tensor"));
   BasicTensor<T> x = x_in.contiguous();
   int64_t rows, D;
   last_axis_rows(x, rows, D);
   BasicTensor<T> y = BasicTensor<T>::empty(x.shape());  // [..., D]
-  softmax_forward(y.data(), x.data(), rows, D);
+  forward(y.data(), x.data(), rows, D);
   if (needs_grad(x)) {
     BasicTensor<T> y_saved = y.detach();
-    attach_grad_fn(y, "softmax", {x}, [x, y_saved, rows, D](const BasicTensor<T>& dy) {
-      if (T* dx = grad_buffer(x)) softmax_backward(dx, dy.data(), y_saved.data(), rows, D);
+    attach_grad_fn(y, name, {x}, [x, y_saved, rows, D, backward](const BasicTensor<T>& dy) {
+      if (T* dx = grad_buffer(x)) backward(dx, dy.data(), y_saved.data(), rows, D);
     });
   }
   return y;
+}
+}  // namespace
+
+// y = softmax(x) over the last axis; backward dx += y * (dy - sum(dy * y)) from the saved y.
+template <class T>
+BasicTensor<T> softmax(const BasicTensor<T>& x_in) {
+  return last_axis_op_saving_output("softmax", "softmax runs over the last axis", x_in, softmax_forward,
+                                    softmax_backward);
 }
 
 // y = log_softmax(x) over the last axis; backward dx += dy - exp(y) * sum(dy) from the saved y.
 template <class T>
 BasicTensor<T> log_softmax(const BasicTensor<T>& x_in) {
-  if (!x_in.defined() || x_in.ndim() < 1)
-    throw ShapeError("log_softmax: expected a tensor with at least 1 dim (it runs over the last axis)" +
-                     std::string(x_in.defined() ? ", got " + x_in.shape().str() : ", got an undefined tensor"));
-  BasicTensor<T> x = x_in.contiguous();
-  int64_t rows, D;
-  last_axis_rows(x, rows, D);
-  BasicTensor<T> y = BasicTensor<T>::empty(x.shape());  // [..., D]
-  log_softmax_forward(y.data(), x.data(), rows, D);
-  if (needs_grad(x)) {
-    BasicTensor<T> y_saved = y.detach();
-    attach_grad_fn(y, "log_softmax", {x}, [x, y_saved, rows, D](const BasicTensor<T>& dy) {
-      if (T* dx = grad_buffer(x)) log_softmax_backward(dx, dy.data(), y_saved.data(), rows, D);
-    });
-  }
-  return y;
+  return last_axis_op_saving_output("log_softmax", "it runs over the last axis", x_in, log_softmax_forward,
+                                    log_softmax_backward);
 }
 
 // loss = (1/K) sum_{i: t_i != ignore} (lse_i - x[i, t_i]),  K = number of such rows.
