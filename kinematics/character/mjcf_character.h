@@ -22,8 +22,8 @@
 #include <string>
 #include <vector>
 
-#include "kinematics/character/character.h"
 #include "kinematics/character/mjcf_model.h"
+#include "kinematics/character/tabulated_character.h"
 
 namespace mf::kin {
 
@@ -48,24 +48,15 @@ struct MjcfEndEffectorSpec {
   double limb_length = 0;    // metres; 0 = measured along the rest-pose chain
 };
 
-class MjcfCharacter final : public Character {
+class MjcfCharacter final : public TabulatedCharacter {
  public:
   // Throws MjcfError naming the model for an unknown root body or keyframe.
   MjcfCharacter(MjcfModel model, const MjcfCharacterOptions& options);
 
-  // Character.
-  const std::string& name() const override { return name_; }
-  const std::vector<std::string>& body_names() const override { return body_names_; }
-  const std::vector<int>& body_parent() const override { return body_parent_; }
-  const std::vector<JointInfo>& joints() const override { return joints_; }
+  // Character (the tables: TabulatedCharacter).
   int num_joint_values() const override { return static_cast<int>(map_.value_qpos.size()); }
   Pose rest_pose() const override { return rest_pose_; }
   void forward_kinematics(const Pose& pose, BodyFrames& out) const override;
-  const std::vector<EndEffector>& end_effectors() const override { return end_effectors_; }
-  const std::vector<int>& foot_bodies() const override { return foot_bodies_; }
-  double standing_root_height() const override { return standing_root_height_; }
-  double leg_length() const override { return leg_length_; }
-  Eigen::Quaterniond root_reference() const override { return root_reference_; }
   // Motion files: qpos CSV (read_motion_qpos_csv / write_motion_qpos_csv, qpos_csv.h). Frame
   // rows: qpos [nq] in MuJoCo order, File and RawTrack alike.
   MotionFileFormat motion_file_format() const override { return MotionFileFormat::QposCsv; }
@@ -75,12 +66,6 @@ class MjcfCharacter final : public Character {
   std::vector<double> motion_to_rows(const Motion& motion, MotionRows encoding) const override;
   Motion motion_from_rows(const double* rows, int frames, double fps, MotionRows encoding,
                           const std::string& source) const override;
-
-  // Filled in by the loader once names are resolved against this character.
-  void set_end_effectors(std::vector<EndEffector> ees) { end_effectors_ = std::move(ees); }
-  void set_foot_bodies(std::vector<int> feet) { foot_bodies_ = std::move(feet); }
-  void set_standing_root_height(double h) { standing_root_height_ = h; }
-  void set_leg_length(double l) { leg_length_ = l; }
 
   // MJCF specifics.
   const MjcfModel& model() const { return model_; }
@@ -106,17 +91,9 @@ class MjcfCharacter final : public Character {
 
   MjcfModel model_;
   MjcfPoseMap map_;
-  std::string name_;
-  std::vector<std::string> body_names_;
-  std::vector<int> body_parent_;
   std::vector<int> mujoco_body_;  // [num_bodies] MuJoCo body (a site-body: the body it sits on)
   std::vector<int> mujoco_site_;  // [num_bodies] MuJoCo site id, -1 for real bodies
-  std::vector<JointInfo> joints_;
   Pose rest_pose_;
-  std::vector<EndEffector> end_effectors_;
-  std::vector<int> foot_bodies_;
-  double standing_root_height_ = 0, leg_length_ = 0;
-  Eigen::Quaterniond root_reference_ = Eigen::Quaterniond::Identity();
   mutable std::mutex pool_mutex_;
   mutable std::vector<std::unique_ptr<MjcfData>> pool_;
 };

@@ -22,7 +22,8 @@ bool is_ancestor(const Bvh& b, int ancestor, int j) {
 }
 }  // namespace
 
-SkeletonCharacter::SkeletonCharacter(const Bvh& skeleton, const SkeletonOptions& opt) : skeleton_(skeleton), name_(opt.name) {
+SkeletonCharacter::SkeletonCharacter(const Bvh& skeleton, const SkeletonOptions& opt)
+    : TabulatedCharacter(opt.name), skeleton_(skeleton) {
   skeleton_.values.clear();
   skeleton_.num_frames = 0;
   if (skeleton_.joints.empty()) fail(skeleton, "the skeleton has no joints");

@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "kinematics/formats/bvh.h"
-#include "kinematics/character/character.h"
+#include "kinematics/character/tabulated_character.h"
 
 namespace mf::kin {
 
@@ -35,24 +35,16 @@ struct SkeletonOptions {
   Eigen::Vector3d root_up{0, 1, 0};
 };
 
-class SkeletonCharacter final : public Character {
+class SkeletonCharacter final : public TabulatedCharacter {
  public:
   // Throws std::invalid_argument naming the skeleton file for an unknown root joint, parallel or
   // zero forward/up axes, or joints outside the root's subtree that carry channels.
   SkeletonCharacter(const Bvh& skeleton, const SkeletonOptions& options);
 
-  const std::string& name() const override { return name_; }
-  const std::vector<std::string>& body_names() const override { return body_names_; }
-  const std::vector<int>& body_parent() const override { return body_parent_; }
-  const std::vector<JointInfo>& joints() const override { return joints_; }
+  // Character (the tables: TabulatedCharacter).
   int num_joint_values() const override { return 4 * (num_bodies() - 1); }
   Pose rest_pose() const override;
   void forward_kinematics(const Pose& pose, BodyFrames& out) const override;
-  const std::vector<EndEffector>& end_effectors() const override { return end_effectors_; }
-  const std::vector<int>& foot_bodies() const override { return foot_bodies_; }
-  double standing_root_height() const override { return standing_root_height_; }
-  double leg_length() const override { return leg_length_; }
-  Eigen::Quaterniond root_reference() const override { return root_reference_; }
   // Motion files: BVH (read_bvh + motion_from_bvh, motion_to_bvh + write_bvh). Frame rows: the
   // BVH channels, File = motion_to_bvh's, RawTrack = motion_to_skeleton_channels'.
   MotionFileFormat motion_file_format() const override { return MotionFileFormat::Bvh; }
@@ -62,12 +54,6 @@ class SkeletonCharacter final : public Character {
   std::vector<double> motion_to_rows(const Motion& motion, MotionRows encoding) const override;
   Motion motion_from_rows(const double* rows, int frames, double fps, MotionRows encoding,
                           const std::string& source) const override;
-
-  // Filled from the spec (kinematics/character/spec.cpp).
-  void set_end_effectors(std::vector<EndEffector> ees) { end_effectors_ = std::move(ees); }
-  void set_foot_bodies(std::vector<int> feet) { foot_bodies_ = std::move(feet); }
-  void set_standing_root_height(double h) { standing_root_height_ = h; }
-  void set_leg_length(double l) { leg_length_ = l; }
 
   // A clip on this skeleton (same joint names and parents, bones along the same directions; its
   // offset lengths are not used) as poses. Joints above the root body fold into the root's
@@ -105,20 +91,12 @@ class SkeletonCharacter final : public Character {
   Bvh skeleton_;       // hierarchy only (values cleared)
   Bvh file_skeleton_;  // skeleton_ at the character's size (offsets times `scale`)
   double scale_ = 1;
-  std::string name_;
   double metres_per_unit_ = 1, length_scale_ = 1;
   Eigen::Matrix3d axis_map_;
   Eigen::Quaterniond axis_map_q_;
-  Eigen::Quaterniond root_reference_ = Eigen::Quaterniond::Identity();
-  std::vector<std::string> body_names_;
-  std::vector<int> body_parent_;
   std::vector<int> body_bvh_joint_;          // [num_bodies] BVH joint index
   std::vector<int> bvh_joint_body_;          // [num_bvh_joints] body index or -1
   std::vector<Eigen::Vector3d> body_offset_;  // [num_bodies]
-  std::vector<JointInfo> joints_;
-  std::vector<EndEffector> end_effectors_;
-  std::vector<int> foot_bodies_;
-  double standing_root_height_ = 0, leg_length_ = 0;
 };
 
 }  // namespace mf::kin

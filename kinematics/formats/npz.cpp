@@ -137,6 +137,19 @@ NpzWriter::NpzWriter(const std::string& path, bool compress)
 
 NpzWriter::~NpzWriter() = default;
 
+void NpzWriter::write_shared_header_fields(const Entry& e) {
+  io::AtomicFileWriter& o = *out_;
+  o.u16(kVersionNeeded);
+  o.u16(kFlagUtf8);
+  o.u16(e.method);
+  o.u16(kDosTime);
+  o.u16(kDosDate);
+  o.u32(e.crc);
+  o.u32(static_cast<uint32_t>(e.compressed));
+  o.u32(static_cast<uint32_t>(e.uncompressed));
+  o.u16(static_cast<uint16_t>(e.filename.size()));
+}
+
 void NpzWriter::add_member(const std::string& name, const std::string& header, const void* data, uint64_t data_bytes) {
   if (finished_) throw std::invalid_argument("NpzWriter: add('" + name + "') after finish() (" + path_ + ")");
   if (name.empty()) throw std::invalid_argument("NpzWriter: empty array name (" + path_ + ")");
@@ -167,15 +180,7 @@ void NpzWriter::add_member(const std::string& name, const std::string& header, c
 
   io::AtomicFileWriter& o = *out_;
   o.u32(kLocalHeaderSig);
-  o.u16(kVersionNeeded);
-  o.u16(kFlagUtf8);
-  o.u16(e.method);
-  o.u16(kDosTime);
-  o.u16(kDosDate);
-  o.u32(e.crc);
-  o.u32(static_cast<uint32_t>(e.compressed));
-  o.u32(static_cast<uint32_t>(e.uncompressed));
-  o.u16(static_cast<uint16_t>(e.filename.size()));
+  write_shared_header_fields(e);
   o.u16(0);  // extra field length
   o.bytes(e.filename);
   if (e.method == 8) {
@@ -249,15 +254,7 @@ void NpzWriter::finish() {
   for (const Entry& e : entries_) {
     o.u32(kCentralHeaderSig);
     o.u16(kVersionMadeBy);
-    o.u16(kVersionNeeded);
-    o.u16(kFlagUtf8);
-    o.u16(e.method);
-    o.u16(kDosTime);
-    o.u16(kDosDate);
-    o.u32(e.crc);
-    o.u32(static_cast<uint32_t>(e.compressed));
-    o.u32(static_cast<uint32_t>(e.uncompressed));
-    o.u16(static_cast<uint16_t>(e.filename.size()));
+    write_shared_header_fields(e);
     o.u16(0);  // extra
     o.u16(0);  // comment
     o.u16(0);  // disk number start

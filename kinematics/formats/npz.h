@@ -63,6 +63,9 @@ class NpzWriter {
     uint16_t method = 0;
   };
   void add_member(const std::string& name, const std::string& header, const void* data, uint64_t data_bytes);
+  // The fields a member's local header and its central directory record share, in their order:
+  // version needed, flags, method, time, date, CRC, sizes, name length.
+  void write_shared_header_fields(const Entry& e);
 
   std::string path_;
   bool compress_;

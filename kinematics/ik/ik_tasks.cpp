@@ -109,27 +109,30 @@ struct IkSpecReader {
 
   [[noreturn]] void fail(const std::string& field, const std::string& what) const { target.spec.fail(field, what); }
 
-  // A target end-effector name or body name -> body index (and the end-effector if it is one).
-  int target_body(const std::string& field, const json& v, const EndEffector** ee = nullptr) const {
-    if (!v.is_string()) fail(field, "expected an end-effector or body name (string), found " + v.dump());
+  // v, which must be a string (`expected` names it in the message), as a name of `c`: an
+  // end-effector's body (and *ee = the end-effector), else the body of that name (-1: none).
+  int end_effector_or_body(const Character& c, const std::string& field, const json& v, const char* expected,
+                           const EndEffector** ee) const {
+    if (!v.is_string()) fail(field, std::string("expected ") + expected + " (string), found " + v.dump());
     const std::string name = v.get<std::string>();
-    if (const EndEffector* e = find_ee(*target.character, name)) {
+    if (const EndEffector* e = find_ee(c, name)) {
       if (ee) *ee = e;
       return e->body;
     }
-    const int b = target.character->body_index(name);
+    return c.body_index(name);
+  }
+
+  // A target end-effector name or body name -> body index (and the end-effector if it is one).
+  int target_body(const std::string& field, const json& v, const EndEffector** ee = nullptr) const {
+    const int b = end_effector_or_body(*target.character, field, v, "an end-effector or body name", ee);
     if (b < 0)
-      fail(field, "expected an end-effector or body of '" + target.character->name() + "', found '" + name + "'");
+      fail(field, "expected an end-effector or body of '" + target.character->name() + "', found '" +
+                      v.get<std::string>() + "'");
     return b;
   }
   int source_body(const std::string& field, const json& v, const EndEffector** ee = nullptr) const {
-    if (!v.is_string()) fail(field, "expected a source end-effector or body name (string), found " + v.dump());
+    int b = end_effector_or_body(*source.character, field, v, "a source end-effector or body name", ee);
     const std::string name = v.get<std::string>();
-    if (const EndEffector* e = find_ee(*source.character, name)) {
-      if (ee) *ee = e;
-      return e->body;
-    }
-    int b = source.character->body_index(name);
     // A source spec may name its own body for one of the human skeleton's ("body_aliases":
     // {"Chest": "Spine1"}), so target specs written for the human also work from other skeletons.
     const json& aliases = source.spec.document.contains("body_aliases") ? source.spec.document["body_aliases"] : json();
