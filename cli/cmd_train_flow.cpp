@@ -89,11 +89,7 @@ void run_train_flow(const TrainFlowArgs& a) {
   std::vector<std::string> names;
   for (const auto& c : pair.conditions) names.push_back(c.name);
   FlowRunOptions o;
-  o.run_dir = a.out;
-  o.resume = a.resume;
-  o.comm = &comm;
-  o.accumulate = a.parallel.accumulate;
-  o.stop_after = a.parallel.stop_after;
+  cli::set_training_run(o, a.out, a.resume, comm, a.parallel);
   if (!cfg.train.continuous()) cli::report_data_parallel("train-flow", comm, a.parallel.accumulate, cfg.train.batch);
   o.identity = {{"source_tokenizer", src_abs}, {"target_tokenizer", tgt_abs},
                 {"source_character", pair.source_lc.character->name()},

@@ -63,11 +63,7 @@ void run_train_vq(const TrainVqArgs& a) {
   data.position_count = 3 * (layout.num_bodies - 1);
   for (int64_t c = 0; c < data.position_count; ++c) data.position_std.push_back(ds.stats().std[data.position_offset + c]);
   VqRunOptions o;
-  o.run_dir = a.out;
-  o.resume = a.resume;
-  o.comm = &comm;
-  o.accumulate = a.parallel.accumulate;
-  o.stop_after = a.parallel.stop_after;
+  cli::set_training_run(o, a.out, a.resume, comm, a.parallel);
   cli::report_data_parallel("train-vq", comm, a.parallel.accumulate, cfg.train.batch);
   const double fps = ds.clips().empty() ? 30.0 : ds.clips()[0].fps;
   o.identity = {{"character", ds.character()}, {"spec_hash", hex64(ds.spec_hash())}, {"dim", layout.dim},

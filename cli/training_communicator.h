@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <memory>
+#include <string>
 
 #include <CLI/CLI.hpp>
 
@@ -55,6 +56,18 @@ inline void add_data_parallel_options(CLI::App* cmd, DataParallelOptions& o) {
       ->check(CLI::PositiveNumber);
   cmd->add_option("--stop-after", o.stop_after, "stop (checkpointed) after this many total steps, as if killed (tests)")
       ->default_val(-1);
+}
+
+// The run options train-vq and train-flow fill alike (VqRunOptions, FlowRunOptions): the run
+// directory --out, --resume, the ranks and the data-parallel options.
+template <class RunOptions>
+void set_training_run(RunOptions& o, const std::string& out, bool resume, Communicator& comm,
+                      const DataParallelOptions& parallel) {
+  o.run_dir = out;
+  o.resume = resume;
+  o.comm = &comm;
+  o.accumulate = parallel.accumulate;
+  o.stop_after = parallel.stop_after;
 }
 
 // On rank 0, when the step is split: "<command>: data parallel: <world>, A micro-batch(es) ...".

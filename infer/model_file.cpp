@@ -33,20 +33,21 @@ std::string shape_str(const std::vector<int64_t>& s) {
 
 }  // namespace
 
-void ModelFileWriter::add(const std::string& name, const std::vector<int64_t>& shape, const float* data) {
+void ModelFileWriter::add_bytes(const std::string& name, const char* dtype, const std::vector<int64_t>& shape,
+                                const void* data, size_t element_bytes) {
   int64_t n = 1;
   for (int64_t d : shape) n *= d;
-  Entry e{name, "f32", shape, std::vector<unsigned char>(static_cast<size_t>(n) * 4)};
+  Entry e{name, dtype, shape, std::vector<unsigned char>(static_cast<size_t>(n) * element_bytes)};
   if (n) std::memcpy(e.bytes.data(), data, e.bytes.size());
   entries_.push_back(std::move(e));
 }
 
+void ModelFileWriter::add(const std::string& name, const std::vector<int64_t>& shape, const float* data) {
+  add_bytes(name, "f32", shape, data, sizeof(float));
+}
+
 void ModelFileWriter::add(const std::string& name, const std::vector<int64_t>& shape, const double* data) {
-  int64_t n = 1;
-  for (int64_t d : shape) n *= d;
-  Entry e{name, "f64", shape, std::vector<unsigned char>(static_cast<size_t>(n) * 8)};
-  if (n) std::memcpy(e.bytes.data(), data, e.bytes.size());
-  entries_.push_back(std::move(e));
+  add_bytes(name, "f64", shape, data, sizeof(double));
 }
 
 void ModelFileWriter::write(const std::string& path) const {

@@ -13,6 +13,7 @@
 // verifies magic, version, sizes, the checksum and every tensor's range before anything is used.
 // Not here: what the tensors mean (infer/engine.h) or how a run is converted (infer/export_flow.h).
 #pragma once
+#include <cstddef>
 #include <cstdint>
 #include <map>
 #include <stdexcept>
@@ -48,6 +49,9 @@ class ModelFileWriter {
     std::vector<int64_t> shape;
     std::vector<unsigned char> bytes;
   };
+  // An entry of prod(shape) elements of `element_bytes` each, copied from `data`.
+  void add_bytes(const std::string& name, const char* dtype, const std::vector<int64_t>& shape, const void* data,
+                 size_t element_bytes);
   std::vector<Entry> entries_;
   nlohmann::json meta_ = nlohmann::json::object();
 };

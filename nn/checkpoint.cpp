@@ -124,6 +124,17 @@ std::vector<Section> sections_of(const Checkpoint& c) {
   return s;
 }
 
+// The .name of every element of the lists, in order.
+template <class... Lists>
+std::vector<std::string> names_of(const Lists&... lists) {
+  std::vector<std::string> names;
+  auto add = [&](const auto& list) {
+    for (const auto& e : list) names.push_back(e.name);
+  };
+  (add(lists), ...);
+  return names;
+}
+
 void check_unique(const std::vector<std::string>& names, const char* what) {
   std::set<std::string> seen;
   for (const auto& n : names)
@@ -275,20 +286,12 @@ Checkpoint make_checkpoint(const Module& model, const AdamW* optimizer, nlohmann
 
 void save_checkpoint(const std::string& path, const Checkpoint& ckpt) {
   {
-    std::vector<std::string> names;
-    for (const auto& p : ckpt.parameters) names.push_back(p.name);
-    for (const auto& p : ckpt.buffers) names.push_back(p.name);
-    check_unique(names, "parameter/buffer");
-    names.clear();
-    for (const auto& r : ckpt.rngs) names.push_back(r.name);
-    check_unique(names, "RNG");
-    names.clear();
-    for (const auto& t : ckpt.extra_tensors) names.push_back(t.name);
-    for (const auto& t : ckpt.extra_index_tensors) names.push_back(t.name);
-    check_unique(names, "extra tensor");
-    names.clear();
-    for (const auto& b : ckpt.extra_blobs) names.push_back(b.first);
-    check_unique(names, "blob");
+    check_unique(names_of(ckpt.parameters, ckpt.buffers), "parameter/buffer");
+    check_unique(names_of(ckpt.rngs), "RNG");
+    check_unique(names_of(ckpt.extra_tensors, ckpt.extra_index_tensors), "extra tensor");
+    std::vector<std::string> blobs;
+    for (const auto& b : ckpt.extra_blobs) blobs.push_back(b.first);
+    check_unique(blobs, "blob");
     for (const auto& e : ckpt.optimizer_state)
       if (!e.exp_avg.defined() || !e.exp_avg_sq.defined())
         throw std::invalid_argument("save_checkpoint: optimizer state of '" + e.name + "' has no moments");
