@@ -146,19 +146,17 @@ void MpiCommunicator::allgather_bytes(const void* in, int64_t bytes, void* out) 
   std::vector<MPI_Request> req;
   std::vector<int> peer;
   std::vector<bool> is_recv;
-  for (int r = 0; r < size_; ++r) {
-    if (r == rank_) continue;
-    req.emplace_back();
-    check_mpi(MPI_Irecv(o + int64_t(r) * bytes, n, MPI_BYTE, r, tag, MPI_COMM_WORLD, &req.back()), "MPI_Irecv");
-    peer.push_back(r);
-    is_recv.push_back(true);
-  }
-  for (int r = 0; r < size_; ++r) {
-    if (r == rank_) continue;
-    req.emplace_back();
-    check_mpi(MPI_Isend(o + int64_t(rank_) * bytes, n, MPI_BYTE, r, tag, MPI_COMM_WORLD, &req.back()), "MPI_Isend");
-    peer.push_back(r);
-    is_recv.push_back(false);
+  for (const bool recv : {true, false}) {  // every receive posted before the first send
+    for (int r = 0; r < size_; ++r) {
+      if (r == rank_) continue;
+      req.emplace_back();
+      if (recv)
+        check_mpi(MPI_Irecv(o + int64_t(r) * bytes, n, MPI_BYTE, r, tag, MPI_COMM_WORLD, &req.back()), "MPI_Irecv");
+      else
+        check_mpi(MPI_Isend(o + int64_t(rank_) * bytes, n, MPI_BYTE, r, tag, MPI_COMM_WORLD, &req.back()), "MPI_Isend");
+      peer.push_back(r);
+      is_recv.push_back(recv);
+    }
   }
   wait_all(req, peer, is_recv, rank_, timeout_seconds, step_);
 }

@@ -86,22 +86,25 @@ void Engine::load_side(int s, const nlohmann::json& m) {
     }
     return b;
   };
+  // The down_t stages of the stack `part` ("enc", "dec"), each a conv (`conv`: "down", "up") and its blocks.
+  auto stages = [&](const std::string& part, const char* conv) {
+    std::vector<StageOp> s;
+    for (int64_t i = 0; i < down_t; ++i) {
+      const std::string st = part + ".s" + std::to_string(i);
+      s.push_back({take_conv(key + "." + st + "." + conv, convs), blocks(st)});
+    }
+    return s;
+  };
   if (m.at("encoder").get<bool>()) {
     cs.encoder.present = true;
     cs.encoder.first = take_conv(key + ".enc.in", convs);
-    for (int64_t i = 0; i < down_t; ++i) {
-      const std::string st = "enc.s" + std::to_string(i);
-      cs.encoder.stages.push_back({take_conv(key + "." + st + ".down", convs), blocks(st)});
-    }
+    cs.encoder.stages = stages("enc", "down");
     cs.encoder.last = take_conv(key + ".enc.out", convs);
   }
   if (m.at("decoder").get<bool>()) {
     cs.decoder.present = true;
     cs.decoder.first = take_conv(key + ".dec.in", convs);
-    for (int64_t i = 0; i < down_t; ++i) {
-      const std::string st = "dec.s" + std::to_string(i);
-      cs.decoder.stages.push_back({take_conv(key + "." + st + ".up", convs), blocks(st)});
-    }
+    cs.decoder.stages = stages("dec", "up");
     cs.decoder.mid = take_conv(key + ".dec.mid", convs);
     cs.decoder.last = take_conv(key + ".dec.out", convs);
   }
