@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "cli/command_registry.h"
+#include "cli/retarget_options.h"
 #include "core/parallel.h"
 #include "eval/evaluate.h"
 #include "eval/table.h"
@@ -174,17 +175,14 @@ void add_eval(CLI::App& app) {
   cmd->add_option("--steps", a->steps, "Euler steps for flow rows")->default_val(16);
   cmd->add_flag("--sample", a->sample,
                 "flow rows: sample jumps and tokens from the posterior (seeded by --seed) instead of the most likely");
-  cmd->add_option("--candidates", a->candidates,
-                  "flow rows: decode K token proposals per window and keep the one closest to the condition "
-                  "(1: the sampler's tokens alone)")
-      ->default_val(1)
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--stitch", a->stitching,
-                  "flow rows: how windows join, tokens, tokens-one-pass or crossfade (flow/retarget.h); a list gives "
-                  "each model a row per choice, labelled LABEL stitch=NAME")
+  cli::add_candidates_option(cmd, a->candidates,
+                             "flow rows: decode K token proposals per window and keep the one closest to the condition "
+                             "(1: the sampler's tokens alone)");
+  cli::add_stitch_option(cmd, a->stitching,
+                         "flow rows: how windows join, tokens, tokens-one-pass or crossfade (flow/retarget.h); a list "
+                         "gives each model a row per choice, labelled LABEL stitch=NAME")
       ->delimiter(',')
-      ->default_str("tokens")
-      ->check(CLI::IsMember({"tokens", "tokens-one-pass", "crossfade"}));
+      ->default_str("tokens");
   cmd->add_option("--out", a->out, "JSON table")->default_val("eval.json");
   cmd->add_option("--models-root", a->roots, "folder to resolve specs' relative model paths against (repeatable)");
   cmd->add_option("--max-clips", a->max_clips, "at most N eval clips per category (0: all)")->default_val(0);

@@ -21,6 +21,7 @@
 #include <string>
 
 #include "cli/command_registry.h"
+#include "cli/retarget_options.h"
 #include "core/parallel.h"
 #include "flow/retarget.h"
 #include "flow/retarget_stream.h"
@@ -229,17 +230,14 @@ void add_retarget(CLI::App& app) {
   cmd->add_option("--steps", a->steps, "Euler steps")->default_val(16);
   cmd->add_option("--samples", a->samples, "number of sampled variations (0: the most likely tokens)")->default_val(0);
   cmd->add_option("--seed", a->seed, "seed of the first variation")->default_val(0);
-  cmd->add_option("--candidates", a->candidates,
-                  "decode K token proposals per window and keep the one whose features are closest to the condition "
-                  "(discrete runs; 1: the sampler's tokens alone; docs/results.md has the trade-off)")
-      ->default_val(1)
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--stitch", a->stitch,
-                  "how windows join: tokens (consecutive windows share their overlapping tokens; each window decoded, "
-                  "frames blended), tokens-one-pass (the same tokens decoded in one pass) or crossfade (windows "
-                  "retargeted independently, frames blended)")
-      ->default_val("tokens")
-      ->check(CLI::IsMember({"tokens", "tokens-one-pass", "crossfade"}));
+  cli::add_candidates_option(cmd, a->candidates,
+                             "decode K token proposals per window and keep the one whose features are closest to the "
+                             "condition (discrete runs; 1: the sampler's tokens alone; docs/results.md has the trade-off)");
+  cli::add_stitch_option(cmd, a->stitch,
+                         "how windows join: tokens (consecutive windows share their overlapping tokens; each window "
+                         "decoded, frames blended), tokens-one-pass (the same tokens decoded in one pass) or crossfade "
+                         "(windows retargeted independently, frames blended)")
+      ->default_val("tokens");
   cmd->add_flag("--stream", a->stream, "frames on stdin -> frames on stdout as they become final (token stitching: at most W + 1 frames behind per hop)");
   cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
   cmd->callback([a] { run_retarget(*a); });
