@@ -12,6 +12,7 @@
 #include "core/kernels/gemm.h"
 #include "core/kernels/guided_posterior.h"
 #include "core/kernels/nn_rows.h"
+#include "core/kernels/time_major_rows.h"
 
 namespace mf::infer {
 
@@ -85,22 +86,25 @@ void Engine::load_side(int s, const nlohmann::json& m) {
     }
     return b;
   };
+  // The down_t stages of the stack `part` ("enc", "dec"), each a conv (`conv`: "down", "up") and its blocks.
+  auto stages = [&](const std::string& part, const char* conv) {
+    std::vector<StageOp> s;
+    for (int64_t i = 0; i < down_t; ++i) {
+      const std::string st = part + ".s" + std::to_string(i);
+      s.push_back({take_conv(key + "." + st + "." + conv, convs), blocks(st)});
+    }
+    return s;
+  };
   if (m.at("encoder").get<bool>()) {
     cs.encoder.present = true;
     cs.encoder.first = take_conv(key + ".enc.in", convs);
-    for (int64_t i = 0; i < down_t; ++i) {
-      const std::string st = "enc.s" + std::to_string(i);
-      cs.encoder.stages.push_back({take_conv(key + "." + st + ".down", convs), blocks(st)});
-    }
+    cs.encoder.stages = stages("enc", "down");
     cs.encoder.last = take_conv(key + ".enc.out", convs);
   }
   if (m.at("decoder").get<bool>()) {
     cs.decoder.present = true;
     cs.decoder.first = take_conv(key + ".dec.in", convs);
-    for (int64_t i = 0; i < down_t; ++i) {
-      const std::string st = "dec.s" + std::to_string(i);
-      cs.decoder.stages.push_back({take_conv(key + "." + st + ".up", convs), blocks(st)});
-    }
+    cs.decoder.stages = stages("dec", "up");
     cs.decoder.mid = take_conv(key + ".dec.mid", convs);
     cs.decoder.last = take_conv(key + ".dec.out", convs);
   }
@@ -322,10 +326,8 @@ void Engine::conv(const ConvOp& cv, Buf& in, Buf& out, bool relu, bool accumulat
 
 void Engine::res_blocks(const std::vector<ResBlockOp>& blocks, Buf& x) {
   for (const ResBlockOp& b : blocks) {
-    h_.shape(x.T, x.C);  // h = relu(x)
-    const float* src = x.rows();
-    float* dst = h_.rows();
-    for (int64_t i = 0; i < x.T * x.C; ++i) dst[i] = src[i] > 0.0f ? src[i] : 0.0f;
+    h_.shape(x.T, x.C);
+    relu_copy(h_.rows(), x.rows(), x.T * x.C);  // h = relu(x)
     conv(b.conv1, h_, r_, true, false);  // r = relu(conv1(h))
     conv(b.conv2, r_, x, false, true);   // x += conv2(r)
   }
@@ -363,11 +365,8 @@ void Engine::decode(const CharacterSide& s, const int32_t* codes, float* normali
   conv(s.decoder.first, a_, b_, true, false);
   for (const StageOp& st : s.decoder.stages) {
     res_blocks(st.blocks, b_);
-    a_.shape(2 * b_.T, b_.C);  // nearest x2: rows 2t and 2t+1 = row t
-    for (int64_t t = 0; t < b_.T; ++t) {
-      std::memcpy(a_.rows() + (2 * t) * b_.C, b_.rows() + t * b_.C, b_.C * sizeof(float));
-      std::memcpy(a_.rows() + (2 * t + 1) * b_.C, b_.rows() + t * b_.C, b_.C * sizeof(float));
-    }
+    a_.shape(2 * b_.T, b_.C);
+    upsample_rows_nearest_x2(a_.rows(), b_.rows(), b_.T, b_.C);
     conv(st.conv, a_, b_, false, false);
   }
   conv(s.decoder.mid, b_, a_, true, false);
