@@ -127,6 +127,10 @@ struct IkOptions {
   int collision_rounds = 3;           // solve-and-recheck rounds per frame
   bool ground = true;                 // unilateral ground task + final vertical shift
   double ground_weight = 200;
+  // On stance frames the ground rule puts the lowest foot on z = 0, not the lowest stance foot
+  // (a landing foot that reaches the ground before its source foot's stance flag is not lifted by
+  // extra stance-round steps on just those frames, issue #22). false: the lowest stance foot.
+  bool ground_from_lowest_foot = true;
   double flight_shift_decay = 0.5;    // per frame, of the last stance shift while no foot is in stance
   bool source_ground_from_clip = true;  // the source's ground = its lowest foot height in the clip
   int source_contact_smoothing = 1;   // stance flags: a frame's flag is the majority over +-this

@@ -338,6 +338,7 @@ struct IkRetargeter::Impl {
   void build_tasks(const IkTargets& tg, int t, int ncontacts);
 };
 
+
 void IkRetargeter::Impl::init() {
   mc = dynamic_cast<const MjcfCharacter*>(target->character.get());
   sk_target = dynamic_cast<const SkeletonCharacter*>(target->character.get());
@@ -708,18 +709,31 @@ IkResult IkRetargeter::Impl::retarget(const Motion& motion) {
         rep.max_penetration = std::max(rep.max_penetration, -deepest);
       }
       // Ground rule: a stance foot touches z = 0 and nothing is below it.
-      auto lowest_stance = [&] {
+      auto lowest_stance_foot = [&] {
         double z = kInf;
         for (int i = 0; i < P; ++i)
           if (stance_mjbody[i] >= 0 && tg.stance[static_cast<size_t>(t) * P + i])
             z = std::min(z, mjcf_lowest_z(model, *data, stance_mjbody[i]));
         return z;
       };
+      // The height that the ground rule puts on z = 0 on a stance frame: the lowest stance foot,
+      // or (ground_from_lowest_foot) the lowest foot, which is lower when a foot lands before its
+      // source foot's stance flag rises or a stance foot lifts before its flag falls.
+      auto lowest_stance = [&] {
+        double z = lowest_stance_foot();
+        if (o.ground_from_lowest_foot && std::isfinite(z))
+          for (int b : foot_mjbody) z = std::min(z, mjcf_lowest_z(model, *data, b));
+        return z;
+      };
       double z_all = mjcf_lowest_z(model, *data, root_mjbody);
       double z_stance = lowest_stance();
       const bool stance = std::isfinite(z_stance);
-      // Stance rounds: a foot below the stance foot would make the final shift leave the stance
-      // foot floating, so feet are pushed up to the stance foot's height first (a few steps).
+      // Stance rounds: a geom below the ground height would make the final shift leave the stance
+      // foot floating, so it is pushed up to that height first (a few steps). With
+      // ground_from_lowest_foot no foot is below it, and the rounds only lift other geoms (a
+      // knee); without it they also lifted a landing foot that had reached the ground before
+      // its stance flag rose, with 1-3 extra steps on just those frames: on Spot, whose diagonal
+      // pairs hand over the ground every step, the main source of its jerk (issue #22).
       if (o.ground && stance) {
         for (int round = 0; round < o.collision_rounds && z_all < z_stance - 0.25 * kStanceTolerance; ++round) {
           ground_level = z_stance;
@@ -751,7 +765,7 @@ IkResult IkRetargeter::Impl::retarget(const Motion& motion) {
       }
       if (stance) {
         ++rep.stance_frames;
-        rep.max_stance_gap = std::max(rep.max_stance_gap, z_stance);
+        rep.max_stance_gap = std::max(rep.max_stance_gap, lowest_stance_foot());
       }
       if (std::isfinite(z_all)) rep.min_lowest_z = std::min(rep.min_lowest_z, z_all);
       // Metrics.

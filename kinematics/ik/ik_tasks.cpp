@@ -171,7 +171,7 @@ void read_options(const IkSpecReader& r, const json& j, IkOptions& o) {
                {"iterations", "first_frame_iterations", "step_tolerance", "damping", "posture_weight", "smoothness_weight",
                 "velocity_limit", "self_collision", "collision_margin", "collision_weight", "collision_rounds", "ground",
                 "ground_weight", "flight_shift_decay", "source_ground_from_clip", "source_contact_smoothing",
-                "swing_orientation_factor"});
+                "swing_orientation_factor", "ground_from_lowest_foot"});
   auto num = [&](const char* k, double& x, double lo) {
     if (j.contains(k)) x = r.number(f + "." + k, j[k], lo);
   };
@@ -197,6 +197,7 @@ void read_options(const IkSpecReader& r, const json& j, IkOptions& o) {
   num("collision_weight", o.collision_weight, 0);
   integer("collision_rounds", o.collision_rounds, 0);
   flag("ground", o.ground);
+  flag("ground_from_lowest_foot", o.ground_from_lowest_foot);
   num("ground_weight", o.ground_weight, 0);
   num("flight_shift_decay", o.flight_shift_decay, 0);
   if (o.flight_shift_decay > 1) r.fail(f + ".flight_shift_decay", "expected a number in [0, 1]");

@@ -481,3 +481,48 @@ TEST_CASE("ik: ground offset yaw follows the planted foot and interpolates throu
   const std::vector<double> none = ground_offset_yaws(f4, r4, {0, 0, 0, 0}, 0, 1);
   CHECK(none == r4);
 }
+
+// The ground rule on stance frames (issue #22): Spot's diagonal pairs hand the ground over every
+// step, and the landing pair reaches the ground a frame or two before its source foot's stance
+// flag rises. Putting the lowest stance foot on z = 0 then ran extra "stance round" steps on just
+// those frames to lift the landing foot, and the vertical shift of the whole robot jumped by
+// 2 cm (a jerk spike on every body). With the lowest foot on z = 0 the shift changes by at most
+// 5 mm from one stance frame to the next on a walk (measured 4.8 mm; 23 mm with the old rule).
+TEST_CASE("ik: Spot's ground shift is continuous where the diagonal pairs hand over the ground (shared data)") {
+  const fs::path root = shared_data();
+  const fs::path walk = root / "mocap/bandai_namco/locomotion/dataset-2_walk_normal_001.bvh";
+  if (!fs::exists(walk) || !fs::exists(root / "models/boston_dynamics_spot/spot_arm.xml")) {
+    MESSAGE("skipped: " << root.string() << " (shared data) is absent");
+    return;
+  }
+  const SpecSearchPaths roots{{root, root / "models"}};
+  const LoadedCharacter bandai = load_character_by_name("bandai-human", roots);
+  const LoadedCharacter spot = load_character_by_name("spot", roots);
+  const IkConfig cfg = make_ik_config(bandai, spot);
+  CHECK(cfg.options.ground_from_lowest_foot);
+  const Motion m = bandai.character->read_motion_file(walk.string());
+  const IkTargets tg = make_ik_targets(*bandai.character, cfg, m);
+  const IkResult res = IkRetargeter(bandai, spot, cfg).retarget(m);
+  const int rq = dynamic_cast<const MjcfCharacter&>(*spot.character).pose_map().root_qpos;
+  REQUIRE(rq >= 0);
+  const int P = static_cast<int>(cfg.points.size());
+  auto in_stance = [&](int t) {
+    for (int i = 0; i < P; ++i)
+      if (cfg.points[i].frame == IkPointFrame::Ground && tg.stance[static_cast<size_t>(t) * P + i]) return true;
+    return false;
+  };
+  // shift(t) = output root height - root target height: the ground rule's vertical shift
+  auto shift = [&](int t) { return res.qpos[static_cast<size_t>(t) * res.nq + rq + 2] - tg.root_position[t].z(); };
+  double worst = 0;
+  int handovers = 0;
+  for (int t = 0; t + 1 < tg.frames; ++t) {
+    if (!in_stance(t) || !in_stance(t + 1)) continue;
+    worst = std::max(worst, std::fabs(shift(t + 1) - shift(t)));
+    for (int i = 0; i < P; ++i) handovers += tg.stance[static_cast<size_t>(t) * P + i] != tg.stance[static_cast<size_t>(t + 1) * P + i];
+  }
+  INFO("largest change of the ground shift between stance frames: " << worst << " m");
+  CHECK(handovers > 10);  // the clip does exercise the hand-over
+  CHECK(worst < 0.005);
+  CHECK(res.report.min_lowest_z > -1e-6);
+  CHECK(res.report.max_stance_gap < 0.03);  // a lifting stance foot may float (measured 1.3 cm)
+}
