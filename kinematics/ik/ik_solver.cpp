@@ -303,6 +303,11 @@ struct IkRetargeter::Impl {
   std::vector<int> root_cols;
   std::vector<int> foot_mjbody;               // robot feet for the ground task (unique)
   std::vector<int> stance_mjbody;             // [P] MuJoCo body of a stance task's target (-1: not a stance task)
+  // The ground rule's bodies: the feet and the stance tasks' targets (unique), their lowest geom
+  // heights (measured once per evaluation: a mesh foot costs a pass over its vertices), and
+  // where the stance tasks and the feet sit in that list.
+  std::vector<int> ground_body, stance_ground, foot_ground;  // [G], [P] (-1: none), [feet]
+  std::vector<double> ground_body_z;                         // [G]
   // Scratch, [nv] or [nv, nv] / [3, nv].
   std::vector<double> H, g, dq, lo, hi, qp_work, J, e, w, q_prev, q_first;  // q_first: [nq] a collision round's start
   std::vector<int> qp_state, merged;
@@ -410,6 +415,18 @@ void IkRetargeter::Impl::init() {
   if (foot_mjbody.empty())
     for (int b : stance_mjbody)
       if (b >= 0 && std::find(foot_mjbody.begin(), foot_mjbody.end(), b) == foot_mjbody.end()) foot_mjbody.push_back(b);
+
+  auto ground_index = [&](int b) {
+    const auto it = std::find(ground_body.begin(), ground_body.end(), b);
+    if (it != ground_body.end()) return static_cast<int>(it - ground_body.begin());
+    ground_body.push_back(b);
+    return static_cast<int>(ground_body.size()) - 1;
+  };
+  stance_ground.assign(P, -1);
+  for (int i = 0; i < P; ++i)
+    if (stance_mjbody[i] >= 0) stance_ground[i] = ground_index(stance_mjbody[i]);
+  for (int b : foot_mjbody) foot_ground.push_back(ground_index(b));
+  ground_body_z.assign(ground_body.size(), kInf);
 
   H.assign(static_cast<size_t>(nv) * nv, 0);
   g.assign(nv, 0);
@@ -709,20 +726,23 @@ IkResult IkRetargeter::Impl::retarget(const Motion& motion) {
         rep.max_penetration = std::max(rep.max_penetration, -deepest);
       }
       // Ground rule: a stance foot touches z = 0 and nothing is below it.
+      auto measure_ground_bodies = [&] {
+        for (size_t g = 0; g < ground_body.size(); ++g) ground_body_z[g] = mjcf_lowest_z(model, *data, ground_body[g]);
+      };
       auto lowest_stance_foot = [&] {
         double z = kInf;
         for (int i = 0; i < P; ++i)
-          if (stance_mjbody[i] >= 0 && tg.stance[static_cast<size_t>(t) * P + i])
-            z = std::min(z, mjcf_lowest_z(model, *data, stance_mjbody[i]));
+          if (stance_ground[i] >= 0 && tg.stance[static_cast<size_t>(t) * P + i]) z = std::min(z, ground_body_z[stance_ground[i]]);
         return z;
       };
       // The height that the ground rule puts on z = 0 on a stance frame: the lowest stance foot,
       // or (ground_from_lowest_foot) the lowest foot, which is lower when a foot lands before its
       // source foot's stance flag rises or a stance foot lifts before its flag falls.
       auto lowest_stance = [&] {
+        measure_ground_bodies();
         double z = lowest_stance_foot();
         if (o.ground_from_lowest_foot && std::isfinite(z))
-          for (int b : foot_mjbody) z = std::min(z, mjcf_lowest_z(model, *data, b));
+          for (int g : foot_ground) z = std::min(z, ground_body_z[g]);
         return z;
       };
       double z_all = mjcf_lowest_z(model, *data, root_mjbody);
@@ -748,6 +768,7 @@ IkResult IkRetargeter::Impl::retarget(const Motion& motion) {
           z_stance = lowest_stance();
         }
       }
+      double applied_shift = 0;
       if (o.ground && root_qpos >= 0 && std::isfinite(z_all)) {
         double shift;
         if (stance) {
@@ -759,13 +780,14 @@ IkResult IkRetargeter::Impl::retarget(const Motion& motion) {
           shift = std::max(-z_all, carried_shift);
         }
         q[root_qpos + 2] += shift;
+        applied_shift = shift;
         z_all += shift;
         if (stance) z_stance += shift;
         mjcf_frames(model, *data);
       }
       if (stance) {
         ++rep.stance_frames;
-        rep.max_stance_gap = std::max(rep.max_stance_gap, lowest_stance_foot());
+        rep.max_stance_gap = std::max(rep.max_stance_gap, lowest_stance_foot() + applied_shift);  // heights before the shift
       }
       if (std::isfinite(z_all)) rep.min_lowest_z = std::min(rep.min_lowest_z, z_all);
       // Metrics.
