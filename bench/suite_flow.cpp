@@ -37,7 +37,9 @@ namespace {
 using namespace mf;
 using namespace mf::flow;
 
-FlowTrainData synthetic_data(int64_t n, int64_t vocab, int64_t L, int64_t dim, uint64_t seed) {
+// Random tokens and features; segments S > 1 (the config's coupling_segments) adds random
+// segment features [n, S dim] for the coupling.
+FlowTrainData synthetic_data(int64_t n, int64_t vocab, int64_t L, int64_t dim, uint64_t seed, int64_t segments) {
   FlowTrainData d;
   d.condition_names = {"null", "feature"};
   d.condition_dims = {0, dim};
@@ -49,6 +51,11 @@ FlowTrainData synthetic_data(int64_t n, int64_t vocab, int64_t L, int64_t dim, u
     s->features.resize(2);
     s->features[1] = Tensor::empty({n, dim});
     for (int64_t i = 0; i < n * dim; ++i) s->features[1].data()[i] = r.uniform(-1, 1);
+    if (segments > 1) {
+      s->segment_features.resize(2);
+      s->segment_features[1] = Tensor::empty({n, segments * dim});
+      for (int64_t i = 0; i < n * segments * dim; ++i) s->segment_features[1].data()[i] = r.uniform(-1, 1);
+    }
   }
   return d;
 }
@@ -70,7 +77,7 @@ int run_flow_train(const bench::Args& a) {
   FlowConfig cfg = load_flow_config(config);
   const int64_t b = std::stoll(a.get("--batch", "0"));
   if (b > 0) cfg.train.batch = cfg.train.coupling_k = b;
-  const FlowTrainData data = synthetic_data(4096, 512, 8, 6, 1);
+  const FlowTrainData data = synthetic_data(4096, 512, 8, 6, 1, cfg.train.coupling_segments);
   for (int threads : a.threads) {
     set_num_threads(threads);
     FlowTrainer tr(cfg, data);
