@@ -14,7 +14,6 @@
 // (and for continuous-latent runs) each block of W frames is retargeted on its own, one window of latency.
 #include <cstdio>
 #include <filesystem>
-#include <cctype>
 #include <iostream>
 #include <memory>
 #include <sstream>
@@ -24,6 +23,7 @@
 #include "core/parallel.h"
 #include "flow/retarget.h"
 #include "flow/retarget_stream.h"
+#include "flow/stream_input.h"
 #include "vq/motion_io.h"
 
 namespace {
@@ -48,38 +48,6 @@ std::string variation_path(const std::string& out, int i, int n) {
   if (n <= 1) return out;
   std::filesystem::path p(out);
   return (p.parent_path() / (p.stem().string() + "_" + std::to_string(i) + p.extension().string())).string();
-}
-
-// One input frame line -> a pose of `lc`'s character: the numbers of one row of its motion file
-// (MotionRows::File; a qpos CSV row may keep its leading time column).
-kin::Pose parse_frame(const kin::LoadedCharacter& lc, const std::string& line, int64_t lineno) {
-  std::string s = line;
-  for (char& ch : s)
-    if (ch == ',') ch = ' ';
-  std::istringstream is(s);
-  std::vector<double> v;
-  double x;
-  while (is >> x) v.push_back(x);
-  const kin::Character& c = *lc.character;
-  const int width = static_cast<int>(c.motion_row_columns().size());
-  const std::string where = "stdin line " + std::to_string(lineno);
-  if (c.motion_file_format() == kin::MotionFileFormat::Bvh) {
-    if (int(v.size()) != width)
-      throw std::runtime_error(where + ": " + std::to_string(v.size()) + " values, expected " + std::to_string(width) +
-                               " BVH channels");
-  } else {
-    if (int(v.size()) == width + 1) v.erase(v.begin());  // a qpos CSV row with its leading time column
-    if (int(v.size()) != width)
-      throw std::runtime_error(where + ": " + std::to_string(v.size()) + " values, expected nq = " + std::to_string(width) +
-                               " (or time + nq)");
-  }
-  return c.motion_from_rows(v.data(), 1, /*fps, unused for one pose=*/30.0, kin::MotionRows::File, where).frames.at(0);
-}
-
-// Lines that do not start with a number (headers, comments, blank lines) are skipped.
-bool is_frame_line(const std::string& line) {
-  const size_t p = line.find_first_not_of(" \t");
-  return p != std::string::npos && (std::isdigit(static_cast<unsigned char>(line[p])) || line[p] == '-' || line[p] == '.');
 }
 
 // Frames as rows of the character's motion file (MotionRows::File), one line each: BVH rows
@@ -172,10 +140,10 @@ void run_retarget(const RetargetArgs& a) {
     int64_t lineno = 0;
     while (std::getline(std::cin, line)) {
       ++lineno;
-      if (!is_frame_line(line)) continue;
+      if (!is_stream_frame_line(line)) continue;
       kin::Motion one;
       one.fps = first.pair.fps;
-      one.frames.push_back(parse_frame(in_lc, line, lineno));
+      one.frames.push_back(parse_stream_frame_line(in_lc, line, lineno));
       pass(std::move(one), false);
     }
     kin::Motion none;
@@ -196,8 +164,8 @@ void run_retarget(const RetargetArgs& a) {
     };
     while (std::getline(std::cin, line)) {
       ++lineno;
-      if (!is_frame_line(line)) continue;
-      chunk.frames.push_back(parse_frame(in_lc, line, lineno));
+      if (!is_stream_frame_line(line)) continue;
+      chunk.frames.push_back(parse_stream_frame_line(in_lc, line, lineno));
       if (int64_t(chunk.frames.size()) == W) flush();
     }
     flush();
