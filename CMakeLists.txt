@@ -17,6 +17,11 @@ option(MF_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 # Archer tool under TSan, so OpenMP's barriers and reductions are seen as synchronisation;
 # libgomp is not instrumented and would show every parallel region as a race).
 option(MF_SANITIZE_THREAD "Build with -fsanitize=thread (use clang: libomp + Archer)" OFF)
+# libFuzzer targets for the readers of hostile input (tests/fuzz/, docs/reliability.md); clang
+# only. The library code gets -fsanitize=fuzzer-no-link (coverage fed back to the fuzzer), the
+# targets -fsanitize=fuzzer. scripts/test turns it on in its ASan/UBSan build, where every target
+# is also a short ctest run.
+option(MF_FUZZ "Build the libFuzzer targets of tests/fuzz (clang)" OFF)
 option(MF_BUILD_TESTS "Build the doctest suite" ON)
 option(MF_BUILD_BENCH "Build moreflow-bench" ON)
 option(MF_BUILD_CLI "Build the moreflow program (the ThreadSanitizer build of scripts/test skips it)" ON)
@@ -37,6 +42,19 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG")
 if(MF_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(MF_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang" OR NOT CMAKE_C_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "MF_FUZZ needs clang (libFuzzer): configure with -DCMAKE_C_COMPILER=clang "
+                        "-DCMAKE_CXX_COMPILER=clang++ (found ${CMAKE_CXX_COMPILER_ID} ${CMAKE_CXX_COMPILER_VERSION})")
+  endif()
+  if(MF_SANITIZE_THREAD)
+    message(FATAL_ERROR "MF_FUZZ runs with ASan/UBSan (MF_SANITIZE), not with MF_SANITIZE_THREAD")
+  endif()
+  if(NOT MF_BUILD_TESTS)
+    message(FATAL_ERROR "MF_FUZZ builds tests/fuzz: it needs MF_BUILD_TESTS=ON")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 if(MF_SANITIZE_THREAD)
   if(MF_SANITIZE)
