@@ -360,7 +360,7 @@ FeatureStats load_feature_stats(const std::string& path) {
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, and out_of_range for a number such as 1e999
     throw std::runtime_error(path + ": invalid JSON: " + e.what());
   }
   return FeatureStats::from_json(j, path);

@@ -335,7 +335,7 @@ CharacterSpec read_character_spec(const fs::path& path, const SpecSearchPaths& s
   json doc;
   try {
     doc = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number such as 1e999
     throw SpecError(path.string() + ": invalid JSON: " + e.what());
   }
   return parse_character_spec(doc, base, search, path);

@@ -170,6 +170,11 @@ TEST_CASE("spec: loading errors name the file and the JSON field") {
   CHECK_THROWS_WITH_AS(load_character(tmp), doctest::Contains("field 'root_body'"), SpecError);
   std::ofstream(tmp) << "{\"name\": \"x\", ";
   CHECK_THROWS_WITH_AS(load_character(tmp), doctest::Contains("invalid JSON"), SpecError);
+  // Found by tests/fuzz/fuzz_spec: a number too large for a double is nlohmann's out_of_range
+  // (406), not a parse_error, and escaped the reader as a foreign exception.
+  std::ofstream(tmp) << "{\"name\": 1e999}";
+  CHECK_THROWS_WITH_AS(load_character(tmp), doctest::Contains((tmp.string() + ": invalid JSON").c_str()), SpecError);
+  CHECK_THROWS_WITH_AS(load_character(tmp), doctest::Contains("number overflow parsing '1e999'"), SpecError);
   fs::remove(tmp);
   CHECK_THROWS_WITH_AS(load_character_by_name("no-such-character"), doctest::Contains("built-in: "), SpecError);
   // Paths relative to a search root (as for a models folder).
@@ -321,6 +326,10 @@ TEST_CASE("features: normalisation statistics, save/load, normalise/denormalise"
   CHECK(r.std == s.std);
   std::ofstream(tmp) << "{\"format\": \"moreflow-feature-stats\", \"version\": 1, \"mean\": [0, 1], \"std\": [1, 0]}";
   CHECK_THROWS_WITH_AS(load_feature_stats(tmp.string()), doctest::Contains("field 'std'"), std::runtime_error);
+  // The JSON number overflow fuzz_spec found in spec files (nlohmann's out_of_range 406).
+  std::ofstream(tmp) << "{\"mean\": [1e999]}";
+  CHECK_THROWS_WITH_AS(load_feature_stats(tmp.string()), doctest::Contains((tmp.string() + ": invalid JSON").c_str()),
+                       std::runtime_error);
   fs::remove(tmp);
   CHECK_THROWS_AS(normalize_features(Tensor::zeros(Shape{3, D + 2}), s), ShapeError);
 }
