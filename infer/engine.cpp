@@ -169,6 +169,12 @@ Engine::Engine(const std::string& path, int threads, bool map) : threads_(std::m
     cond_max_dim_ = f.at("cond_max_dim").get<int64_t>();
     ln_eps_ = f.value("layer_norm_eps", 1e-5);
     cond_stat_w_ = std::max<int64_t>(1, cond_max_dim_);
+    // The scratch arena is sized from the window (carve): a window no file of this size could
+    // train must not make the open allocate terabytes (the other sizes are tensor shapes, which
+    // the file's own size bounds).
+    if (window_ < 1 || window_ > kMaxWindow)
+      throw ModelFileError(ModelFileError::BadFile, path + ": meta field 'window' is " + std::to_string(window_) +
+                                                        " frames, expected 1 to " + std::to_string(kMaxWindow));
     if (d_ < 1 || heads_ < 1 || d_ % heads_ || L_ < 1 || window_ < L_ || num_cond_ < 1)
       throw ModelFileError(ModelFileError::BadFile, path + ": flow architecture fields inconsistent");
     for (int s = 0; s < 2; ++s) load_side(s, m.at("sides").at(side_key(s)));

@@ -127,6 +127,7 @@ class Engine {
     void shape(int64_t t, int64_t c);
   };
   static constexpr int64_t kPad = 16;
+  static constexpr int64_t kMaxWindow = 65536;  // frames per window a model file may declare
 
   void load_side(int s, const nlohmann::json& m);
   ConvOp take_conv(const std::string& prefix, const nlohmann::json& convs) const;

@@ -131,7 +131,8 @@ ModelFile::ModelFile(const std::string& path, bool map) : path_(path) {
     const uint64_t fb = get_u64(base_ + 16), mo = get_u64(base_ + 24), mb = get_u64(base_ + 32), dof = get_u64(base_ + 40);
     if (get_u32(base_ + 12) != kModelHeaderBytes) throw bad("header size field is not 64");
     if (fb != size_) throw bad("header says " + std::to_string(fb) + " bytes, the file has " + std::to_string(size_) + " (truncated?)");
-    if (mo < kModelHeaderBytes || mo + mb > size_ || dof > size_ || dof < mo + mb || dof % kModelAlign)
+    // Each sum compared only once its terms are known to fit (mo + mb must not wrap around).
+    if (mo < kModelHeaderBytes || mo > size_ || mb > size_ - mo || dof > size_ || dof < mo + mb || dof % kModelAlign)
       throw bad("meta / data offsets outside the file");
     const uint64_t sum = XXH64(base_ + kModelHeaderBytes, size_ - kModelHeaderBytes, 0);
     if (sum != get_u64(base_ + 48)) throw bad("checksum mismatch (xxHash64 of the payload; the file is corrupt)");
@@ -147,15 +148,19 @@ ModelFile::ModelFile(const std::string& path, bool map) : path_(path) {
       v.dtype = t.at("dtype").get<std::string>();
       v.shape = t.at("shape").get<std::vector<int64_t>>();
       const uint64_t off = t.at("offset").get<uint64_t>(), bytes = t.at("bytes").get<uint64_t>();
+      // The element count is checked against the file's size as it is multiplied (a shape such
+      // as [2^62, 4] must not wrap around to a small count), and so are offset and length.
       int64_t n = 1;
       for (int64_t d : v.shape) {
         if (d < 0) throw bad("tensor " + name + ": negative dimension");
+        if (d > 0 && n > static_cast<int64_t>(size_) / d)
+          throw bad("tensor " + name + ": shape " + shape_str(v.shape) + " has more elements than the file has bytes");
         n *= d;
       }
       v.numel = n;
       const uint64_t elem = v.dtype == "f64" ? 8 : (v.dtype == "f32" ? 4 : 0);
       if (!elem) throw bad("tensor " + name + ": dtype '" + v.dtype + "' (expected f32 or f64)");
-      if (bytes != uint64_t(n) * elem || off % kModelAlign || dof + off + bytes > size_)
+      if (bytes != uint64_t(n) * elem || off % kModelAlign || off > size_ || bytes > size_ || dof + off + bytes > size_)
         throw bad("tensor " + name + ": size or offset does not fit the file");
       v.data = base_ + dof + off;
       tensors_[name] = v;

@@ -22,6 +22,7 @@ struct TinyModelOptions {
   int64_t d_model = 16, layers = 2, heads = 2, d_ff = 32;
   bool reverse = true;
   uint64_t seed = 5;
+  int64_t down_t = 2;  // halvings of time: factor 2^down_t, window = 8 tokens x factor (32 frames)
 };
 
 inline void write_tiny_model(const std::string& path, const TinyModelOptions& o = {}) {
@@ -43,7 +44,7 @@ inline void write_tiny_model(const std::string& path, const TinyModelOptions& o 
   nlohmann::json& meta = w.meta();
   meta["format"] = "moreflow-retargeter";
   meta["fps"] = 30.0;
-  meta["window"] = 32;
+  meta["window"] = 8 * (int64_t{1} << o.down_t);
   meta["kappa_exponent"] = 1.0;
   auto side = [&](const std::string& key, const std::string& name, int64_t D, bool enc, bool dec) {
     nlohmann::json convs = nlohmann::json::object();
@@ -62,7 +63,7 @@ inline void write_tiny_model(const std::string& path, const TinyModelOptions& o 
     };
     if (enc) {
       conv("enc.in", D, o.width, 3, 1, 1, 1);
-      for (int s = 0; s < 2; ++s) {
+      for (int64_t s = 0; s < o.down_t; ++s) {
         conv("enc.s" + std::to_string(s) + ".down", o.width, o.width, 4, 2, 1, 1);
         blocks("enc.s" + std::to_string(s));
       }
@@ -70,7 +71,7 @@ inline void write_tiny_model(const std::string& path, const TinyModelOptions& o 
     }
     if (dec) {
       conv("dec.in", o.code_dim, o.width, 3, 1, 1, 1);
-      for (int s = 0; s < 2; ++s) {
+      for (int64_t s = 0; s < o.down_t; ++s) {
         blocks("dec.s" + std::to_string(s));
         conv("dec.s" + std::to_string(s) + ".up", o.width, o.width, 3, 1, 1, 1);
       }
@@ -87,7 +88,7 @@ inline void write_tiny_model(const std::string& path, const TinyModelOptions& o 
     w.add(key + ".mean", {D}, mean.data());
     w.add(key + ".std", {D}, sd.data());
     meta["sides"][key] = {{"name", name}, {"channels", channels}, {"input_dim", D}, {"nb_code", o.nb_code},
-                          {"code_dim", o.code_dim}, {"factor", 4}, {"down_t", 2}, {"depth", o.depth},
+                          {"code_dim", o.code_dim}, {"factor", int64_t{1} << o.down_t}, {"down_t", o.down_t}, {"depth", o.depth},
                           {"encoder", enc}, {"decoder", dec}, {"convs", convs}};
   };
   side("source", "src", o.d_src, true, o.reverse);
