@@ -9,6 +9,7 @@
 #include <string_view>
 
 #include "kinematics/formats/embedded_assets.h"
+#include "nn/json_integer.h"
 
 namespace mf::flow {
 
@@ -23,6 +24,8 @@ void check_keys(const nlohmann::json& j, const std::set<std::string>& allowed, c
 template <class V>
 void read(const nlohmann::json& j, const char* key, V& out, const std::string& where) {
   if (!j.contains(key)) return;
+  if (!json_fits<V>(j.at(key)))
+    throw std::invalid_argument(where + ": field '" + key + "' expected an integer, found " + j.at(key).dump());
   try {
     out = j.at(key).get<V>();
   } catch (const nlohmann::json::exception&) {
@@ -122,7 +125,8 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
   check_keys(j, {"name", "comment", "arch", "train"}, origin);
   FlowConfig c;
   c.document = j;
-  c.name = j.value("name", origin);
+  c.name = origin;
+  read(j, "name", c.name, origin);  // a non-string name is a wrong type (fuzz_flow_config found json::value's type_error)
   if (j.contains("arch")) {
     // code_dim is derived from the tokenizers (train.latent "continuous") and only read back from
     // checkpoints; in a config file it would mark a discrete run's checkpoint as continuous.

@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "kinematics/formats/embedded_assets.h"
+#include "nn/json_integer.h"
 
 namespace mf::vq {
 
@@ -26,6 +27,8 @@ void check_keys(const nlohmann::json& j, const std::set<std::string>& allowed, c
 template <class V>
 void read_field(const nlohmann::json& j, const char* key, V& out, const std::string& origin, const std::string& where) {
   if (!j.contains(key)) return;
+  if (!json_fits<V>(j.at(key)))
+    fail(origin, "field '" + where + "." + key + "': expected an integer, found " + j.at(key).dump());
   try {
     out = j.at(key).get<V>();
   } catch (const nlohmann::json::exception& e) {

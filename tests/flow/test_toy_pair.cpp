@@ -297,6 +297,14 @@ TEST_CASE("flow trainer rejects inconsistent data with a clear message") {
   CHECK_THROWS_WITH_AS(bad.train.validate("cfg"), doctest::Contains("batch"), std::invalid_argument);
   CHECK_THROWS_WITH_AS(parse_flow_config(nlohmann::json{{"train", {{"lr_typo", 1}}}}, "x.json"),
                        doctest::Contains("unknown field 'lr_typo'"), std::invalid_argument);
+  // The float-to-integer cast fuzz_vq_config found in the tokenizer config, here too.
+  CHECK_THROWS_WITH_AS(parse_flow_config(nlohmann::json{{"train", {{"batch", 1e88}}}}, "x.json"),
+                       doctest::Contains("field 'batch' expected an integer, found 1e+88"), std::invalid_argument);
+  CHECK(parse_flow_config(nlohmann::json{{"train", {{"batch", 16.0}}}}, "x.json").train.batch == 16);
+  // Found by tests/fuzz/fuzz_flow_config: a "name" that is not a string escaped as nlohmann's
+  // type_error 302 instead of the reader's invalid_argument.
+  CHECK_THROWS_WITH_AS(parse_flow_config(nlohmann::json{{"name", {{"a", 1}}}}, "x.json"),
+                       doctest::Contains("x.json: field 'name' has the wrong type"), std::invalid_argument);
 }
 
 TEST_CASE("the built-in flow configs load: paper is Table 3, cpu is smaller") {

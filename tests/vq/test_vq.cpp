@@ -321,6 +321,19 @@ TEST_CASE("vq configs: built-in paper and cpu, Spot override, bad fields throw")
   j = paper.document;
   j["arch"]["width"] = 0;
   CHECK_THROWS_WITH_AS(parse_vq_config(j, "human", "x.json"), doctest::Contains("arch.width"), std::invalid_argument);
+  // Found by tests/fuzz/fuzz_vq_config: a float out of an integer field's range was cast
+  // (undefined behaviour, UBSan "1e+88 is outside the range of representable values").
+  j = paper.document;
+  j["train"]["batch"] = 1e88;
+  CHECK_THROWS_WITH_AS(parse_vq_config(j, "human", "x.json"),
+                       doctest::Contains("x.json: field 'train.batch': expected an integer, found 1e+88"), std::invalid_argument);
+  j = paper.document;
+  j["train"]["milestones"] = {1000, 2.5};
+  CHECK_THROWS_WITH_AS(parse_vq_config(j, "human", "x.json"), doctest::Contains("field 'train.milestones': expected an integer"),
+                       std::invalid_argument);
+  j = paper.document;
+  j["train"]["batch"] = 64.0;  // an integral float is still an integer
+  CHECK(parse_vq_config(j, "human", "x.json").train.batch == 64);
   VqVae m(VqArch{.input_dim = 5, .nb_code = 4, .code_dim = 3, .width = 4, .depth = 1}, 1);
   CHECK_THROWS_AS(m.forward_vq(Tensor::zeros({1, 5, 6})), ShapeError);  // 6 is not a multiple of 4
   CHECK_THROWS_AS(m.forward_vq(Tensor::zeros({1, 4, 8})), ShapeError);  // D 4 != 5
