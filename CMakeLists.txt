@@ -18,9 +18,11 @@ option(MF_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 # libgomp is not instrumented and would show every parallel region as a race).
 option(MF_SANITIZE_THREAD "Build with -fsanitize=thread (use clang: libomp + Archer)" OFF)
 # libFuzzer targets for the readers of hostile input (tests/fuzz/, docs/reliability.md); clang
-# only. The library code gets -fsanitize=fuzzer-no-link (coverage fed back to the fuzzer), the
-# targets -fsanitize=fuzzer. scripts/test turns it on in its ASan/UBSan build, where every target
-# is also a short ctest run.
+# only. The libraries that hold the readers (kinematics, nn, vq, flow, infer) get
+# -fsanitize=fuzzer-no-link (coverage fed back to the fuzzer), the targets -fsanitize=fuzzer; the
+# rest (core's kernels, coupling, eval, viz, the CLI and the doctest suites) stays uninstrumented,
+# so the rest of the ASan/UBSan suite does not pay for coverage counters in its training loops.
+# scripts/test turns it on in its ASan/UBSan build, where every target is also a short ctest run.
 option(MF_FUZZ "Build the libFuzzer targets of tests/fuzz (clang)" OFF)
 option(MF_BUILD_TESTS "Build the doctest suite" ON)
 option(MF_BUILD_BENCH "Build moreflow-bench" ON)
@@ -54,7 +56,7 @@ if(MF_FUZZ)
   if(NOT MF_BUILD_TESTS)
     message(FATAL_ERROR "MF_FUZZ builds tests/fuzz: it needs MF_BUILD_TESTS=ON")
   endif()
-  add_compile_options(-fsanitize=fuzzer-no-link)
+  set(MF_FUZZ_COVERAGE_FLAGS -fsanitize=fuzzer-no-link)
 endif()
 if(MF_SANITIZE_THREAD)
   if(MF_SANITIZE)
@@ -91,6 +93,11 @@ foreach(dir ${MF_MODULES})
     add_subdirectory(${dir})
   endif()
 endforeach()
+if(MF_FUZZ)  # the readers' libraries (the five kinematics ones share a precompiled header: all or none)
+  foreach(lib mf_kin_formats mf_kin_character mf_kin_ik mf_kin_synth mf_kin_dataset mf_nn mf_vq mf_flow mf_infer)
+    target_compile_options(${lib} PRIVATE ${MF_FUZZ_COVERAGE_FLAGS})
+  endforeach()
+endif()
 if(MF_BUILD_CLI)
   add_subdirectory(cli)
 endif()

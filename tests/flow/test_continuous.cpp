@@ -308,7 +308,10 @@ TEST_CASE("continuous x1_hat with v = u is the raw coupled latent of the output 
 
 TEST_CASE("continuous toy pair: the trained flow transports source latents onto their coupled targets") {
   ContinuousToy toy = make_continuous_toy(21);
-  FlowConfig cfg = continuous_toy_config(800);
+  // 500 steps (was 800; CI time, issue #19): measured forward / reverse-of-forward relative
+  // squared errors 0.050 / 0.025 (800 steps: 0.044 / 0.026; 400: 0.074 / 0.033) against the
+  // bounds 0.1 / 0.15 below; L_FM 4.15 -> 1.41
+  FlowConfig cfg = continuous_toy_config(500);
   ContinuousFlowTrainer tr(cfg, toy.data);
   CHECK(tr.arch().code_dim == kC);
   CHECK(tr.arch().seq_len == kLen);

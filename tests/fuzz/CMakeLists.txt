@@ -1,10 +1,10 @@
 # libFuzzer targets (MF_FUZZ=ON, clang): one per reader of hostile input, fuzz_<reader>, linked
-# with -fsanitize=fuzzer (the library code is compiled with -fsanitize=fuzzer-no-link by the root
-# CMakeLists.txt so its coverage guides the fuzzer). In the ASan/UBSan build (MF_SANITIZE) each
+# with -fsanitize=fuzzer (the readers' libraries are compiled with -fsanitize=fuzzer-no-link by
+# the root CMakeLists.txt so their coverage guides the fuzzer). In the ASan/UBSan build (MF_SANITIZE) each
 # target is also a ctest test, "fuzz: <reader>", that runs it for MF_FUZZ_SECONDS on a copy of
 # its seeds with its dictionary (run_fuzzer.sh). docs/reliability.md lists the targets, their
 # seeds and limits, and how to run one by hand.
-set(MF_FUZZ_SECONDS 10 CACHE STRING "seconds each fuzz target runs as a ctest test")
+set(MF_FUZZ_SECONDS 5 CACHE STRING "seconds each fuzz target runs as a ctest test")
 
 # The seeds made by the engine's writers (make_seeds.cpp), written by a ctest fixture.
 add_executable(mf_fuzz_seeds make_seeds.cpp)
@@ -22,6 +22,7 @@ function(mf_add_fuzzer reader)
   target_link_libraries(fuzz_${reader} PRIVATE ${arg_LIBS})
   target_include_directories(fuzz_${reader} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(fuzz_${reader} PRIVATE MF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_compile_options(fuzz_${reader} PRIVATE ${MF_FUZZ_COVERAGE_FLAGS})
   target_link_options(fuzz_${reader} PRIVATE -fsanitize=fuzzer)
   if(MF_SANITIZE)
     add_test(NAME "fuzz: ${reader}"
