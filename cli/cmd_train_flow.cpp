@@ -84,6 +84,14 @@ void run_train_flow(const TrainFlowArgs& a) {
   const std::string tgt_abs = fs::absolute(a.tgt_tok).lexically_normal().string();
   FlowPair pair = load_flow_pair(src_abs, tgt_abs, cfg.train.conditions);
   pair.condition_segments = condition_segments_of(cfg.train);
+  {
+    std::vector<std::string> pair_conditions;
+    for (const auto& c : pair.conditions) pair_conditions.push_back(c.name);
+    for (const std::string& name : cfg.train.drop_missing_coupling_base(pair_conditions, cfg.name))
+      if (root)
+        std::fprintf(stderr, "train-flow: coupling_base '%s' is not a condition of this pair (%s), left out\n",
+                     name.c_str(), pair.target_lc.character->name().c_str());
+  }
   const kin::Dataset sds = kin::Dataset::load(a.src_data);
   const kin::Dataset tds = kin::Dataset::load(a.tgt_data);
   FlowTrainData data = build_flow_train_data(pair, sds, tds, cfg.train);  // latents too when train.latent is continuous

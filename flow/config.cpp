@@ -1,6 +1,7 @@
 // Flow config parsing (see config.h).
 #include "flow/config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <set>
@@ -98,6 +99,23 @@ nlohmann::json FlowTrainOptions::to_json() const {
   }
   if (!condition_weights.empty()) j["condition_weights"] = condition_weights;  // and uniformly drawn ones
   return j;
+}
+
+std::vector<std::string> FlowTrainOptions::drop_missing_coupling_base(const std::vector<std::string>& condition_names,
+                                                                      const std::string& origin) {
+  std::vector<std::string> kept, dropped;
+  for (const std::string& name : coupling_base) {
+    const bool known = name != "null" && std::find(condition_names.begin(), condition_names.end(), name) != condition_names.end();
+    (known ? kept : dropped).push_back(name);
+  }
+  if (!coupling_base.empty() && kept.empty()) {
+    std::string all;
+    for (const std::string& n : condition_names)
+      if (n != "null") all += (all.empty() ? "" : ", ") + n;
+    throw std::invalid_argument(origin + ": train.coupling_base: none of its conditions is in the pair's set (" + all + ")");
+  }
+  coupling_base = kept;
+  return dropped;
 }
 
 void FlowTrainOptions::validate(const std::string& origin) const {

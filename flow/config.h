@@ -91,6 +91,12 @@ struct FlowTrainOptions {
   int64_t checkpoint_every = 5000;
   nlohmann::json to_json() const;
   void validate(const std::string& origin) const;
+  // Drops the coupling_base names that are not conditions of the pair (condition_names, null
+  // first), so that one config serves targets with different condition lists (Spot has no
+  // local-ee:both-arms), and returns them; throws std::invalid_argument naming origin when
+  // coupling_base names conditions and none of them is in the set (a typo, or nothing left).
+  std::vector<std::string> drop_missing_coupling_base(const std::vector<std::string>& condition_names,
+                                                      const std::string& origin);
 };
 
 struct FlowConfig {

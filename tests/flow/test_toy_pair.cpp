@@ -377,6 +377,23 @@ TEST_CASE("flow config: coupling random and coupling_metric cosine parse and bad
   const FlowConfig cb2 = parse_flow_config(nlohmann::json{{"train", cb.train.to_json()}}, "rt.json");
   CHECK(cb2.train.coupling_base == std::vector<std::string>{"local-ee:legs"});
   CHECK(cb2.train.coupling_base_weight == 0.5);
+  // names the pair lacks are dropped and returned (one config for every target); none left throws
+  FlowTrainOptions both = cb2.train;
+  both.coupling_base = {"local-ee:both-arms", "local-ee:legs"};
+  const std::vector<std::string> spot_like = {"null", "root-vel", "local-ee:legs", "local-ee:right-arm"};
+  CHECK(both.drop_missing_coupling_base(spot_like, "cpu") == std::vector<std::string>{"local-ee:both-arms"});
+  CHECK(both.coupling_base == std::vector<std::string>{"local-ee:legs"});
+  CHECK(both.drop_missing_coupling_base(spot_like, "cpu").empty());  // nothing more to drop
+  FlowTrainOptions none = cb2.train;
+  none.coupling_base = {"local-ee:both-arms", "null"};
+  CHECK_THROWS_WITH_AS(none.drop_missing_coupling_base(spot_like, "cpu"),
+                       doctest::Contains("cpu: train.coupling_base: none of its conditions is in the pair's set (root-vel, "
+                                         "local-ee:legs, local-ee:right-arm)"),
+                       std::invalid_argument);
+  FlowTrainOptions unbased = cb2.train;
+  unbased.coupling_base.clear();
+  CHECK(unbased.drop_missing_coupling_base(spot_like, "cpu").empty());
+  CHECK(unbased.coupling_base.empty());
   j["train"]["coupling_base_weight"] = -1;
   CHECK_THROWS_WITH_AS(parse_flow_config(j, "test.json"), doctest::Contains("coupling_base_weight"), std::invalid_argument);
   j["train"]["coupling_base_weight"] = 1;
