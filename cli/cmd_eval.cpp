@@ -147,6 +147,11 @@ void run_eval(EvalArgs a) {
   std::printf("\nforward speed per window (root-vel vx, heading frame): mean output, output / source, "
               "correlation with the source over windows\n\n%s",
               eval::speed_markdown(table).c_str());
+  const std::string coverage = eval::coverage_text(table);
+  if (!coverage.empty())
+    std::printf("\ncoverage: held-out source windows with a target-data window within %g sigma (RMS over the "
+                "features of %s; eval/coverage.h)\n\n%s",
+                o.coverage_radius, a.condition.c_str(), coverage.c_str());
   const auto& tj = table.meta.at("targets");
   if (!tj.empty() && tj[0].contains("condition_columns") && !tj[0]["condition_columns"].empty())
     std::printf("\nALI error per feature of %s (E_j = mean squared error / source variance; 1 = predicting the "

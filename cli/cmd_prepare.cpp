@@ -5,7 +5,7 @@
 //   moreflow prepare --source DIR_OR_LIST --character SPEC --out DATASET
 //                    [--source-character SPEC] [--models-root DIR]... [--categories CSV]
 //                    [--category-alias FROM=TO]... [--split TEXT] [--keep PARTS] [--fps 30]
-//                    [--threads 1] [--no-raw] [--quiet] [--report-json FILE]
+//                    [--speeds 1[,S...]] [--threads 1] [--no-raw] [--quiet] [--report-json FILE]
 //
 // Prints a progress bar (stderr, when it is a terminal), one line per clip (frames, end-effector
 // error mean / p95 in metres, joint-limit hits, IK frames per second per core) and the totals.
@@ -38,6 +38,7 @@ struct PrepareArgs {
   bool require_category = false;
   std::string split, keep = "all";
   double fps = 30;
+  std::vector<double> speeds = {1.0};
   int threads = 1;
   bool no_raw = false, quiet = false;
   std::string report_json;
@@ -57,6 +58,7 @@ nlohmann::json clip_json(const PrepareClipReport& c) {
           {"split", split_part_name(c.part)},
           {"frames", c.frames},
           {"seconds", c.seconds},
+          {"speed", c.speed},
           {"ee_error_mean_m", c.ik.ee_error_mean},
           {"ee_error_p95_m", c.ik.ee_error_p95},
           {"ee_error_max_m", c.ik.ee_error_max},
@@ -78,6 +80,7 @@ void run_prepare(const PrepareArgs& a) {
 
   PrepareOptions opt;
   opt.fps = a.fps;
+  opt.speeds = a.speeds;
   opt.threads = a.threads;
   opt.keep_raw = !a.no_raw;
   opt.default_category = a.default_category;
@@ -121,6 +124,17 @@ void run_prepare(const PrepareArgs& a) {
 
   std::printf("kept %zu clips (%d skipped by --keep %s): %lld frames, %.1f s of motion at %g fps\n", rep.clips.size(),
               rep.skipped_clips, a.keep.c_str(), static_cast<long long>(rep.frames), rep.seconds, a.fps);
+  if (a.speeds != std::vector<double>{1.0}) {
+    std::printf("  speeds:");
+    for (double v : a.speeds) {
+      double secs = 0;
+      int n = 0;
+      for (const PrepareClipReport& c : rep.clips)
+        if (c.speed == v) ++n, secs += c.seconds;
+      std::printf(" %gx (%d clips, %.1f s)", v, n, secs);
+    }
+    std::printf("\n");
+  }
   std::map<std::string, std::pair<int, double>> per_category;  // tag -> clips, seconds
   for (const PrepareClipReport& c : rep.clips) {
     auto& [n, s] = per_category[c.category];
@@ -205,6 +219,11 @@ void add_prepare(CLI::App& app) {
                                    "(comma-separated)")
       ->capture_default_str();
   cmd->add_option("--fps", a->fps, "resample every clip to this rate (0: keep each clip's own)")->capture_default_str();
+  cmd->add_option("--speeds", a->speeds,
+                  "playback speeds: each kept clip once per speed, e.g. 1,1.25,1.5 (copies named CLIP@1.25x, "
+                  "in the original's split part; widens a target domain)")
+      ->delimiter(',')
+      ->capture_default_str();
   cmd->add_option("--threads", a->threads, "clips retargeted in parallel (the result does not depend on it)")
       ->capture_default_str();
   cmd->add_flag("--no-raw", a->no_raw, "do not store the raw pose track (BVH channels / qpos) of each clip");

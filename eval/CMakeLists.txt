@@ -10,6 +10,7 @@ add_library(mf_eval STATIC
   baseline_ik.cpp
   baseline_nn.cpp
   baseline_reference.cpp
+  coverage.cpp
   evaluate.cpp)
 target_include_directories(mf_eval PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mf_eval PUBLIC mf_flow mf_vq mf_kinematics mf_coupling Eigen3::Eigen)

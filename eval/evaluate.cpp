@@ -11,6 +11,7 @@
 #include "eval/baseline_reference.h"
 #include "eval/baseline_ik.h"
 #include "eval/baseline_nn.h"
+#include "eval/coverage.h"
 #include "eval/descriptor.h"
 #include "eval/diversity.h"
 #include "eval/fid.h"
@@ -193,13 +194,27 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
     // the source row: the held-out clips measured as if they were the retargeted ones
     make_row("source", ref);
 
+    // the target data's coverage of the source windows under c (coverage.h), and the NN baseline's pool
     std::unique_ptr<RetrievalPool> pool;
+    nlohmann::json coverage = nullptr;
+    if (cond.source.dim() > 0) {
+      pool = std::make_unique<RetrievalPool>(build_retrieval_pool(target.dataset, tch, cond.target, W, o.nn_pool_stride));
+      coverage = {{"radius_sigma", o.coverage_radius}};
+      for (const std::string& cat : table.categories) {
+        std::vector<Eigen::MatrixXd> phis;
+        for (size_t i = 0; i < clips.size(); ++i)
+          if (clips[i].category == cat) phis.push_back(ref[i].phi);
+        const Eigen::VectorXd dist = nearest_pool_distance(*pool, stack_rows(phis, cond.source.dim()), sigma);
+        coverage[cat] = {{"share", coverage_share(dist, o.coverage_radius)},
+                         {"median_distance_sigma", percentile(std::vector<double>(dist.data(), dist.data() + dist.size()), 50)}};
+      }
+    }
     for (const EvalMethod& m : methods) {
       const bool uses_run = m.kind == EvalMethod::Kind::Flow || m.kind == EvalMethod::Kind::Tokenizer;
       if (uses_run && m.run->pair.target_lc.character->name() != tch.name()) continue;
       std::unique_ptr<IkBaseline> ik;
       if (m.kind == EvalMethod::Kind::Ik || m.kind == EvalMethod::Kind::Tokenizer) ik = std::make_unique<IkBaseline>(source, target.character);
-      if (m.kind == EvalMethod::Kind::Nn && !pool)
+      if (m.kind == EvalMethod::Kind::Nn && !pool)  // c = null: build_retrieval_pool says why it cannot
         pool = std::make_unique<RetrievalPool>(
             build_retrieval_pool(target.dataset, tch, cond.target, W, o.nn_pool_stride));
       std::vector<ClipMeasures> rows(clips.size());
@@ -242,7 +257,8 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
                           {"descriptor_columns", spec.columns},
                           {"condition_dim", cond.target.dim()},
                           {"condition_columns", cond.source.column_names(sch)},
-                          {"nn_pool_windows", pool ? pool->size() : 0}});
+                          {"nn_pool_windows", pool ? pool->size() : 0},
+                          {"coverage", coverage}});
   }
   nlohmann::json methods_j = nlohmann::json::array();
   for (const EvalMethod& m : methods)

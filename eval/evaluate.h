@@ -56,6 +56,7 @@ struct EvalOptions {
   int window = 32;             // frames per window (the tokenizers')
   int window_stride = 8;       // between metric windows
   int nn_pool_stride = 4;      // between retrieval-pool windows
+  double coverage_radius = 0.5;  // coverage.h: a source window is covered by a target window this near (RMS, in sigma)
   int div_pairs = 300;
   NaturalnessThresholds nat;
   // Called before each clip of each row: e.g. "ik -> t1 3/50 clipname".

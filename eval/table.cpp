@@ -203,6 +203,28 @@ std::string jerk_markdown(const EvalTable& t) {
                         });
 }
 
+std::string coverage_text(const EvalTable& t) {
+  std::string out;
+  if (!t.meta.contains("targets")) return out;
+  for (const nlohmann::json& target : t.meta.at("targets")) {
+    const nlohmann::json cov = target.value("coverage", nlohmann::json());
+    if (!cov.is_object()) continue;
+    std::string line = target.value("character", std::string("?")) + ":";
+    for (const std::string& cat : t.categories) {
+      if (!cov.contains(cat)) continue;
+      const nlohmann::json& c = cov.at(cat);
+      char buf[96];
+      const double share = c.at("share").is_number() ? c.at("share").get<double>() : std::nan("");
+      std::snprintf(buf, sizeof buf, " %s %.1f %% (median %.2f sigma),", category_label(cat).c_str(), 100 * share,
+                    c.at("median_distance_sigma").get<double>());
+      line += buf;
+    }
+    if (line.back() == ',') line.pop_back();
+    out += line + "\n";
+  }
+  return out;
+}
+
 std::string speed_markdown(const EvalTable& t) {
   return category_table(t, {"speed (m/s)", "speed ratio", "speed corr."}, [](const CategoryMetrics& m) {
     return std::vector<std::string>{cell(m.speed, 2), cell(m.speed_ratio, 2), cell(m.speed_corr, 2)};

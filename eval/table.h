@@ -66,6 +66,9 @@ std::string table_markdown(const EvalTable& table);
 // | Method | Target | Loco. jerk p50 / p99 | Loco. distal p50 / p99 | Loco. proximal p50 / p99 | Loco. frames > threshold | ...
 // (m/s^3, 0 decimals; the share of frames the NAT jerk test flags, in percent).
 std::string jerk_markdown(const EvalTable& table);
+// One line per target whose meta has a "coverage" object (evaluate; eval/coverage.h): "t1: Loco.
+// 63.2 % (median 0.41 sigma), Upper. 91.0 % (0.22 sigma)"; empty when no target has one.
+std::string coverage_text(const EvalTable& table);
 // | Method | Target | Loco. speed (m/s) | Loco. speed ratio | Loco. speed corr. | ...
 std::string speed_markdown(const EvalTable& table);
 // | Method | Target | Loco. <column> | ... : ALI's per-feature error E_j (ali_feature_error), one

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <exception>
 #include <map>
 #include <memory>
@@ -38,6 +39,13 @@ PrepareRoute choose_prepare_route(const LoadedCharacter& source, const LoadedCha
   return PrepareRoute::Ik;
 }
 
+std::string speed_copy_name(const std::string& clip, double speed) {
+  if (speed == 1.0) return clip;
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", speed);
+  return clip + "@" + buf + "x";
+}
+
 std::vector<SplitPart> parse_split_parts(const std::string& list) {
   std::vector<SplitPart> out;
   size_t pos = 0;
@@ -61,6 +69,13 @@ bool part_kept(const std::vector<SplitPart>& keep, SplitPart p) {
     if (k == SplitPart::Train && p != SplitPart::Eval) return true;
   }
   return false;
+}
+
+// Appends `name` to the list of `part` (Unassigned: nowhere, as its original).
+void add_to_part(DatasetSplit& split, SplitPart part, const std::string& name) {
+  if (part == SplitPart::Source) split.source.push_back(name);
+  else if (part == SplitPart::Target) split.target.push_back(name);
+  else if (part == SplitPart::Eval) split.eval.push_back(name);
 }
 
 double quantile_sorted(const std::vector<double>& v, double q) {
@@ -93,10 +108,20 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
   if (opt.fps < 0 || !std::isfinite(opt.fps))
     throw std::invalid_argument(fn + ": fps must be positive, or 0 to keep each clip's own");
   if (opt.threads < 1) throw std::invalid_argument(fn + ": threads must be at least 1");
+  if (opt.speeds.empty()) throw std::invalid_argument(fn + ": speeds must name at least one playback speed");
+  for (size_t k = 0; k < opt.speeds.size(); ++k) {
+    const double v = opt.speeds[k];
+    if (!(v > 0) || !std::isfinite(v) || v > 100)
+      throw std::invalid_argument(fn + ": speed " + std::to_string(v) + " must be finite, > 0 and <= 100");
+    if (std::find(opt.speeds.begin(), opt.speeds.begin() + static_cast<std::ptrdiff_t>(k), v) !=
+        opt.speeds.begin() + static_cast<std::ptrdiff_t>(k))
+      throw std::invalid_argument(fn + ": speed " + speed_copy_name("", v) + " given twice");
+  }
 
   // Tags of every input clip, the split over all of them, then the kept ones.
   const std::vector<ClipTag> tags = tag_clip_files(fn, files, opt.categories, opt.default_category, opt.require_category);
   const DatasetSplit split = make_split(opt.split, tags);
+  DatasetSplit recorded_split = split;  // plus the speed copies, each in its original's part
   std::vector<size_t> kept;
   PrepareReport rep;
   rep.route = route;
@@ -105,9 +130,17 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
     else ++rep.skipped_clips;
   }
   if (kept.empty()) throw std::invalid_argument(fn + ": the split leaves no clip in the kept parts");
+  // One job per kept clip and speed, clip-major: the dataset order.
+  struct Job {
+    size_t file;   // index into files / tags
+    double speed;
+  };
+  std::vector<Job> jobs;
+  for (size_t fi : kept)
+    for (double v : opt.speeds) jobs.push_back({fi, v});
 
   // One retargeter per thread (built up front, in order, so construction errors surface here).
-  const int nthreads = std::max(1, std::min<int>(opt.threads, static_cast<int>(kept.size())));
+  const int nthreads = std::max(1, std::min<int>(opt.threads, static_cast<int>(jobs.size())));
   std::vector<std::unique_ptr<IkRetargeter>> retargeters;
   if (route != PrepareRoute::Same) {
     const IkConfig cfg = make_ik_config(source, target);
@@ -115,7 +148,7 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
   }
 
   DatasetBuilder builder(target);
-  const int64_t total = static_cast<int64_t>(kept.size());
+  const int64_t total = static_cast<int64_t>(jobs.size());
   const int64_t chunk = 8 * nthreads;
   std::vector<Prepared> out(static_cast<size_t>(chunk));
   std::vector<double> all_errors, all_jerks;
@@ -126,11 +159,18 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
       Prepared& p = out[static_cast<size_t>(i - begin)];
       p = Prepared{};
       try {
-        const std::string& file = files[kept[static_cast<size_t>(i)]];
-        Motion m = src.read_motion_file(file);
-        // A BVH frame time is rounded text (0.0333333): within 1e-6 relative, the clip is at the nominal rate.
-        if (opt.fps > 0 && std::fabs(m.fps - opt.fps) > 1e-6 * opt.fps) m = resample_motion(src, m, opt.fps);
-        if (opt.fps > 0) m.fps = opt.fps;
+        const Job& job = jobs[static_cast<size_t>(i)];
+        Motion m = src.read_motion_file(files[job.file]);
+        const double out_fps = opt.fps > 0 ? opt.fps : m.fps;
+        if (job.speed != 1.0) {
+          // played `speed` times faster: the same frames read at speed x the rate, resampled to the dataset's
+          m.fps *= job.speed;
+          m = resample_motion(src, m, out_fps);
+        } else if (opt.fps > 0 && std::fabs(m.fps - opt.fps) > 1e-6 * opt.fps) {
+          // A BVH frame time is rounded text (0.0333333): within 1e-6 relative, the clip is at the nominal rate.
+          m = resample_motion(src, m, opt.fps);
+        }
+        m.fps = out_fps;
         p.fps = m.fps;
         if (route == PrepareRoute::Same) {
           p.features = encode_motion(src, m, target.contact);
@@ -154,7 +194,8 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
     }
     for (int64_t i = begin; i < end; ++i) {
       Prepared& p = out[static_cast<size_t>(i - begin)];
-      const size_t fi = kept[static_cast<size_t>(i)];
+      const Job& job = jobs[static_cast<size_t>(i)];
+      const size_t fi = job.file;
       if (p.error) {
         try {
           std::rethrow_exception(p.error);
@@ -163,12 +204,15 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
         }
       }
       const ClipTag& tag = tags[fi];
-      builder.add_clip(tag.name, tag.category, p.fps, p.features, std::move(p.raw));
+      const std::string name = speed_copy_name(tag.name, job.speed);
+      builder.add_clip(name, tag.category, p.fps, p.features, std::move(p.raw));
       PrepareClipReport c;
-      c.name = tag.name;
+      c.name = name;
       c.category = tag.category;
       c.file = files[fi];
+      c.speed = job.speed;
       c.part = split_part_of(split, tag.name);
+      if (job.speed != 1.0) add_to_part(recorded_split, c.part, name);
       c.frames = static_cast<int>(p.features.size(0));
       c.seconds = c.frames / p.fps;
       all_errors.insert(all_errors.end(), p.ik.ee_errors.begin(), p.ik.ee_errors.end());
@@ -205,20 +249,22 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
   rep.jerk_p50 = percentile(all_jerks, 50);
   rep.jerk_p99 = percentile(all_jerks, 99);
 
-  builder.set_split(split);
+  builder.set_split(recorded_split);
   nlohmann::json keep = nlohmann::json::array();
   for (SplitPart k : opt.keep) keep.push_back(split_part_name(k));
-  builder.set_provenance({{"tool", "moreflow prepare"},
-                          {"source_character", source.spec.origin()},
-                          {"target_character", target.spec.origin()},
-                          {"route", prepare_route_name(route)},
-                          {"fps", opt.fps},
-                          {"num_input_files", files.size()},
-                          {"kept_parts", keep},
-                          {"ee_error_mean_m", rep.ee_error_mean},
-                          {"ee_error_p95_m", rep.ee_error_p95},
-                          {"limit_hits", rep.limit_hits},
-                          {"raw", opt.keep_raw}});
+  nlohmann::json provenance = {{"tool", "moreflow prepare"},
+                               {"source_character", source.spec.origin()},
+                               {"target_character", target.spec.origin()},
+                               {"route", prepare_route_name(route)},
+                               {"fps", opt.fps},
+                               {"num_input_files", files.size()},
+                               {"kept_parts", keep},
+                               {"ee_error_mean_m", rep.ee_error_mean},
+                               {"ee_error_p95_m", rep.ee_error_p95},
+                               {"limit_hits", rep.limit_hits},
+                               {"raw", opt.keep_raw}};
+  if (opt.speeds != std::vector<double>{1.0}) provenance["speeds"] = opt.speeds;  // default datasets keep their bytes
+  builder.set_provenance(std::move(provenance));
   Dataset d = builder.finish(opt.stats_from);
   rep.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   if (report_out) *report_out = std::move(rep);

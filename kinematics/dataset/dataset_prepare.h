@@ -15,6 +15,13 @@
 // chooses which parts' clips the dataset holds (the human source domain keeps source + eval,
 // the target domains keep target).
 //
+// Speeds (PrepareOptions::speeds, `prepare --speeds 1,1.25,1.5`): each kept clip is also added
+// played s times faster for every s != 1 (read at s times its frame rate, then resampled to the
+// dataset's rate: a clip of T frames gives about T / s), named "<clip>@<s>x", in the original's
+// split part, before IK. It widens a target domain towards the speeds a source reaches (issue
+// #15; the paper builds target sets larger and more varied than the source for this reason);
+// `moreflow eval` reports how well a dataset covers the held-out source windows.
+//
 // Threads: clips are retargeted in parallel (one IkRetargeter per thread); the result does not
 // depend on the thread count (each clip is a pure function of its input).
 //
@@ -38,6 +45,7 @@ PrepareRoute choose_prepare_route(const LoadedCharacter& source, const LoadedCha
 // What one clip gave.
 struct PrepareClipReport {
   std::string name, category, file;
+  double speed = 1.0;              // PrepareOptions::speeds entry this clip was made at
   SplitPart part = SplitPart::Unassigned;
   int frames = 0;                  // at the dataset's fps
   double seconds = 0;              // frames / fps
@@ -81,6 +89,9 @@ struct PrepareOptions {
   SplitPart stats_from = SplitPart::Train;
   bool keep_raw = true;
   int threads = 1;
+  // Playback speeds, each kept clip once per entry (1 = as recorded); every entry finite, > 0,
+  // distinct. Default: {1}.
+  std::vector<double> speeds = {1.0};
   double jerk_threshold = 2000.0;     // m/s^3, the report's jerk count (eval's NAT threshold)
   // Called after each kept clip, from the calling thread, in dataset order.
   std::function<void(int done, int total, const PrepareClipReport& clip)> progress;
@@ -91,6 +102,10 @@ struct PrepareOptions {
 // clip or file), lets BvhError / SpecError through, and throws when no clip is kept.
 Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& target, const std::vector<std::string>& files,
                         const PrepareOptions& options, PrepareReport* report = nullptr);
+
+// The dataset name of `clip` played at `speed`: the name itself at 1, else "<clip>@<speed>x"
+// (speed in %g form: "walk@1.25x").
+std::string speed_copy_name(const std::string& clip, double speed);
 
 // "source,eval" -> {Source, Eval}; throws std::invalid_argument listing the names.
 std::vector<SplitPart> parse_split_parts(const std::string& list);

@@ -116,6 +116,16 @@ TEST_CASE("eval: end to end on synthetic clips with both baselines and a flow mo
     // the random model's output is no retargeting: further from the source than IK
     CHECK(t.rows[3].metrics.at(cat).fid > t.rows[1].metrics.at(cat).fid);
   }
+  // coverage of the held-out windows by the target data, per category, and its text line
+  const nlohmann::json& cov = t.meta.at("targets").at(0).at("coverage");
+  CHECK(cov.at("radius_sigma") == 0.5);
+  for (const std::string& cat : t.categories) {
+    const double share = cov.at(cat).at("share").get<double>();
+    CHECK(share >= 0);
+    CHECK(share <= 1);
+    CHECK(cov.at(cat).at("median_distance_sigma").get<double>() >= 0);
+  }
+  CHECK(coverage_text(t).find("small-humanoid: Loco. ") == 0);
   // the JSON written is the table read back
   CHECK(table_to_json(table_from_json(table_to_json(t), "mem")) == table_to_json(t));
 }

@@ -918,6 +918,53 @@ TEST_CASE("prepare: the result is bit-identical with 1 and 2 threads") {
   for (size_t i = 0; i < order.size(); ++i) CHECK(order[i] == a.clips()[i].name);
 }
 
+TEST_CASE("prepare: speeds add faster copies of each clip, in their original's split part") {
+  test::ScopedTempDir dir("mf_test_dataset", "prepare_speeds");
+  const std::vector<std::string> files = write_synth_folder(dir, 4, "walk,run");
+  PrepareOptions opt;
+  opt.categories = read_category_csv(dir.file("clips.csv"));
+  opt.split = parse_split_option("ratio=0.25:0.5:0.25,seed=2");
+  const Dataset plain = prepare_dataset(human(), human(), files, opt);
+  CHECK_FALSE(plain.provenance().contains("speeds"));  // default datasets are what they were
+  opt.speeds = {1.0, 2.0};
+  PrepareReport rep;
+  const Dataset fast = prepare_dataset(human(), human(), files, opt, &rep);
+  REQUIRE(fast.clips().size() == 2 * plain.clips().size());
+  CHECK(fast.provenance().at("speeds") == nlohmann::json{1.0, 2.0});
+  const FeatureLayout& lay = fast.layout();
+  for (size_t i = 0; i < plain.clips().size(); ++i) {
+    const DatasetClip& orig = plain.clips()[i];
+    const DatasetClip& same = fast.clips()[2 * i];
+    const DatasetClip& copy = fast.clips()[2 * i + 1];
+    INFO(orig.name);
+    CHECK(same.name == orig.name);
+    CHECK(copy.name == orig.name + "@2x");
+    CHECK(rep.clips[2 * i + 1].speed == 2.0);
+    CHECK(copy.category == orig.category);
+    CHECK(split_part_of(fast.split(), copy.name) == split_part_of(plain.split(), orig.name));
+    CHECK(std::memcmp(same.features.data(), orig.features.data(), orig.features.numel() * sizeof(float)) == 0);
+    // played twice as fast: half the frames at the same rate, twice the forward speed (m/s)
+    const int64_t T = orig.num_frames(), Tc = copy.num_frames();
+    CHECK(std::abs(2 * Tc - T) <= 2);
+    auto mean_speed = [&](const DatasetClip& c) {
+      double v = 0;
+      for (int64_t t = 0; t < c.num_frames(); ++t) v += std::fabs(c.features.data()[t * lay.dim + lay.root_velocity_offset]);
+      return v / double(c.num_frames());
+    };
+    const double ratio = mean_speed(copy) / mean_speed(orig);
+    CHECK(ratio > 1.8);
+    CHECK(ratio < 2.2);
+  }
+  // the speed copies follow their originals into the parts (the held-out part's too)
+  CHECK(fast.clip_indices(SplitPart::Eval).size() == 2 * plain.clip_indices(SplitPart::Eval).size());
+  CHECK(speed_copy_name("walk", 1.0) == "walk");
+  CHECK(speed_copy_name("walk", 1.25) == "walk@1.25x");
+  for (const std::vector<double>& bad : {std::vector<double>{}, {0.0}, {-1.0}, {1.0, 1.0}, {std::nan("")}}) {
+    opt.speeds = bad;
+    CHECK_THROWS_WITH_AS(prepare_dataset(human(), human(), files, opt), doctest::Contains("speed"), std::invalid_argument);
+  }
+}
+
 TEST_CASE("prepare: bad inputs are refused by name") {
   test::ScopedTempDir dir("mf_test_dataset", "prepare_bad");
   const std::vector<std::string> files = write_synth_folder(dir, 3, "walk");
