@@ -565,7 +565,11 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
       acc_fm = acc_feat = acc_cost = acc_vs = acc_vt = acc_vc = 0;
       acc_n = acc_feat_n = acc_cost_n = acc_v_n = acc_vc_n = 0;
     }
-    if (progress) progress->update(s1, {{"L_FM", m_fm}, {"L_feat", m_feat}, {"cost", m_cost}});
+    if (progress || (root && opt.on_progress)) {
+      const NamedValues fields{{"L_FM", m_fm}, {"L_feat", m_feat}, {"cost", m_cost}};
+      if (progress) progress->update(s1, fields);
+      if (root && opt.on_progress) opt.on_progress(s1, total, fields);
+    }
     if (s1 % cfg.train.checkpoint_every == 0 && s1 != end) save(s1);
   }
   if (progress) progress->finish();

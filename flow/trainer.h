@@ -53,6 +53,7 @@
 #include "nn/distributed.h"
 #include "nn/optim.h"
 #include "nn/schedule.h"
+#include "nn/training_utils.h"
 
 namespace mf::flow {
 
@@ -150,6 +151,7 @@ struct FlowRunOptions {
   bool resume = false;
   int64_t stop_after = -1;           // >= 0: stop (checkpointed) after this many total steps
   std::FILE* progress_out = stderr;  // nullptr: silent
+  ProgressCallback on_progress;      // optional: every step's progress-line values (nn/training_utils.h)
   nlohmann::json identity = nlohmann::json::object();  // must match on resume
   // Data parallel: the ranks (nullptr: this process alone) and micro-batches per rank and step.
   Communicator* comm = nullptr;

@@ -26,6 +26,11 @@
 namespace mf {
 
 using NamedValues = std::vector<std::pair<std::string, double>>;
+// A trainer's per-step report to its caller (the Python module's callbacks): `step` steps done
+// of `total`, with the values of the progress line. Called on rank 0 after every step, outside
+// any parallel region; an exception thrown from it ends the training run (no checkpoint of the
+// unfinished steps) and propagates to the trainer's caller.
+using ProgressCallback = std::function<void(int64_t step, int64_t total, const NamedValues& values)>;
 
 struct ProgressOptions {
   int64_t print_every = 100;         // when not a terminal

@@ -353,12 +353,13 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
       row.insert(row.end(), {perplexity, double(codes_used), gnorm});
       log->write_row(row);
     }
-    if (progress) {
-      std::vector<std::pair<std::string, double>> fields{
+    if (progress || (root && opt.on_progress)) {
+      NamedValues fields{
           {"loss", res.last_loss}, {"rec", res.last_recon}, {"commit", res.last_commit}, {"pos", res.last_position}};
       if (log_acceleration) fields.push_back({"acc", res.last_acceleration});
       fields.insert(fields.end(), {{"ppl", perplexity}, {"used", double(codes_used)}});
-      progress->update(s1, fields);
+      if (progress) progress->update(s1, fields);
+      if (root && opt.on_progress) opt.on_progress(s1, total, fields);
     }
     if (s1 % o.checkpoint_every == 0 && s1 != end) save(s1);
   }

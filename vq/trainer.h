@@ -32,6 +32,7 @@
 
 #include "core/tensor.h"
 #include "nn/distributed.h"
+#include "nn/training_utils.h"
 #include "vq/config.h"
 #include "vq/model.h"
 
@@ -82,6 +83,7 @@ struct VqRunOptions {
   bool resume = false;              // continue from run_dir's latest checkpoint (fresh start if none)
   int64_t stop_after = -1;          // >= 0: stop after this many total steps (checkpointed), as if killed
   std::FILE* progress_out = stderr; // nullptr: silent
+  ProgressCallback on_progress;     // optional: every step's progress-line values (nn/training_utils.h)
   bool evaluate = true;             // held-out evaluation at the end
   // Must match on resume (character, spec hash, normalisation stats...); saved in the config.
   nlohmann::json identity = nlohmann::json::object();
