@@ -23,6 +23,7 @@
 #include "cli/retarget_options.h"
 #include "core/parallel.h"
 #include "flow/retarget.h"
+#include "flow/retarget_chain.h"
 #include "flow/retarget_stream.h"
 #include "flow/stream_input.h"
 #include "vq/motion_io.h"
@@ -31,19 +32,6 @@ namespace {
 
 using namespace mf;
 using namespace mf::flow;
-
-struct Hop {
-  FlowRun* run;
-  bool reverse;
-};
-
-// Direction of `run` that takes `character` as input; throws when neither does.
-bool hop_direction(const FlowRun& run, const std::string& character, const std::string& what) {
-  if (run.pair.source_lc.character->name() == character) return false;
-  if (run.pair.target_lc.character->name() == character) return true;
-  throw std::runtime_error(what + " (" + run.path + ") maps " + run.pair.source_lc.character->name() + " <-> " +
-                           run.pair.target_lc.character->name() + ", not " + character);
-}
 
 std::string variation_path(const std::string& out, int i, int n) {
   if (n <= 1) return out;
@@ -63,15 +51,6 @@ void write_frames(const kin::LoadedCharacter& lc, const kin::Motion& m, std::ost
     out << "\n";
   }
   out.flush();
-}
-
-kin::Motion run_hops(const std::vector<Hop>& hops, const kin::Motion& input, RetargetOptions o) {
-  kin::Motion m = input;
-  for (const Hop& h : hops) {
-    o.reverse = h.reverse;
-    m = retarget_motion(*h.run, m, o);
-  }
-  return m;
 }
 
 struct RetargetArgs {
@@ -95,7 +74,7 @@ void run_retarget(const RetargetArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
   FlowRun first = load_flow_run(a.model);
   FlowRun second;
-  std::vector<Hop> hops{{&first, a.reverse}};
+  std::vector<RetargetHop> hops{{&first, a.reverse}};
   const kin::LoadedCharacter& in_lc = input_character(first, a.reverse);
   if (!a.via.empty()) {
     second = load_flow_run(a.via);
@@ -112,10 +91,10 @@ void run_retarget(const RetargetArgs& a) {
   o.candidates = a.candidates;
   o.stitching = parse_stitching(a.stitch);
   bool token_stream = o.stitching != Stitching::crossfade;
-  for (const Hop& h : hops) token_stream = token_stream && !h.run->is_continuous();
+  for (const RetargetHop& h : hops) token_stream = token_stream && !h.run->is_continuous();
   if (a.stream && token_stream) {
     std::vector<StreamRetargeter> chain;
-    for (const Hop& h : hops) {
+    for (const RetargetHop& h : hops) {
       RetargetOptions ho = o;
       ho.reverse = h.reverse;
       chain.emplace_back(*h.run, ho);
@@ -160,7 +139,7 @@ void run_retarget(const RetargetArgs& a) {
     int64_t lineno = 0;
     auto flush = [&] {
       if (chunk.frames.empty()) return;
-      write_frames(out_lc, run_hops(hops, chunk, o), std::cout);
+      write_frames(out_lc, retarget_chain(hops, chunk, o), std::cout);
       chunk.frames.clear();
     };
     while (std::getline(std::cin, line)) {
@@ -177,7 +156,7 @@ void run_retarget(const RetargetArgs& a) {
   const int n = std::max(1, a.samples);
   for (int i = 0; i < n; ++i) {
     o.seed = a.seed + static_cast<uint64_t>(i);
-    const kin::Motion result = run_hops(hops, motion, o);
+    const kin::Motion result = retarget_chain(hops, motion, o);
     const std::string path = variation_path(a.out, i, a.samples);
     vq::write_character_motion(out_lc, result, path);
     std::fprintf(stderr, "retarget: %s -> %s: %zu frames -> %s\n", in_lc.character->name().c_str(),

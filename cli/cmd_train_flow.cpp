@@ -8,10 +8,8 @@
 // continuous-latent variant, flow/continuous_trainer.h, which refuses data parallel options).
 #include <algorithm>
 #include <cstdio>
+#include <map>
 #include <memory>
-#include <cstdlib>
-#include <filesystem>
-#include <sstream>
 #include <string>
 
 #include "cli/command_registry.h"
@@ -21,23 +19,14 @@
 #include "flow/config.h"
 #include "flow/continuous_trainer.h"
 #include "flow/data.h"
+#include "flow/dataset_training.h"
 #include "flow/train_flow.h"
 #include "flow/trainer.h"
-#include "kinematics/dataset/dataset.h"
 
 namespace {
 
 using namespace mf;
 using namespace mf::flow;
-
-std::vector<std::string> split_commas(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ','))
-    if (!item.empty()) out.push_back(item);
-  return out;
-}
 
 struct TrainFlowArgs {
   std::string src_tok;
@@ -55,46 +44,22 @@ struct TrainFlowArgs {
 };
 
 void run_train_flow(const TrainFlowArgs& a) {
-  namespace fs = std::filesystem;
   if (a.threads > 0) set_num_threads(a.threads);
   // Under mpirun (and built with MPI): data parallel over the ranks; else this process alone.
   cli::TrainingCommunicator world = cli::make_training_communicator(a.threads, a.parallel.comm_timeout);
   Communicator& comm = world.get();
   const bool root = comm.is_root();
-  FlowConfig cfg = load_flow_config(a.config);
-  if (a.iterations > 0) {
-    cfg.train.iterations = a.iterations;
-    if (cfg.train.warmup >= a.iterations) cfg.train.warmup = a.iterations / 10;
-  }
-  if (!a.conditions.empty()) cfg.train.conditions = split_commas(a.conditions);
-  if (!a.condition_weights.empty()) {
-    cfg.train.condition_weights.clear();
-    for (const std::string& item : split_commas(a.condition_weights)) {
-      const size_t eq = item.find('=');
-      char* end = nullptr;
-      const double w = eq == std::string::npos ? 0.0 : std::strtod(item.c_str() + eq + 1, &end);
-      if (eq == std::string::npos || eq == 0 || end == item.c_str() + eq + 1 || *end != '\0')
-        throw std::invalid_argument("--condition-weights: '" + item + "' is not NAME=WEIGHT");
-      cfg.train.condition_weights[item.substr(0, eq)] = w;
-    }
-    cfg.train.validate("--condition-weights");
-  }
+  const std::map<std::string, double> weights = parse_condition_weights(a.condition_weights);
+  const FlowConfig cfg = flow_training_config(a.config, a.iterations, split_condition_list(a.conditions),
+                                              a.condition_weights.empty() ? nullptr : &weights);
   check_continuous_single_process(cfg, comm.size(), a.parallel.accumulate);  // before the data is read
-  const std::string src_abs = fs::absolute(a.src_tok).lexically_normal().string();
-  const std::string tgt_abs = fs::absolute(a.tgt_tok).lexically_normal().string();
-  FlowPair pair = load_flow_pair(src_abs, tgt_abs, cfg.train.conditions);
-  pair.condition_segments = condition_segments_of(cfg.train);
-  const kin::Dataset sds = kin::Dataset::load(a.src_data);
-  const kin::Dataset tds = kin::Dataset::load(a.tgt_data);
-  FlowTrainData data = build_flow_train_data(pair, sds, tds, cfg.train);  // latents too when train.latent is continuous
-  std::vector<std::string> names;
-  for (const auto& c : pair.conditions) names.push_back(c.name);
+  const FlowDatasetTraining t = flow_training_from_datasets(cfg, a.src_tok, a.tgt_tok, a.src_data, a.tgt_data);
+  const FlowTrainData& data = t.data;
   FlowRunOptions o;
   cli::set_training_run(o, a.out, a.resume, comm, a.parallel);
   if (!cfg.train.continuous()) cli::report_data_parallel("train-flow", comm, a.parallel.accumulate, cfg.train.batch);
-  o.identity = {{"source_tokenizer", src_abs}, {"target_tokenizer", tgt_abs},
-                {"source_character", pair.source_lc.character->name()},
-                {"target_character", pair.target_lc.character->name()}, {"conditions", names}};
+  o.identity = t.identity;
+  const std::vector<std::string> names = t.identity["conditions"];
   std::string list;
   for (const auto& n : names) list += (list.empty() ? "" : " ") + n;
   std::fprintf(stderr,

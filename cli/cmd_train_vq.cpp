@@ -18,18 +18,13 @@
 #include "nn/distributed.h"
 #include "kinematics/dataset/dataset.h"
 #include "vq/config.h"
+#include "vq/dataset_training.h"
 #include "vq/trainer.h"
 
 namespace {
 
 using namespace mf;
 using namespace mf::vq;
-
-std::string hex64(uint64_t v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "0x%016llx", static_cast<unsigned long long>(v));
-  return buf;
-}
 
 struct TrainVqArgs {
   std::string dataset_path;
@@ -49,25 +44,13 @@ void run_train_vq(const TrainVqArgs& a) {
   Communicator& comm = world.get();
   const bool root = comm.is_root();
   const kin::Dataset ds = kin::Dataset::load(a.dataset_path);
-  VqConfig cfg = load_vq_config(a.config, ds.character());
-  if (a.iterations > 0) cfg.train.iterations = a.iterations;
-  const kin::FeatureLayout& layout = ds.layout();
-  cfg.arch.input_dim = layout.dim;
-  if (a.window_stride < 1) throw std::runtime_error("--window-stride must be >= 1");
-  VqTrainData data;
-  data.train = ds.windows(kin::SplitPart::Train, static_cast<int>(cfg.train.window), a.window_stride).data;
-  if (data.train.size(0) == 0) throw std::runtime_error(a.dataset_path + ": no training windows of " +
-                                                        std::to_string(cfg.train.window) + " frames");
-  data.eval = ds.windows(kin::SplitPart::Eval, static_cast<int>(cfg.train.window), static_cast<int>(cfg.train.eval_stride)).data;
-  data.position_offset = layout.position_offset;
-  data.position_count = 3 * (layout.num_bodies - 1);
-  for (int64_t c = 0; c < data.position_count; ++c) data.position_std.push_back(ds.stats().std[data.position_offset + c]);
+  const VqDatasetTraining t = vq_training_from_dataset(ds, a.dataset_path, a.config, a.iterations, a.window_stride);
+  const VqConfig& cfg = t.cfg;
+  const VqTrainData& data = t.data;
   VqRunOptions o;
   cli::set_training_run(o, a.out, a.resume, comm, a.parallel);
   cli::report_data_parallel("train-vq", comm, a.parallel.accumulate, cfg.train.batch);
-  const double fps = ds.clips().empty() ? 30.0 : ds.clips()[0].fps;
-  o.identity = {{"character", ds.character()}, {"spec_hash", hex64(ds.spec_hash())}, {"dim", layout.dim},
-                {"fps", fps}, {"stats", ds.stats().to_json()}};
+  o.identity = t.identity;
   if (root) std::fprintf(stderr, "train-vq: %s, config %s (width %lld, codes %lld x %lld), %lld training windows, %lld held out, %d threads\n",
                ds.character().c_str(), cfg.name.c_str(), (long long)cfg.arch.width, (long long)cfg.arch.nb_code,
                (long long)cfg.arch.code_dim, (long long)data.train.size(0),
