@@ -2,7 +2,7 @@
 //  [--reverse] [--via RUN] [--steps N] [--samples N --seed S] [--candidates K] [--stitch tokens|tokens-one-pass|crossfade]
 //  [--stream]`: retargets a clip with
 // a trained codebook flow (flow/retarget.h) and writes BVH (skeleton targets) or qpos CSV
-// (MJCF targets). --via RUN chains a second model (A -> B with --model, in the direction --reverse gives;
+// (MJCF targets; OUT.npz: the qpos .npz of kinematics/character/qpos_npz.h). --via RUN chains a second model (A -> B with --model, in the direction --reverse gives;
 // B -> C with --via, whose direction follows from B). --samples N writes N variations (sampled jumps and
 // tokens, seeds S, S+1, ...) to OUT_0.ext, OUT_1.ext, ... (OUT itself when N = 1).
 // --stream reads input frames on stdin (skeleton inputs: one BVH MOTION row per line in the
@@ -171,7 +171,7 @@ void add_retarget(CLI::App& app) {
   cmd->add_option("--input", a->input, "input motion (.bvh or qpos .csv of the model's input character)");
   cmd->add_option("--condition", a->condition, "condition name (null: unconditional)")->default_val("null");
   cmd->add_option("--guidance", a->guidance, "guidance scale gamma (Eq. 10)")->default_val(1.0);
-  cmd->add_option("--out", a->out, "output motion (.bvh for skeleton targets, .csv for MJCF targets)");
+  cmd->add_option("--out", a->out, "output motion (.bvh for skeleton targets, qpos .csv or .npz for MJCF targets)");
   cmd->add_flag("--reverse", a->reverse, "run the model target -> source");
   cmd->add_option("--via", a->via, "a second train-flow run: chain the first model's output through it");
   cmd->add_option("--steps", a->steps, "Euler steps")->default_val(16);

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "kinematics/character/mjcf_character.h"
+#include "kinematics/character/qpos_npz.h"
 #include "kinematics/dataset/resample.h"
 
 namespace mf::vq {
@@ -35,9 +37,11 @@ kin::Motion read_character_motion(const kin::LoadedCharacter& lc, const std::str
 
 void write_character_motion(const kin::LoadedCharacter& lc, const kin::Motion& motion, const std::string& path) {
   const kin::MotionFileFormat format = lc.character->motion_file_format();
+  const auto* robot = dynamic_cast<const kin::MjcfCharacter*>(lc.character.get());
+  if (robot && ends_with(path, ".npz")) return kin::write_qpos_npz(path, *robot, motion);
   if (!ends_with(path, kin::motion_file_extension(format)))
     throw std::runtime_error(path + (format == kin::MotionFileFormat::Bvh ? ": skeleton characters write .bvh files"
-                                                                          : ": MJCF characters write qpos .csv files"));
+                                                                          : ": MJCF characters write qpos .csv or .npz files"));
   lc.character->write_motion_file(motion, path);
 }
 

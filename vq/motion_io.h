@@ -23,8 +23,8 @@ double tokenizer_fps(const LoadedTokenizer& tok);
 
 // A motion file for `lc`: .bvh (skeleton characters) or qpos .csv (MJCF), resampled to fps.
 kin::Motion read_character_motion(const kin::LoadedCharacter& lc, const std::string& path, double fps);
-// Writes .bvh (skeleton characters) or qpos .csv (MJCF characters); throws naming the path for
-// another extension or character kind.
+// Writes .bvh (skeleton characters) or qpos .csv or .npz (MJCF characters; the .npz schema of
+// kinematics/character/qpos_npz.h); throws naming the path for another extension or character kind.
 void write_character_motion(const kin::LoadedCharacter& lc, const kin::Motion& motion, const std::string& path);
 
 // Features of `motion` normalised and transposed: [1, D, T'] with T' = T rounded down to a
