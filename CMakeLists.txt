@@ -25,6 +25,9 @@ option(MF_FUZZ "Build the libFuzzer targets of tests/fuzz (clang)" OFF)
 option(MF_BUILD_TESTS "Build the doctest suite" ON)
 option(MF_BUILD_BENCH "Build moreflow-bench" ON)
 option(MF_BUILD_CLI "Build the moreflow program (the ThreadSanitizer build of scripts/test skips it)" ON)
+# The Python module (python/, pybind11): built when pybind11 is found. scripts/test turns it off
+# in its sanitizer builds (an instrumented module cannot load into an uninstrumented interpreter).
+option(MF_PYTHON "Build the moreflow Python module when pybind11 is found" ON)
 # Unity build: each target's sources compiled in batches of up to 8 files per translation unit,
 # so the headers' inline code (CLI11, nlohmann-json, Eigen, doctest, the standard library) is
 # compiled once per batch instead of once per file. scripts/test turns it on for its three builds;
@@ -96,6 +99,9 @@ if(MF_BUILD_CLI)
 endif()
 if(MF_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(MF_PYTHON)
+  add_subdirectory(python)
 endif()
 if(EXISTS ${PROJECT_SOURCE_DIR}/examples/CMakeLists.txt)
   add_subdirectory(examples)
