@@ -4,7 +4,8 @@
 // normalisation stats, per-clip metadata and the split. docs/datasets.md lists every array.
 // `--motions DIR` (instead of or with --npz) writes every selected clip as a motion file of the
 // dataset's character, rebuilt from its raw track: DIR/<clip>.bvh (skeleton characters) or
-// DIR/<clip>.csv (qpos CSV, MJCF characters) -- e.g. IK results to retarget or view.
+// DIR/<clip>.csv (qpos CSV, MJCF characters) -- e.g. IK results to retarget or view; with
+// --motions-npz, MJCF clips as DIR/<clip>.npz (the qpos .npz of kinematics/character/qpos_npz.h).
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -27,6 +28,7 @@ struct ExportArgs {
   std::vector<std::string> roots;
   bool stored = false;
   bool no_raw = false;
+  bool motions_npz = false;
 };
 
 void run_export(const ExportArgs& a) {
@@ -35,15 +37,18 @@ void run_export(const ExportArgs& a) {
   if (!a.motions_dir.empty()) {
     const LoadedCharacter lc = load_character_by_name(d.character(), search_paths_with_env({a.roots.begin(), a.roots.end()}));
     const MotionFileFormat format = lc.character->motion_file_format();
+    if (a.motions_npz && format != MotionFileFormat::QposCsv)
+      throw std::invalid_argument("--motions-npz: " + d.character() + " is not an MJCF character (its clips are BVH)");
+    const std::string extension = a.motions_npz ? ".npz" : motion_file_extension(format);
     std::filesystem::create_directories(a.motions_dir);
     int written = 0;
     for (int i : d.clip_indices(parse_split_part(a.part), a.category)) {
-      const std::string path = (std::filesystem::path(a.motions_dir) / (d.clips()[i].name + motion_file_extension(format))).string();
+      const std::string path = (std::filesystem::path(a.motions_dir) / (d.clips()[i].name + extension)).string();
       mf::vq::write_character_motion(lc, motion_from_raw_track(*lc.character, d, i), path);
       ++written;
     }
-    std::printf("wrote %d %s motion files of %s to %s\n", written, motion_file_format_name(format), d.character().c_str(),
-                a.motions_dir.c_str());
+    std::printf("wrote %d %s motion files of %s to %s\n", written, a.motions_npz ? "qpos .npz" : motion_file_format_name(format),
+                d.character().c_str(), a.motions_dir.c_str());
     if (a.npz.empty()) return;
   }
   NpzExportOptions opt;
@@ -68,6 +73,9 @@ void add_export(CLI::App& app) {
   cmd->add_option("--category", a->category, "only clips with this category tag (e.g. locomotion, upper-body)");
   cmd->add_flag("--store", a->stored, "do not compress the members (np.savez instead of np.savez_compressed)");
   cmd->add_flag("--no-raw", a->no_raw, "leave out the raw pose tracks");
+  cmd->add_flag("--motions-npz", a->motions_npz,
+                "--motions of an MJCF dataset: qpos .npz files (fps, root_pos, root_quat wxyz, joint_names, joint_pos, "
+                "body poses; README \"Python\") instead of qpos .csv");
   cmd->callback([a] { run_export(*a); });
 }
 

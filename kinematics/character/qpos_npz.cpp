@@ -1,6 +1,7 @@
 // write_qpos_npz: a robot motion as the .npz of qpos_npz.h.
 #include "kinematics/character/qpos_npz.h"
 
+#include <algorithm>
 #include <stdexcept>
 #include <vector>
 

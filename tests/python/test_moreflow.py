@@ -280,6 +280,19 @@ class MoreflowTest(unittest.TestCase):
             "--guidance", "2", "--out", self.path("cli.npz"))
         self.assertEqual(read(self.path("py.npz")), read(self.path("cli.npz")))
 
+    def test_export_motions_npz(self):
+        out = self.path("export-npz")
+        cli("export", self.path("sh.mfd"), "--motions", out, "--motions-npz", "--split", "target")
+        d = moreflow.Dataset(self.path("sh.mfd"))
+        clips = d.clips("target")
+        self.assertEqual(sorted(os.listdir(out)), sorted(c["name"] + ".npz" for c in clips))
+        z = np.load(os.path.join(out, clips[0]["name"] + ".npz"))
+        m = d.motion(clips[0]["index"])
+        np.testing.assert_array_equal(z["qpos"], m.qpos)
+        self.assertEqual(z["fps"][0], m.fps)
+        pos, _ = self.robot.forward_kinematics(m)
+        np.testing.assert_array_equal(z["body_pos_w"], pos)  # the CLI's FK = the module's
+
     def test_model_file(self):
         cli("export-model", self.path("flow"), "--out", self.path("flow.mfm"))
         f = moreflow.ModelFile(self.path("flow.mfm"))
