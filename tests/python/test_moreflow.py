@@ -189,6 +189,18 @@ class MoreflowTest(unittest.TestCase):
                               verbose=False, callback=stop_at_2)
         self.assertEqual(seen, [1, 2])
 
+    def test_ctrl_c_stops_training(self):
+        import signal
+        import threading
+        timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+        timer.start()
+        try:
+            with self.assertRaises(KeyboardInterrupt):
+                moreflow.train_vq(self.path("human.mfd"), self.path("vq-interrupted"), config="demo", iterations=100000,
+                                  verbose=False)
+        finally:
+            timer.cancel()
+
     # --- models ---
 
     def test_tokenizer(self):
