@@ -11,7 +11,6 @@ works (its target need not be T1; the .npz needs an MJCF target). RUN may also b
 .mfm (`moreflow export-model RUN --out model.mfm`).
 """
 import argparse
-import os
 
 import numpy as np
 
@@ -28,10 +27,7 @@ p.add_argument("--condition", default="root-vel")
 p.add_argument("--guidance", type=float, default=2.0)
 a = p.parse_args()
 
-roots = [os.path.abspath(d) for d in (a.models_root or ["../shared/data", "../shared/data/models"])]
-# A run finds its characters' files through $MOREFLOW_MODELS_ROOT, as `moreflow retarget` does.
-os.environ.setdefault("MOREFLOW_MODELS_ROOT", ":".join(roots))
-r = moreflow.Retargeter(a.run, models_root=roots)
+r = moreflow.Retargeter(a.run, models_root=a.models_root or ["../shared/data", "../shared/data/models"])
 clip = r.source.read_motion(a.clip, fps=r.fps)
 robot = r.retarget(clip, condition=a.condition, guidance=a.guidance)
 qpos = robot.qpos  # [T, nq]: root x y z, root quaternion w x y z, then the joints in MuJoCo order

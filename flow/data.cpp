@@ -9,14 +9,15 @@
 
 namespace mf::flow {
 
-FlowPair load_flow_pair(const std::string& src_path, const std::string& tgt_path, const std::vector<std::string>& names) {
+FlowPair load_flow_pair(const std::string& src_path, const std::string& tgt_path, const std::vector<std::string>& names,
+                        const kin::SpecSearchPaths& search) {
   FlowPair p;
   p.source_tok = vq::load_tokenizer(src_path);
   p.target_tok = vq::load_tokenizer(tgt_path);
   p.source_tok.model->freeze();
   p.target_tok.model->freeze();
-  p.source_lc = vq::load_tokenizer_character(p.source_tok);
-  p.target_lc = vq::load_tokenizer_character(p.target_tok);
+  p.source_lc = vq::load_tokenizer_character(p.source_tok, search);
+  p.target_lc = vq::load_tokenizer_character(p.target_tok, search);
   p.source_stats = vq::tokenizer_stats(p.source_tok);
   p.target_stats = vq::tokenizer_stats(p.target_tok);
   const double fs = vq::tokenizer_fps(p.source_tok), ft = vq::tokenizer_fps(p.target_tok);

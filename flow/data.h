@@ -49,9 +49,10 @@ int64_t condition_segments_of(const FlowTrainOptions& train);
 
 // Loads both tokenizers (frozen, eval mode) and their characters, and builds the condition set
 // (names empty: the target spec's list). Throws naming the tokenizer path when the two
-// tokenizers disagree on fps or window length.
+// tokenizers disagree on fps or window length. The characters' files are searched in `search`
+// then $MOREFLOW_MODELS_ROOT (vq::load_tokenizer_character).
 FlowPair load_flow_pair(const std::string& source_tokenizer, const std::string& target_tokenizer,
-                        const std::vector<std::string>& condition_names);
+                        const std::vector<std::string>& condition_names, const kin::SpecSearchPaths& search = {});
 
 // Tokens and condition features of windows [N, D, W] (normalised, channel-first) of one side;
 // with_latents: also the encoder's pre-quantisation latents [N, C_code, L] (continuous variant).

@@ -14,14 +14,14 @@
 
 namespace mf::flow {
 
-FlowRun load_flow_run(const std::string& path) {
+FlowRun load_flow_run(const std::string& path, const kin::SpecSearchPaths& search) {
   const auto [ck, file] = load_run_checkpoint(path, "flow", "flow", "train-flow");
   FlowRun r;
   r.path = file;
   r.config = ck.config;
   const nlohmann::json& id = ck.config.at("identity");
   r.pair = load_flow_pair(id.at("source_tokenizer").get<std::string>(), id.at("target_tokenizer").get<std::string>(),
-                          id.at("conditions").get<std::vector<std::string>>());
+                          id.at("conditions").get<std::vector<std::string>>(), search);
   {
     const nlohmann::json& t = ck.config.at("train");
     r.pair.condition_segments = t.value("segment_condition", false) ? t.value("coupling_segments", int64_t{1}) : 1;

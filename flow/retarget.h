@@ -56,8 +56,9 @@ struct FlowRun {
   KappaScheduler kappa;
 };
 // A train-flow run directory (its latest checkpoint) or a checkpoint file. The tokenizers are
-// found through the paths recorded at training time. Throws naming the path.
-FlowRun load_flow_run(const std::string& run_dir_or_checkpoint);
+// found through the paths recorded at training time, the characters' files in `search` then
+// $MOREFLOW_MODELS_ROOT. Throws naming the path.
+FlowRun load_flow_run(const std::string& run_dir_or_checkpoint, const kin::SpecSearchPaths& search = {});
 
 enum class Stitching { tokens, tokens_one_pass, crossfade };
 // "tokens" / "tokens-one-pass" / "crossfade"; throws std::invalid_argument naming the accepted values.

@@ -249,15 +249,16 @@ bool ends_with(const std::string& s, const std::string& suffix) {
 
 PyRetargeter load_retargeter(const std::string& path, const std::vector<std::string>& roots, int threads) {
   PyRetargeter r;
+  kin::SpecSearchPaths search;
+  search.roots.assign(roots.begin(), roots.end());
   if (ends_with(path, ".mfm")) {
     r.file = std::make_shared<PyModelFile>(open_model_file(path, threads, false));
-    std::vector<std::filesystem::path> extra(roots.begin(), roots.end());
-    const kin::SpecSearchPaths search = kin::search_paths_with_env(extra);
+    search = kin::search_paths_with_env(search.roots);
     r.source = std::make_shared<kin::LoadedCharacter>(kin::load_character_by_name(r.file->character(MF_SOURCE), search));
     r.target = std::make_shared<kin::LoadedCharacter>(kin::load_character_by_name(r.file->character(MF_TARGET), search));
     return r;
   }
-  r.run = std::make_shared<flow::FlowRun>(flow::load_flow_run(path));
+  r.run = std::make_shared<flow::FlowRun>(flow::load_flow_run(path, search));
   r.source = std::shared_ptr<const kin::LoadedCharacter>(r.run, &r.run->pair.source_lc);
   r.target = std::shared_ptr<const kin::LoadedCharacter>(r.run, &r.run->pair.target_lc);
   return r;
@@ -386,9 +387,9 @@ py::tuple retarget_window(const PyRetargeter& r, const CArray<float>& features, 
 void bind_retargeter(py::module_& m) {
   py::class_<PyRetargeter>(m, "Retargeter",
                            "A trained codebook flow: a train-flow run directory (or checkpoint), or an exported .mfm "
-                           "model file. A run finds its characters' files through $MOREFLOW_MODELS_ROOT (as `moreflow "
-                           "retarget` does); models_root and threads apply to an .mfm (the characters it names, the C "
-                           "library's threads). One Retargeter per Python thread.")
+                           "model file. models_root: folders the characters' files (capture skeletons, robot MJCF) are "
+                           "found in, then $MOREFLOW_MODELS_ROOT; threads: an .mfm's (the C library's). One Retargeter "
+                           "per Python thread.")
       .def(py::init(&load_retargeter), py::arg("path"), py::arg("models_root") = std::vector<std::string>{},
            py::arg("threads") = 1)
       .def_property_readonly("source", [](const PyRetargeter& r) { return PyCharacter{r.source}; })

@@ -29,9 +29,8 @@ condition features, float32 for motion features, int32 for codes.
 
 Example (a trained human -> T1 run; README "Python"):
 
-  import os, moreflow
-  os.environ.setdefault("MOREFLOW_MODELS_ROOT", "../shared/data:../shared/data/models")
-  r = moreflow.Retargeter("runs/flow-human-t1")
+  import moreflow
+  r = moreflow.Retargeter("runs/flow-human-t1", models_root=["../shared/data", "../shared/data/models"])
   walk = r.source.read_motion("walk.bvh", fps=r.fps)
   t1 = r.retarget(walk, condition="root-vel", guidance=2.0)
   qpos = t1.qpos                      # [T, nq], MuJoCo order
