@@ -72,6 +72,22 @@ int64_t continuous_code_dim(const FlowPair& pair) {
   return cs;
 }
 
+namespace {
+
+// The segment condition's input: [whole-window Phi ; the S segments' Phi] per row.
+// phi [N, dim], segments [N, S dim], both contiguous -> [N, (1 + S) dim]
+Tensor window_and_segment_features(const Tensor& phi, const Tensor& segments) {
+  const int64_t n = phi.size(0), dim = phi.size(1), w = segments.size(1), wi = dim + w;
+  Tensor out = Tensor::empty({n, wi});
+  for (int64_t i = 0; i < n; ++i) {
+    std::copy(phi.data() + i * dim, phi.data() + (i + 1) * dim, out.data() + i * wi);
+    std::copy(segments.data() + i * w, segments.data() + (i + 1) * w, out.data() + i * wi + dim);
+  }
+  return out;
+}
+
+}  // namespace
+
 FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& windows, bool with_latents,
                         int64_t segments) {
   const vq::LoadedTokenizer& tok = target_side ? pair.target_tok : pair.source_tok;
@@ -128,18 +144,9 @@ FlowSide make_flow_side(const FlowPair& pair, bool target_side, const Tensor& wi
     }
   }
   if (pair.condition_segments > 1) {
-    // the condition input: [whole-window Phi ; the S segments' Phi] per row
     side.input_features.resize(pair.conditions.size());
-    for (size_t c = 1; c < pair.conditions.size(); ++c) {
-      const int64_t dim = side.features[c].size(1), w = segments * dim, wi = dim + w;
-      Tensor in = Tensor::empty({N, wi});
-      for (int64_t i = 0; i < N; ++i) {
-        std::copy(side.features[c].data() + i * dim, side.features[c].data() + (i + 1) * dim, in.data() + i * wi);
-        std::copy(side.segment_features[c].data() + i * w, side.segment_features[c].data() + (i + 1) * w,
-                  in.data() + i * wi + dim);
-      }
-      side.input_features[c] = in;
-    }
+    for (size_t c = 1; c < pair.conditions.size(); ++c)
+      side.input_features[c] = window_and_segment_features(side.features[c], side.segment_features[c]);
   }
   return side;
 }
@@ -171,14 +178,7 @@ Tensor condition_input_features(const FlowPair& pair, bool input_is_target, cons
   const Tensor phi = kin::condition_features(xw, stats, character, term, pair.fps).contiguous();
   const int64_t S = pair.condition_segments;
   if (S <= 1) return phi;
-  const Tensor seg = segment_condition_features(xw, stats, character, term, pair.fps, S);
-  const int64_t n = phi.size(0), dim = phi.size(1), w = seg.size(1);
-  Tensor out = Tensor::empty({n, dim + w});
-  for (int64_t i = 0; i < n; ++i) {
-    std::copy(phi.data() + i * dim, phi.data() + (i + 1) * dim, out.data() + i * (dim + w));
-    std::copy(seg.data() + i * w, seg.data() + (i + 1) * w, out.data() + i * (dim + w) + dim);
-  }
-  return out;
+  return window_and_segment_features(phi, segment_condition_features(xw, stats, character, term, pair.fps, S));
 }
 
 int64_t condition_input_dim(const FlowPair& pair, int64_t c) {
