@@ -28,11 +28,7 @@ void check_options(const AdamWOptions& o) {
 using AdamWKernel = void (*)(float*, float*, float*, const float*, int64_t, const AdamWConstants&);
 
 AdamWKernel adamw_kernel_for(Isa isa) {
-  switch (isa) {
-    case Isa::Avx512: return isa_avx512::adamw_update_kernel;
-    case Isa::Avx2: return isa_avx2::adamw_update_kernel;
-    default: return isa_scalar::adamw_update_kernel;
-  }
+  return per_isa(isa, isa_scalar::adamw_update_kernel, isa_avx2::adamw_update_kernel, isa_avx512::adamw_update_kernel);
 }
 
 }  // namespace

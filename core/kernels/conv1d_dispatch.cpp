@@ -46,6 +46,34 @@ void gather_channel_major(T* dst, const T* src, int64_t C, int64_t To, int64_t n
   });
 }
 
+// The workspace's two blocks: col [C_in*K, nb_max*To] (im2col of a chunk, or its gradient), then
+// rows [C_out, nb_max*To] (the chunk's output or output gradient, channel-major).
+template <class T>
+struct ChunkWorkspace {
+  T* col;
+  T* rows;
+};
+template <class T>
+ChunkWorkspace<T> split_workspace(T* workspace, const Conv1dGeometry& g) {
+  return {workspace, workspace + g.in_channels * g.kernel_size * g.chunk_samples() * g.out_length()};
+}
+
+// f(n0, nb) for the sample chunks [n0, n0 + nb) of the batch, nb <= chunk_samples(), in order.
+template <class F>
+void for_each_sample_chunk(const Conv1dGeometry& g, F&& f) {
+  const int64_t nb_max = g.chunk_samples();
+  for (int64_t n0 = 0; n0 < g.batch; n0 += nb_max) f(n0, std::min(nb_max, g.batch - n0));
+}
+
+// dy's chunk [n0, n0 + nb) as [C_out, nb*To]: dy[n0] itself for one sample, else gathered into buf.
+template <class T>
+const T* channel_major_dy(T* buf, const T* dy, const Conv1dGeometry& g, int64_t n0, int64_t nb) {
+  const int64_t Co = g.out_channels, To = g.out_length();
+  if (nb == 1) return dy + n0 * Co * To;
+  gather_channel_major(buf, dy, Co, To, n0, nb);
+  return buf;
+}
+
 }  // namespace
 
 int64_t Conv1dGeometry::chunk_samples() const {
@@ -97,21 +125,30 @@ void conv1d_col2im(T* dx, const T* col, const Conv1dGeometry& g, int64_t n0, int
   });
 }
 
+namespace {
+
+// x's chunk [n0, n0 + nb) as the im2col matrix [C_in*K, nb*To]: x[n0] itself for a pointwise conv
+// of one sample, else conv1d_im2col into col.
+template <class T>
+const T* im2col_chunk(T* col, const T* x, const Conv1dGeometry& g, int64_t n0, int64_t nb) {
+  if (is_pointwise(g) && nb == 1) return x + n0 * g.in_channels * g.in_length;
+  conv1d_im2col(col, x, g, n0, nb);
+  return col;
+}
+
+}  // namespace
+
 template <class T>
 void conv1d_forward(T* y, const T* x, const T* w, const T* bias, const Conv1dGeometry& g, T* workspace) {
   const int64_t To = g.out_length(), CK = g.in_channels * g.kernel_size, Co = g.out_channels;
-  const int64_t nb_max = g.chunk_samples();
-  T* col = workspace;                    // [C_in*K, nb*To]
-  T* ybuf = workspace + CK * nb_max * To;  // [C_out, nb*To]
-  for (int64_t n0 = 0; n0 < g.batch; n0 += nb_max) {
-    const int64_t nb = std::min(nb_max, g.batch - n0), cols = nb * To;
-    const T* B = col;
-    if (is_pointwise(g) && nb == 1) B = x + n0 * g.in_channels * g.in_length;
-    else conv1d_im2col(col, x, g, n0, nb);
-    // With one sample per chunk ybuf's layout [C_out, To] is y[n0]'s: write there directly.
-    T* Y = nb == 1 ? y + n0 * Co * To : ybuf;
+  const ChunkWorkspace<T> ws = split_workspace(workspace, g);
+  for_each_sample_chunk(g, [&](int64_t n0, int64_t nb) {
+    const int64_t cols = nb * To;
+    const T* B = im2col_chunk(ws.col, x, g, n0, nb);
+    // With one sample per chunk the rows block's layout [C_out, To] is y[n0]'s: write there directly.
+    T* Y = nb == 1 ? y + n0 * Co * To : ws.rows;
     gemm(false, false, Co, cols, CK, T(1), w, CK, B, cols, T(0), Y, cols);
-    // y[n0 + n, co, :] = ybuf[co, n*To : (n+1)*To] + bias[co]
+    // y[n0 + n, co, :] = Y[co, n*To : (n+1)*To] + bias[co]
     parallel_for(Co, worth_parallel(Co * cols), [&](int64_t co) {
       const T b = bias ? bias[co] : T(0);
       for (int64_t n = 0; n < nb; ++n) {
@@ -122,30 +159,26 @@ void conv1d_forward(T* y, const T* x, const T* w, const T* bias, const Conv1dGeo
           for (int64_t t = 0; t < To; ++t) dst[t] += b;
       }
     });
-  }
+  });
 }
 
 template <class T>
 void conv1d_backward_input(T* dx, const T* dy, const T* w, const Conv1dGeometry& g, T* workspace) {
   const int64_t To = g.out_length(), CK = g.in_channels * g.kernel_size, Co = g.out_channels;
-  const int64_t nb_max = g.chunk_samples();
-  T* dcol = workspace;                     // [C_in*K, nb*To]
-  T* dybuf = workspace + CK * nb_max * To;  // [C_out, nb*To]
-  for (int64_t n0 = 0; n0 < g.batch; n0 += nb_max) {
-    const int64_t nb = std::min(nb_max, g.batch - n0), cols = nb * To;
-    const T* DY = dybuf;
-    if (nb == 1) DY = dy + n0 * Co * To;
-    else gather_channel_major(dybuf, dy, Co, To, n0, nb);
+  const ChunkWorkspace<T> ws = split_workspace(workspace, g);
+  for_each_sample_chunk(g, [&](int64_t n0, int64_t nb) {
+    const int64_t cols = nb * To;
+    const T* DY = channel_major_dy(ws.rows, dy, g, n0, nb);
     if (is_pointwise(g) && nb == 1) {
       // dx[n0] [C_in, T] += w^T [C_in, C_out] · dy[n0] [C_out, T]
       gemm(true, false, g.in_channels, cols, Co, T(1), w, CK, DY, cols, T(1), dx + n0 * g.in_channels * g.in_length,
            cols);
     } else {
-      // dcol [C_in*K, cols] = w^T · dybuf, then scatter-add into dx
-      gemm(true, false, CK, cols, Co, T(1), w, CK, DY, cols, T(0), dcol, cols);
-      conv1d_col2im(dx, dcol, g, n0, nb);
+      // col [C_in*K, cols] = w^T · dy chunk, then scatter-add into dx
+      gemm(true, false, CK, cols, Co, T(1), w, CK, DY, cols, T(0), ws.col, cols);
+      conv1d_col2im(dx, ws.col, g, n0, nb);
     }
-  }
+  });
 }
 
 template <class T>
@@ -163,20 +196,14 @@ void conv1d_backward_weight(T* dw, T* dbias, const T* dy, const T* x, const Conv
     });
   }
   if (!dw) return;
-  const int64_t nb_max = g.chunk_samples();
-  T* col = workspace;                      // [C_in*K, nb*To]
-  T* dybuf = workspace + CK * nb_max * To;  // [C_out, nb*To]
-  for (int64_t n0 = 0; n0 < g.batch; n0 += nb_max) {
-    const int64_t nb = std::min(nb_max, g.batch - n0), cols = nb * To;
-    const T* DY = dybuf;
-    if (nb == 1) DY = dy + n0 * Co * To;
-    else gather_channel_major(dybuf, dy, Co, To, n0, nb);
-    const T* B = col;
-    if (is_pointwise(g) && nb == 1) B = x + n0 * g.in_channels * g.in_length;
-    else conv1d_im2col(col, x, g, n0, nb);
-    // dw [C_out, C_in*K] += dybuf [C_out, cols] · col^T; chunks accumulate in sample order.
+  const ChunkWorkspace<T> ws = split_workspace(workspace, g);
+  for_each_sample_chunk(g, [&](int64_t n0, int64_t nb) {
+    const int64_t cols = nb * To;
+    const T* DY = channel_major_dy(ws.rows, dy, g, n0, nb);
+    const T* B = im2col_chunk(ws.col, x, g, n0, nb);
+    // dw [C_out, C_in*K] += dy chunk [C_out, cols] · col^T; chunks accumulate in sample order.
     gemm(false, true, Co, CK, cols, T(1), DY, cols, B, cols, T(1), dw, CK);
-  }
+  });
 }
 
 template <class T>

@@ -13,12 +13,7 @@
 namespace mf {
 
 const ElementwiseIsaKernels& elementwise_isa_kernels() {
-  switch (active_isa()) {
-    case Isa::Avx512: return isa_avx512::kElementwiseKernels;
-    case Isa::Avx2: return isa_avx2::kElementwiseKernels;
-    case Isa::Scalar: break;
-  }
-  return isa_scalar::kElementwiseKernels;
+  return per_isa(active_isa(), isa_scalar::kElementwiseKernels, isa_avx2::kElementwiseKernels, isa_avx512::kElementwiseKernels);
 }
 
 namespace {

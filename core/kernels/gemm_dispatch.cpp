@@ -35,12 +35,7 @@
 namespace mf {
 
 const SgemmIsaKernels& sgemm_isa_kernels() {
-  switch (active_isa()) {
-    case Isa::Avx512: return isa_avx512::kSgemmKernels;
-    case Isa::Avx2: return isa_avx2::kSgemmKernels;
-    case Isa::Scalar: break;
-  }
-  return isa_scalar::kSgemmKernels;
+  return per_isa(active_isa(), isa_scalar::kSgemmKernels, isa_avx2::kSgemmKernels, isa_avx512::kSgemmKernels);
 }
 
 namespace {

@@ -25,4 +25,15 @@ std::vector<Isa> available_isas();
 // Forces a level (must be <= cpu_max_isa(), else throws). Not thread-safe: tests only.
 void set_isa_for_testing(Isa isa);
 
+// Of a kernel family's three per-ISA copies (a table or a function), the one that `isa` runs.
+template <class T>
+const T& per_isa(Isa isa, const T& scalar, const T& avx2, const T& avx512) {
+  switch (isa) {
+    case Isa::Avx512: return avx512;
+    case Isa::Avx2: return avx2;
+    case Isa::Scalar: break;
+  }
+  return scalar;
+}
+
 }  // namespace mf

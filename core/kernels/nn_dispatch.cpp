@@ -19,12 +19,7 @@
 namespace mf {
 
 const NnRowKernels& nn_row_kernels() {
-  switch (active_isa()) {
-    case Isa::Avx512: return isa_avx512::kNnRowKernels;
-    case Isa::Avx2: return isa_avx2::kNnRowKernels;
-    case Isa::Scalar: break;
-  }
-  return isa_scalar::kNnRowKernels;
+  return per_isa(active_isa(), isa_scalar::kNnRowKernels, isa_avx2::kNnRowKernels, isa_avx512::kNnRowKernels);
 }
 
 namespace {
@@ -46,6 +41,39 @@ void for_row_blocks(int64_t rows, int64_t cost_per_row, F&& f) {
   }
 }
 
+// A row kernel of the table over row blocks of D-wide rows: y from x (forward), or dx += f(dy, y)
+// (the softmax-family backwards); cost_per_row as for_row_blocks.
+using RowForwardKernel = void (*)(float* y, const float* x, int64_t rows, int64_t D);
+using RowBackwardKernel = void (*)(float* dx, const float* dy, const float* y, int64_t rows, int64_t D);
+void run_rows(RowForwardKernel kernel, float* y, const float* x, int64_t rows, int64_t D, int64_t cost_per_row) {
+  for_row_blocks(rows, cost_per_row, [&](int64_t r0, int64_t r1) { kernel(y + r0 * D, x + r0 * D, r1 - r0, D); });
+}
+void run_rows(RowBackwardKernel kernel, float* dx, const float* dy, const float* y, int64_t rows, int64_t D,
+              int64_t cost_per_row) {
+  for_row_blocks(rows, cost_per_row,
+                 [&](int64_t r0, int64_t r1) { kernel(dx + r0 * D, dy + r0 * D, y + r0 * D, r1 - r0, D); });
+}
+
+// The double references' row loop of a backward: f(dx_r, dy_r, y_r), each [D], for every row r.
+template <class F>
+void for_each_backward_row(double* dx, const double* dy, const double* y, int64_t rows, int64_t D, F&& f) {
+  for (int64_t r = 0; r < rows; ++r) f(dx + r * D, dy + r * D, y + r * D);
+}
+
+// max_j x[j] over a row [D] (-inf for D = 0)
+double row_max(const double* x, int64_t D) {
+  double m = -std::numeric_limits<double>::infinity();
+  for (int64_t j = 0; j < D; ++j) m = std::max(m, x[j]);
+  return m;
+}
+// log sum_j exp(x[j]) = m + log sum_j exp(x[j] - m), m = row_max(x); D > 0
+double row_logsumexp(const double* x, int64_t D) {
+  const double m = row_max(x, D);
+  double s = 0;
+  for (int64_t j = 0; j < D; ++j) s += std::exp(x[j] - m);
+  return m + std::log(s);
+}
+
 // A scratch block from the pool, returned on scope exit.
 template <class T>
 struct PoolScratch {
@@ -65,15 +93,13 @@ struct PoolScratch {
 // softmax / log_softmax / logsumexp
 
 void softmax_forward(float* y, const float* x, int64_t rows, int64_t D) {
-  const NnRowKernels& k = nn_row_kernels();
-  for_row_blocks(rows, 4 * D, [&](int64_t r0, int64_t r1) { k.softmax_forward_rows(y + r0 * D, x + r0 * D, r1 - r0, D); });
+  run_rows(nn_row_kernels().softmax_forward_rows, y, x, rows, D, 4 * D);
 }
 void softmax_forward(double* y, const double* x, int64_t rows, int64_t D) {
   for (int64_t r = 0; r < rows; ++r) {
     const double* xr = x + r * D;  // [D]
     double* yr = y + r * D;        // [D]
-    double m = -std::numeric_limits<double>::infinity();
-    for (int64_t j = 0; j < D; ++j) m = std::max(m, xr[j]);
+    const double m = row_max(xr, D);
     double s = 0;
     for (int64_t j = 0; j < D; ++j) s += (yr[j] = std::exp(xr[j] - m));
     for (int64_t j = 0; j < D; ++j) yr[j] /= s;
@@ -81,53 +107,38 @@ void softmax_forward(double* y, const double* x, int64_t rows, int64_t D) {
 }
 
 void softmax_backward(float* dx, const float* dy, const float* y, int64_t rows, int64_t D) {
-  const NnRowKernels& k = nn_row_kernels();
-  for_row_blocks(rows, 3 * D, [&](int64_t r0, int64_t r1) {
-    k.softmax_backward_rows(dx + r0 * D, dy + r0 * D, y + r0 * D, r1 - r0, D);
-  });
+  run_rows(nn_row_kernels().softmax_backward_rows, dx, dy, y, rows, D, 3 * D);
 }
 void softmax_backward(double* dx, const double* dy, const double* y, int64_t rows, int64_t D) {
-  for (int64_t r = 0; r < rows; ++r) {
-    const double *dyr = dy + r * D, *yr = y + r * D;
-    double* dxr = dx + r * D;
+  for_each_backward_row(dx, dy, y, rows, D, [D](double* dxr, const double* dyr, const double* yr) {
     double s = 0;
     for (int64_t j = 0; j < D; ++j) s += dyr[j] * yr[j];
     for (int64_t j = 0; j < D; ++j) dxr[j] += yr[j] * (dyr[j] - s);
-  }
+  });
 }
 
 void log_softmax_forward(float* y, const float* x, int64_t rows, int64_t D) {
-  const NnRowKernels& k = nn_row_kernels();
-  for_row_blocks(rows, 4 * D, [&](int64_t r0, int64_t r1) { k.log_softmax_forward_rows(y + r0 * D, x + r0 * D, r1 - r0, D); });
+  run_rows(nn_row_kernels().log_softmax_forward_rows, y, x, rows, D, 4 * D);
 }
 void log_softmax_forward(double* y, const double* x, int64_t rows, int64_t D) {
   if (D <= 0) return;
   for (int64_t r = 0; r < rows; ++r) {
     const double* xr = x + r * D;
     double* yr = y + r * D;
-    double m = -std::numeric_limits<double>::infinity();
-    for (int64_t j = 0; j < D; ++j) m = std::max(m, xr[j]);
-    double s = 0;
-    for (int64_t j = 0; j < D; ++j) s += std::exp(xr[j] - m);
-    const double lse = m + std::log(s);
+    const double lse = row_logsumexp(xr, D);
     for (int64_t j = 0; j < D; ++j) yr[j] = xr[j] - lse;
   }
 }
 
 void log_softmax_backward(float* dx, const float* dy, const float* y, int64_t rows, int64_t D) {
-  const NnRowKernels& k = nn_row_kernels();
-  for_row_blocks(rows, 4 * D, [&](int64_t r0, int64_t r1) {
-    k.log_softmax_backward_rows(dx + r0 * D, dy + r0 * D, y + r0 * D, r1 - r0, D);
-  });
+  run_rows(nn_row_kernels().log_softmax_backward_rows, dx, dy, y, rows, D, 4 * D);
 }
 void log_softmax_backward(double* dx, const double* dy, const double* y, int64_t rows, int64_t D) {
-  for (int64_t r = 0; r < rows; ++r) {
-    const double *dyr = dy + r * D, *yr = y + r * D;
-    double* dxr = dx + r * D;
+  for_each_backward_row(dx, dy, y, rows, D, [D](double* dxr, const double* dyr, const double* yr) {
     double s = 0;
     for (int64_t j = 0; j < D; ++j) s += dyr[j];
     for (int64_t j = 0; j < D; ++j) dxr[j] += dyr[j] - std::exp(yr[j]) * s;
-  }
+  });
 }
 
 void logsumexp_forward(float* lse, const float* x, int64_t rows, int64_t D) {
@@ -136,14 +147,7 @@ void logsumexp_forward(float* lse, const float* x, int64_t rows, int64_t D) {
 }
 void logsumexp_forward(double* lse, const double* x, int64_t rows, int64_t D) {
   if (D <= 0) return;
-  for (int64_t r = 0; r < rows; ++r) {
-    const double* xr = x + r * D;
-    double m = -std::numeric_limits<double>::infinity();
-    for (int64_t j = 0; j < D; ++j) m = std::max(m, xr[j]);
-    double s = 0;
-    for (int64_t j = 0; j < D; ++j) s += std::exp(xr[j] - m);
-    lse[r] = m + std::log(s);
-  }
+  for (int64_t r = 0; r < rows; ++r) lse[r] = row_logsumexp(x + r * D, D);
 }
 
 void softmax_from_lse_accumulate(float* dx, const float* x, const float* lse, const float* coef, int64_t rows,
