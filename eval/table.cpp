@@ -8,6 +8,8 @@
 #include <limits>
 #include <stdexcept>
 
+#include "kinematics/formats/json_file.h"
+
 namespace mf::eval {
 
 namespace {
@@ -137,15 +139,7 @@ void write_table_json(const EvalTable& table, const std::string& path) {
 }
 
 EvalTable read_table_json(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(path + ": cannot open");
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::exception& e) {
-    throw std::runtime_error(path + ": " + e.what());
-  }
-  return table_from_json(j, path);
+  return table_from_json(kin::read_json_file(path, "the eval table"), path);
 }
 
 std::string category_label(const std::string& c) {

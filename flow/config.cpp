@@ -3,13 +3,11 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <set>
-#include <sstream>
 #include <stdexcept>
 #include <string_view>
 
-#include "kinematics/formats/embedded_assets.h"
+#include "kinematics/formats/json_file.h"
 #include "nn/json_integer.h"
 
 namespace mf::flow {
@@ -201,34 +199,12 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
   return c;
 }
 
-std::string builtin_flow_config_text(const std::string& name) {
-  std::string_view text = mf::kin::embedded_asset("configs/flow-" + name + ".json");
-  return std::string(text);  // empty when there is no such built-in config
-}
+std::string builtin_flow_config_text(const std::string& name) { return kin::builtin_config_text("flow", name); }
 
 FlowConfig load_flow_config(const std::string& name_or_path) {
-  const bool is_path = name_or_path.size() > 5 && name_or_path.substr(name_or_path.size() - 5) == ".json";
-  std::string text, origin;
-  if (is_path) {
-    std::ifstream in(name_or_path);
-    if (!in) throw std::runtime_error(name_or_path + ": cannot open the flow config");
-    std::stringstream ss;
-    ss << in.rdbuf();
-    text = ss.str();
-    origin = name_or_path;
-  } else {
-    text = builtin_flow_config_text(name_or_path);
-    origin = "flow config '" + name_or_path + "'";
-    if (text.empty())
-      throw std::invalid_argument(origin + ": no built-in config of that name (expected paper, cpu, cpu-continuous or a .json path)");
-  }
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {
-    throw std::invalid_argument(origin + ": not valid JSON: " + e.what());
-  }
-  return parse_flow_config(j, origin);
+  const kin::NamedConfigJson c =
+      kin::read_named_config_json("flow", name_or_path, "paper, cpu, cpu-continuous or a .json path");
+  return parse_flow_config(c.json, c.origin);
 }
 
 }  // namespace mf::flow

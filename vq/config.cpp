@@ -1,12 +1,10 @@
 // Tokenizer config parsing (see config.h).
 #include "vq/config.h"
 
-#include <fstream>
 #include <set>
-#include <sstream>
 #include <stdexcept>
 
-#include "kinematics/formats/embedded_assets.h"
+#include "kinematics/formats/json_file.h"
 #include "nn/json_integer.h"
 
 namespace mf::vq {
@@ -149,35 +147,11 @@ VqConfig parse_vq_config(const nlohmann::json& j, const std::string& character, 
   return c;
 }
 
-std::string builtin_vq_config_text(const std::string& name) {
-  const std::string asset = "configs/vq-" + name + ".json";
-  std::string_view text = mf::kin::embedded_asset(asset);
-  return std::string(text);  // empty when there is no such built-in config
-}
+std::string builtin_vq_config_text(const std::string& name) { return kin::builtin_config_text("vq", name); }
 
 VqConfig load_vq_config(const std::string& name_or_path, const std::string& character) {
-  const bool is_path = name_or_path.size() > 5 && name_or_path.substr(name_or_path.size() - 5) == ".json";
-  std::string text, origin;
-  if (is_path) {
-    std::ifstream in(name_or_path);
-    if (!in) throw std::invalid_argument("vq config " + name_or_path + ": cannot open");
-    std::stringstream ss;
-    ss << in.rdbuf();
-    text = ss.str();
-    origin = name_or_path;
-  } else {
-    text = builtin_vq_config_text(name_or_path);
-    origin = "vq config '" + name_or_path + "'";
-    if (text.empty())
-      throw std::invalid_argument("vq config '" + name_or_path + "': no built-in config of that name (expected paper, cpu or a .json path)");
-  }
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {
-    throw std::invalid_argument(origin + ": not valid JSON: " + e.what());
-  }
-  return parse_vq_config(j, character, origin);
+  const kin::NamedConfigJson c = kin::read_named_config_json("vq", name_or_path, "paper, cpu or a .json path");
+  return parse_vq_config(c.json, character, c.origin);
 }
 
 }  // namespace mf::vq

@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "kinematics/character/rotation.h"
+#include "kinematics/formats/json_file.h"
 
 namespace mf::kin {
 
@@ -355,15 +356,7 @@ void save_feature_stats(const FeatureStats& stats, const std::string& path, cons
 }
 
 FeatureStats load_feature_stats(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(path + ": cannot open the feature stats");
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::exception& e) {  // parse_error, and out_of_range for a number such as 1e999
-    throw std::runtime_error(path + ": invalid JSON: " + e.what());
-  }
-  return FeatureStats::from_json(j, path);
+  return FeatureStats::from_json(read_json_file(path, "the feature stats"), path);
 }
 
 namespace {

@@ -9,6 +9,7 @@
 
 #include "kinematics/formats/bvh.h"
 #include "kinematics/formats/embedded_assets.h"
+#include "kinematics/formats/json_file.h"
 #include "kinematics/character/skeleton_character.h"
 
 #if __has_include("kinematics/character/mjcf_character.h")
@@ -106,11 +107,7 @@ std::string read_resolved_text(const fs::path& p) {
     if (t.empty()) throw SpecError(p.string() + ": no such embedded asset");
     return std::string(t);
   }
-  std::ifstream in(p, std::ios::binary);
-  if (!in) throw SpecError(p.string() + ": cannot open the file");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
+  return read_text_file<SpecError>(p.string(), "the file");
 }
 
 fs::path resolve_spec_path(const CharacterSpec& spec, const std::string& field, const std::string& path,
@@ -324,21 +321,11 @@ CharacterSpec read_character_spec(const fs::path& path, const SpecSearchPaths& s
     text = std::string(t);
     base = fs::path(kEmbeddedPrefix + fs::path(embedded_name(path)).parent_path().generic_string());
   } else {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw SpecError(path.string() + ": cannot open the character spec");
-    std::ostringstream ss;
-    ss << in.rdbuf();
-    text = ss.str();
+    text = read_text_file<SpecError>(path.string(), "the character spec");
     base = path.parent_path();
     if (base.empty()) base = ".";
   }
-  json doc;
-  try {
-    doc = json::parse(text);
-  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number such as 1e999
-    throw SpecError(path.string() + ": invalid JSON: " + e.what());
-  }
-  return parse_character_spec(doc, base, search, path);
+  return parse_character_spec(parse_json_text<SpecError>(text, path.string()), base, search, path);
 }
 
 // --- resolution against a model ---
