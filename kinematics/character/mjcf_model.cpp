@@ -217,8 +217,7 @@ void mjcf_frames(const MjcfModel& model, MjcfData& data) { mj_kinematics(model.r
 
 Eigen::Vector3d mjcf_body_position(const MjcfModel& model, const MjcfData& data, int body) {
   check_id("mjcf_body_position", "body", body, model.nbody());
-  const double* p = data.raw()->xpos + 3 * body;
-  return {p[0], p[1], p[2]};
+  return Eigen::Map<const Eigen::Vector3d>(data.raw()->xpos + 3 * body);
 }
 Eigen::Quaterniond mjcf_body_rotation(const MjcfModel& model, const MjcfData& data, int body) {
   check_id("mjcf_body_rotation", "body", body, model.nbody());
@@ -227,8 +226,7 @@ Eigen::Quaterniond mjcf_body_rotation(const MjcfModel& model, const MjcfData& da
 }
 Eigen::Vector3d mjcf_site_position(const MjcfModel& model, const MjcfData& data, int site) {
   check_id("mjcf_site_position", "site", site, model.nsite());
-  const double* p = data.raw()->site_xpos + 3 * site;
-  return {p[0], p[1], p[2]};
+  return Eigen::Map<const Eigen::Vector3d>(data.raw()->site_xpos + 3 * site);
 }
 Eigen::Matrix3d mjcf_site_rotation(const MjcfModel& model, const MjcfData& data, int site) {
   check_id("mjcf_site_rotation", "site", site, model.nsite());

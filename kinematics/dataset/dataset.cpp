@@ -91,21 +91,17 @@ nlohmann::json meta_json(const Dataset& d) {
   return j;
 }
 
-void check_finite(const std::string& fn, const std::string& clip, const float* v, int64_t rows, int64_t cols,
-                  const char* what) {
+// Throws naming the clip, frame and column when v [rows, cols] holds a NaN or an infinity; `unit`
+// is what a column is called in the message ("channel" of the features, "column" of a raw track).
+template <class T>
+void check_finite(const std::string& fn, const std::string& clip, const T* v, int64_t rows, int64_t cols,
+                  const char* what, const char* unit) {
   for (int64_t t = 0; t < rows; ++t)
     for (int64_t c = 0; c < cols; ++c)
       if (!std::isfinite(v[t * cols + c]))
-        throw std::invalid_argument(fn + ": clip '" + clip + "': " + what + " frame " + std::to_string(t) + " channel " +
-                                    std::to_string(c) + " is " + std::to_string(v[t * cols + c]) + " (must be finite)");
-}
-void check_finite(const std::string& fn, const std::string& clip, const double* v, int64_t rows, int64_t cols,
-                  const char* what) {
-  for (int64_t t = 0; t < rows; ++t)
-    for (int64_t c = 0; c < cols; ++c)
-      if (!std::isfinite(v[t * cols + c]))
-        throw std::invalid_argument(fn + ": clip '" + clip + "': " + what + " frame " + std::to_string(t) + " column " +
-                                    std::to_string(c) + " is " + std::to_string(v[t * cols + c]) + " (must be finite)");
+        throw std::invalid_argument(fn + ": clip '" + clip + "': " + what + " frame " + std::to_string(t) + " " + unit +
+                                    " " + std::to_string(c) + " is " + std::to_string(v[t * cols + c]) +
+                                    " (must be finite)");
 }
 
 }  // namespace
@@ -473,7 +469,7 @@ void DatasetBuilder::add_clip(const std::string& name, const std::string& catego
                                 (features.defined() ? features.shape().str() : std::string("an undefined tensor")) + ")");
   const int64_t T = features.size(0);
   const Tensor c = features.contiguous();
-  check_finite(fn, name, c.data(), T, D, "features");
+  check_finite(fn, name, c.data(), T, D, "features", "channel");
   const int64_t W = ds_.raw_layout_.width();
   if (!raw.empty()) {
     if (W == 0)
@@ -483,7 +479,7 @@ void DatasetBuilder::add_clip(const std::string& name, const std::string& catego
       throw std::invalid_argument(fn + ": clip '" + name + "': raw track has " + std::to_string(raw.size()) +
                                   " values, expected [" + std::to_string(T) + ", " + std::to_string(W) + "] = " +
                                   std::to_string(T * W));
-    check_finite(fn, name, raw.data(), T, W, "raw track");
+    check_finite(fn, name, raw.data(), T, W, "raw track", "column");
   }
   DatasetClip clip;
   clip.name = name;

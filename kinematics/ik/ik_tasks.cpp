@@ -157,6 +157,24 @@ struct IkSpecReader {
     if (!v.is_string()) fail(field, "expected a string, found " + v.dump());
     return v.get<std::string>();
   }
+  // ik[key], when present, must be an array (`expected` names it in the message) of task objects
+  // with the fields `known`, "target" and "source" among them required: f(field, entry) for each,
+  // field "ik.<key>[i]".
+  template <class F>
+  void for_each_task(const json& ik, const std::string& key, const char* expected, const std::set<std::string>& known,
+                     F&& f) const {
+    if (!ik.contains(key)) return;
+    const json& list = ik[key];
+    if (!list.is_array()) fail("ik." + key, std::string("expected ") + expected + ", found " + list.dump());
+    for (size_t i = 0; i < list.size(); ++i) {
+      const std::string field = "ik." + key + "[" + std::to_string(i) + "]";
+      const json& j = list[i];
+      check_keys(field, j, known);
+      if (!j.contains("target")) fail(field + ".target", "missing");
+      if (!j.contains("source")) fail(field + ".source", "missing");
+      f(field, j);
+    }
+  }
   void check_keys(const std::string& field, const json& obj, const std::set<std::string>& known) const {
     if (!obj.is_object()) fail(field, "expected an object, found " + obj.dump());
     for (auto it = obj.begin(); it != obj.end(); ++it)
@@ -284,16 +302,9 @@ IkConfig make_ik_config(const LoadedCharacter& source, const LoadedCharacter& ta
   // --- point tasks ---
   std::vector<PointDraft> drafts;
   if (ik.contains("tasks")) {
-    const json& tasks = ik["tasks"];
-    if (!tasks.is_array()) r.fail("ik.tasks", "expected an array of tasks, found " + tasks.dump());
-    for (size_t i = 0; i < tasks.size(); ++i) {
-      const std::string f = "ik.tasks[" + std::to_string(i) + "]";
-      const json& j = tasks[i];
-      r.check_keys(f, j,
-                   {"target", "source", "frame", "anchor", "source_anchor", "neutral", "scale", "position_weight",
-                    "orientation_weight", "primary", "comment"});
-      if (!j.contains("target")) r.fail(f + ".target", "missing");
-      if (!j.contains("source")) r.fail(f + ".source", "missing");
+    const std::set<std::string> known = {"target", "source", "frame", "anchor", "source_anchor", "neutral",
+                                         "scale", "position_weight", "orientation_weight", "primary", "comment"};
+    r.for_each_task(ik, "tasks", "an array of tasks", known, [&](const std::string& f, const json& j) {
       PointDraft d;
       d.field = f;
       IkPointTask& t = d.task;
@@ -344,7 +355,7 @@ IkConfig make_ik_config(const LoadedCharacter& source, const LoadedCharacter& ta
       if (j.contains("orientation_weight")) t.orientation_weight = r.number(f + ".orientation_weight", j["orientation_weight"], 0);
       if (j.contains("primary")) t.primary = r.boolean(f + ".primary", j["primary"]);
       drafts.push_back(d);
-    }
+    });
   } else {
     // Defaults: target end-effectors matched to source end-effectors by the correspondence
     // (ee -> ee entries) or by name.
@@ -437,26 +448,18 @@ IkConfig make_ik_config(const LoadedCharacter& source, const LoadedCharacter& ta
   }
 
   // --- orientation tasks ---
-  if (ik.contains("orientations")) {
-    const json& list = ik["orientations"];
-    if (!list.is_array()) r.fail("ik.orientations", "expected an array, found " + list.dump());
-    for (size_t i = 0; i < list.size(); ++i) {
-      const std::string f = "ik.orientations[" + std::to_string(i) + "]";
-      const json& j = list[i];
-      r.check_keys(f, j, {"target", "source", "weight", "comment"});
-      if (!j.contains("target")) r.fail(f + ".target", "missing");
-      if (!j.contains("source")) r.fail(f + ".source", "missing");
-      IkOrientationTask o;
-      o.target_body = r.target_body(f + ".target", j["target"]);
-      o.source_body = r.source_body(f + ".source", j["source"]);
-      o.name = j["target"].get<std::string>() + " <- " + j["source"].get<std::string>();
-      if (j.contains("weight")) o.weight = r.number(f + ".weight", j["weight"], 0);
-      o.rotation_map = (srest.frames.rotation[o.source_body].conjugate() * srest.reference * trest.reference.conjugate() *
-                        trest.frames.rotation[o.target_body])
-                           .normalized();
-      cfg.orientations.push_back(o);
-    }
-  }
+  r.for_each_task(ik, "orientations", "an array", {"target", "source", "weight", "comment"},
+                  [&](const std::string& f, const json& j) {
+    IkOrientationTask o;
+    o.target_body = r.target_body(f + ".target", j["target"]);
+    o.source_body = r.source_body(f + ".source", j["source"]);
+    o.name = j["target"].get<std::string>() + " <- " + j["source"].get<std::string>();
+    if (j.contains("weight")) o.weight = r.number(f + ".weight", j["weight"], 0);
+    o.rotation_map = (srest.frames.rotation[o.source_body].conjugate() * srest.reference * trest.reference.conjugate() *
+                      trest.frames.rotation[o.target_body])
+                         .normalized();
+    cfg.orientations.push_back(o);
+  });
   return cfg;
 }
 
