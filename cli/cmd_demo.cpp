@@ -327,9 +327,9 @@ void run_demo_args(const DemoArgs& a) {
 }
 
 void add_demo(CLI::App& app) {
-  auto a = std::make_shared<DemoArgs>();
-  auto* cmd = app.add_subcommand(
-      "demo", "The whole pipeline on the embedded defaults: synth, datasets, tokenizers, flows, retarget, eval, viewer");
+  auto [cmd, a] = mf::cli::add_command<DemoArgs>(
+      app, "demo",
+      "The whole pipeline on the embedded defaults: synth, datasets, tokenizers, flows, retarget, eval, viewer", run_demo_args);
   cmd->add_option("--out", a->demo.out, "output folder")->capture_default_str();
   cmd->add_flag("--full", a->demo.full, "the cpu configs' schedules instead of the quick demo ones (about an hour)");
   cmd->add_option("--source", a->demo.source, "real BVH folder or list instead of synthesised motion");
@@ -340,7 +340,6 @@ void add_demo(CLI::App& app) {
   cmd->add_option("--clips", a->demo.clips, "synthesised clips")->capture_default_str();
   cmd->add_option("--seed", a->demo.seed, "seed of the synthesiser and the split")->capture_default_str();
   cmd->add_option("--real-clip", a->demo.real_clip, "CMU BVH clip for the last stage")->capture_default_str();
-  cmd->callback([a] { run_demo_args(*a); });
 }
 
 }  // namespace

@@ -163,8 +163,8 @@ void run_eval(EvalArgs a) {
 }
 
 void add_eval(CLI::App& app) {
-  auto a = std::make_shared<EvalArgs>();
-  auto* cmd = app.add_subcommand("eval", "Evaluate retargeting (FID, DIV, ALI, NAT) of flow models and baselines");
+  auto [cmd, a] = mf::cli::add_command<EvalArgs>(
+      app, "eval", "Evaluate retargeting (FID, DIV, ALI, NAT) of flow models and baselines", run_eval);
   cmd->add_option("--source-data", a->source_data, "source dataset with an eval part (prepare --keep source,eval)")->required();
   cmd->add_option("--target-data", a->target_data, "target character's dataset (repeatable: one per target)")->required();
   cmd->add_option("--model", a->models, "train-flow run, optionally LABEL=RUN (repeatable)");
@@ -196,7 +196,6 @@ void add_eval(CLI::App& app) {
   cmd->add_option("--nn-stride", a->nn_stride, "frames between nearest-neighbour pool windows")->default_val(4);
   cmd->add_option("--div-pairs", a->div_pairs, "random pairs for DIV")->default_val(300);
   cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
-  cmd->callback([a] { run_eval(*a); });
 }
 
 }  // namespace

@@ -146,8 +146,8 @@ void run_eval_vq(const EvalVqArgs& a) {
 }
 
 void add_eval_vq(CLI::App& app) {
-  auto a = std::make_shared<EvalVqArgs>();
-  auto* cmd = app.add_subcommand("eval-vq", "Measure a trained tokenizer on a dataset's windows (MPJPE, codebook usage)");
+  auto [cmd, a] = mf::cli::add_command<EvalVqArgs>(
+      app, "eval-vq", "Measure a trained tokenizer on a dataset's windows (MPJPE, codebook usage)", run_eval_vq);
   cmd->add_option("--tokenizer", a->run_dir, "train-vq run directory or checkpoint file")->required();
   cmd->add_option("--dataset", a->dataset_path, "dataset file of the tokenizer's character (moreflow prepare)")->required();
   cmd->add_option("--part", a->part_name, "split part whose windows are measured: eval, train, target, source or all")
@@ -156,7 +156,6 @@ void add_eval_vq(CLI::App& app) {
       ->default_val(0);
   cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
   cmd->add_flag("--json", a->json, "print one JSON object instead of text");
-  cmd->callback([a] { run_eval_vq(*a); });
 }
 
 }  // namespace

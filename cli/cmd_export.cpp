@@ -62,8 +62,8 @@ void run_export(const ExportArgs& a) {
 }
 
 void add_export(CLI::App& app) {
-  auto a = std::make_shared<ExportArgs>();
-  auto* cmd = app.add_subcommand("export", "Write a dataset file as NumPy .npz (one array per clip plus layout and stats)");
+  auto [cmd, a] = mf::cli::add_command<ExportArgs>(
+      app, "export", "Write a dataset file as NumPy .npz (one array per clip plus layout and stats)", run_export);
   cmd->add_option("DATASET", a->dataset, "dataset file (moreflow prepare / build_skeleton_dataset)")->required();
   cmd->add_option("--npz", a->npz, "output .npz path (written atomically)");
   cmd->add_option("--motions", a->motions_dir, "folder to write each clip as .bvh (skeletons) or qpos .csv (MJCF)");
@@ -76,7 +76,6 @@ void add_export(CLI::App& app) {
   cmd->add_flag("--motions-npz", a->motions_npz,
                 "--motions of an MJCF dataset: qpos .npz files (fps, root_pos, root_quat wxyz, joint_names, joint_pos, "
                 "body poses; README \"Python\") instead of qpos .csv");
-  cmd->callback([a] { run_export(*a); });
 }
 
 }  // namespace

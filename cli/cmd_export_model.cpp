@@ -190,8 +190,9 @@ void run_export_model(const ExportModelArgs& a) {
 }
 
 void add_export_model(CLI::App& app) {
-  auto a = std::make_shared<ExportModelArgs>();
-  auto* cmd = app.add_subcommand("export-model", "Write a flow run as one model file for the C inference library (moreflow.h)");
+  auto [cmd, a] = mf::cli::add_command<ExportModelArgs>(
+      app, "export-model",
+      "Write a flow run as one model file for the C inference library (moreflow.h)", run_export_model);
   cmd->add_option("RUN", a->run, "train-flow run directory or checkpoint");
   cmd->add_option("--out", a->out, "model file to write (.mfm, atomically)")->required();
   cmd->add_flag("--forward-only", a->forward_only, "only the source -> target halves (smaller file)");
@@ -202,7 +203,6 @@ void add_export_model(CLI::App& app) {
   cmd->add_option("--seed", a->seed, "--random: weight seed; --verify: window seed")->capture_default_str();
   cmd->add_option("--verify", a->verify, "check N random windows per condition against the C++ retarget path")->default_val(0);
   cmd->add_option("--write-window", a->write_window, "write the first verification window as a feature CSV");
-  cmd->callback([a] { run_export_model(*a); });
 }
 
 }  // namespace

@@ -57,8 +57,8 @@ void run_features(const FeaturesArgs& a) {
 }
 
 void add_features(CLI::App& app) {
-  auto a = std::make_shared<FeaturesArgs>();
-  auto* cmd = app.add_subcommand("features", "Print the windowed condition features of a motion as CSV");
+  auto [cmd, a] = mf::cli::add_command<FeaturesArgs>(
+      app, "features", "Print the windowed condition features of a motion as CSV", run_features);
   cmd->add_option("--character", a->character, "character spec (.json) or built-in name (human, half-human, ...)")->required();
   cmd->add_option("--motion", a->motion_path, "motion file: .bvh for skeleton characters, qpos .csv for MJCF ones")->required();
   cmd->add_option("--condition", a->condition,
@@ -70,7 +70,6 @@ void add_features(CLI::App& app) {
   cmd->add_option("--fps", a->fps, "resample the motion to this rate first (0: keep its own)")->default_val(30.0);
   cmd->add_option("--models-root", a->roots, "folder to resolve a spec's relative model paths against (repeatable)");
   cmd->add_option("-o,--output", a->output, "write the CSV here instead of stdout");
-  cmd->callback([a] { run_features(*a); });
 }
 
 }  // namespace

@@ -88,8 +88,8 @@ void run_infer(const InferArgs& a) {
 }
 
 void add_infer(CLI::App& app) {
-  auto a = std::make_shared<InferArgs>();
-  auto* cmd = app.add_subcommand("infer", "Retarget feature frames with an exported model file (the C library's path)");
+  auto [cmd, a] = mf::cli::add_command<InferArgs>(
+      app, "infer", "Retarget feature frames with an exported model file (the C library's path)", run_infer);
   cmd->add_option("--model", a->model, "model file (moreflow export-model)")->required();
   cmd->add_option("--input", a->input, "feature CSV of the input character (header: channel names)")->required();
   cmd->add_option("--out", a->out, "feature CSV to write")->required();
@@ -101,7 +101,6 @@ void add_infer(CLI::App& app) {
   cmd->add_option("--threads", a->threads, "threads of the retargeter")->capture_default_str();
   cmd->add_flag("--mmap", a->map, "memory-map the model file");
   cmd->add_option("--stride", a->stride, "stream window stride in frames (0: window / 2)")->capture_default_str();
-  cmd->callback([a] { run_infer(*a); });
 }
 
 }  // namespace

@@ -182,15 +182,14 @@ void run_inspect(const InspectArgs& a) {
 }
 
 void add_inspect(CLI::App& app) {
-  auto a = std::make_shared<InspectArgs>();
-  auto* cmd = app.add_subcommand(
-      "inspect", "Print what a BVH, MJCF (.xml), character spec (.json or built-in name) or dataset file contains");
+  auto [cmd, a] = mf::cli::add_command<InspectArgs>(
+      app, "inspect",
+      "Print what a BVH, MJCF (.xml), character spec (.json or built-in name) or dataset file contains", run_inspect);
   cmd->add_option("FILE", a->file,
                   "a .bvh, .xml (MJCF), .json (character spec), a dataset file (.mfd) or a built-in character name (human, ...)")
       ->required();
   cmd->add_option("--models-root", a->roots, "folder to resolve a spec's relative model paths against (repeatable)");
   cmd->add_flag("--all", a->all, "list every feature channel name");
-  cmd->callback([a] { run_inspect(*a); });
 }
 
 }  // namespace

@@ -57,12 +57,11 @@ void run_plot(const PlotArgs& a) {
 }
 
 void add_plot(CLI::App& app) {
-  auto a = std::make_shared<PlotArgs>();
-  auto* cmd = app.add_subcommand("plot", "Write a training run's curves (RUN_DIR/log.csv) as SVG");
+  auto [cmd, a] = mf::cli::add_command<PlotArgs>(
+      app, "plot", "Write a training run's curves (RUN_DIR/log.csv) as SVG", run_plot);
   cmd->add_option("run_dir", a->run_dir, "run folder of train-vq / train-flow (holds log.csv), or a log .csv file")->required();
   cmd->add_option("-o,--out", a->out_dir, "folder for the SVG files (default: RUN_DIR/plots)");
   cmd->add_flag("--log-y", a->log_y, "logarithmic y axis for the losses");
-  cmd->callback([a] { run_plot(*a); });
 }
 
 }  // namespace

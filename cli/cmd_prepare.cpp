@@ -199,8 +199,8 @@ void run_prepare(const PrepareArgs& a) {
 }
 
 void add_prepare(CLI::App& app) {
-  auto a = std::make_shared<PrepareArgs>();
-  auto* cmd = app.add_subcommand("prepare", "Build a character's dataset from human BVH clips (IK for robots)");
+  auto [cmd, a] = mf::cli::add_command<PrepareArgs>(
+      app, "prepare", "Build a character's dataset from human BVH clips (IK for robots)", run_prepare);
   cmd->add_option("--source", a->source, "folder of BVH files (searched recursively), a list file, or one BVH")->required();
   cmd->add_option("--character", a->character, "target character: a built-in name or a spec .json")->required();
   cmd->add_option("--out", a->out, "dataset file to write (atomically)")->required();
@@ -229,7 +229,6 @@ void add_prepare(CLI::App& app) {
   cmd->add_flag("--no-raw", a->no_raw, "do not store the raw pose track (BVH channels / qpos) of each clip");
   cmd->add_flag("--quiet", a->quiet, "no per-clip lines and no progress bar");
   cmd->add_option("--report-json", a->report_json, "also write the per-clip and overall report as JSON");
-  cmd->callback([a] { run_prepare(*a); });
 }
 
 }  // namespace

@@ -30,13 +30,12 @@ void run_reconstruct(const ReconstructArgs& a) {
 }
 
 void add_reconstruct(CLI::App& app) {
-  auto a = std::make_shared<ReconstructArgs>();
-  auto* cmd = app.add_subcommand("reconstruct", "Decode a clip's tokens back to motion (BVH or qpos CSV)");
+  auto [cmd, a] = mf::cli::add_command<ReconstructArgs>(
+      app, "reconstruct", "Decode a clip's tokens back to motion (BVH or qpos CSV)", run_reconstruct);
   cmd->add_option("--tokenizer", a->run_dir, "train-vq run directory or checkpoint file")->required();
   cmd->add_option("--motion", a->motion_path, "motion: .bvh for skeleton characters, qpos .csv for MJCF ones")->required();
   cmd->add_option("--out", a->out, "decoded motion: .bvh (skeleton characters) or .csv (MJCF characters)")->required();
   cmd->add_option("--models-root", a->roots, "folder to resolve the spec's model paths against (repeatable)");
-  cmd->callback([a] { run_reconstruct(*a); });
 }
 
 }  // namespace

@@ -165,8 +165,8 @@ void run_retarget(const RetargetArgs& a) {
 }
 
 void add_retarget(CLI::App& app) {
-  auto a = std::make_shared<RetargetArgs>();
-  auto* cmd = app.add_subcommand("retarget", "Retarget a motion with a trained codebook flow");
+  auto [cmd, a] = mf::cli::add_command<RetargetArgs>(
+      app, "retarget", "Retarget a motion with a trained codebook flow", run_retarget);
   cmd->add_option("--model", a->model, "train-flow run directory")->required();
   cmd->add_option("--input", a->input, "input motion (.bvh or qpos .csv of the model's input character)");
   cmd->add_option("--condition", a->condition, "condition name (null: unconditional)")->default_val("null");
@@ -187,7 +187,6 @@ void add_retarget(CLI::App& app) {
       ->default_val("tokens");
   cmd->add_flag("--stream", a->stream, "frames on stdin -> frames on stdout as they become final (token stitching: at most W + 1 frames behind per hop)");
   cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
-  cmd->callback([a] { run_retarget(*a); });
 }
 
 }  // namespace

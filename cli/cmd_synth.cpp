@@ -85,8 +85,8 @@ void run_synth(const SynthArgs& o) {
 }
 
 void add_synth(CLI::App& app) {
-  auto a = std::make_shared<SynthArgs>();
-  auto* cmd = app.add_subcommand("synth", "Synthesise procedural human motion clips (BVH + clips.csv) on the built-in human");
+  auto [cmd, a] = mf::cli::add_command<SynthArgs>(
+      app, "synth", "Synthesise procedural human motion clips (BVH + clips.csv) on the built-in human", run_synth);
   cmd->add_option("--clips", a->clips, "number of clips")->capture_default_str();
   cmd->add_option("--seed", a->seed, "random seed (same seed, same clips)")->capture_default_str();
   cmd->add_option("--out", a->out, "output folder")->required();
@@ -98,7 +98,6 @@ void add_synth(CLI::App& app) {
   cmd->add_option("--seconds", a->seconds, "seconds per clip (2-600)")->capture_default_str();
   cmd->add_option("--fps", a->fps, "frames per second (10-240)")->capture_default_str();
   cmd->add_flag("--report", a->report, "print the quality measures of every clip");
-  cmd->callback([a] { run_synth(*a); });
 }
 
 }  // namespace

@@ -33,13 +33,12 @@ void run_tokenize(const TokenizeArgs& a) {
 }
 
 void add_tokenize(CLI::App& app) {
-  auto a = std::make_shared<TokenizeArgs>();
-  auto* cmd = app.add_subcommand("tokenize", "Print the tokens of a motion clip");
+  auto [cmd, a] = mf::cli::add_command<TokenizeArgs>(
+      app, "tokenize", "Print the tokens of a motion clip", run_tokenize);
   cmd->add_option("--tokenizer", a->run_dir, "train-vq run directory or checkpoint file")->required();
   cmd->add_option("--motion", a->motion_path, "motion: .bvh for skeleton characters, qpos .csv for MJCF ones")->required();
   cmd->add_option("--models-root", a->roots, "folder to resolve the spec's model paths against (repeatable)");
   cmd->add_flag("--json", a->json, "print {\"tokens\": [...], ...} instead of one line of numbers");
-  cmd->callback([a] { run_tokenize(*a); });
 }
 
 }  // namespace

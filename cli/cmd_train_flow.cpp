@@ -84,8 +84,8 @@ void run_train_flow(const TrainFlowArgs& a) {
 }
 
 void add_train_flow(CLI::App& app) {
-  auto a = std::make_shared<TrainFlowArgs>();
-  auto* cmd = app.add_subcommand("train-flow", "Train the codebook flow between two characters' tokenizers");
+  auto [cmd, a] = mf::cli::add_command<TrainFlowArgs>(
+      app, "train-flow", "Train the codebook flow between two characters' tokenizers", run_train_flow);
   cmd->add_option("--source-tokenizer", a->src_tok, "source character's train-vq run directory")->required();
   cmd->add_option("--target-tokenizer", a->tgt_tok, "target character's train-vq run directory")->required();
   cmd->add_option("--source-data", a->src_data, "source character's dataset file")->required();
@@ -100,7 +100,6 @@ void add_train_flow(CLI::App& app) {
   cmd->add_option("--condition-weights", a->condition_weights,
                   "relative draw frequency per condition, NAME=W,... (unnamed conditions 1; default: the config's, "
                   "else uniform)");
-  cmd->callback([a] { run_train_flow(*a); });
 }
 
 }  // namespace

@@ -66,8 +66,8 @@ void run_train_vq(const TrainVqArgs& a) {
 }
 
 void add_train_vq(CLI::App& app) {
-  auto a = std::make_shared<TrainVqArgs>();
-  auto* cmd = app.add_subcommand("train-vq", "Train a character's VQ-VAE motion tokenizer");
+  auto [cmd, a] = mf::cli::add_command<TrainVqArgs>(
+      app, "train-vq", "Train a character's VQ-VAE motion tokenizer", run_train_vq);
   cmd->add_option("--dataset", a->dataset_path, "dataset file (moreflow prepare / dataset build)")->required();
   cmd->add_option("--config", a->config, "tokenizer config: paper, cpu or a .json file")->default_val("cpu");
   cmd->add_option("--out", a->out, "run directory (config.json, log.csv, checkpoints/)")->required();
@@ -76,7 +76,6 @@ void add_train_vq(CLI::App& app) {
   cmd->add_option("--window-stride", a->window_stride, "frames between training window starts")->default_val(4);
   cmd->add_option("--iterations", a->iterations, "override the config's iteration count (0: keep)")->default_val(0);
   cli::add_data_parallel_options(cmd, a->parallel);
-  cmd->callback([a] { run_train_vq(*a); });
 }
 
 }  // namespace

@@ -78,8 +78,8 @@ void run_view(const ViewArgs& a) {
 }
 
 void add_view(CLI::App& app) {
-  auto a = std::make_shared<ViewArgs>();
-  auto* cmd = app.add_subcommand("view", "Write an HTML page that plays a source motion and its retargeted result side by side");
+  auto [cmd, a] = mf::cli::add_command<ViewArgs>(
+      app, "view", "Write an HTML page that plays a source motion and its retargeted result side by side", run_view);
   cmd->add_option("--source", a->source, "source motion: .bvh (skeleton characters) or qpos .csv (MJCF characters)")->required();
   cmd->add_option("--target", a->target, "retargeted motion, for --character")->required();
   cmd->add_option("--character", a->character, "the target's character: spec (.json) or built-in name")->required();
@@ -91,7 +91,6 @@ void add_view(CLI::App& app) {
   cmd->add_option("--models-root", a->roots, "folder to resolve specs' model paths against (repeatable; t1, spot)");
   cmd->add_option("-o,--out", a->out, "the HTML page to write")->required();
   cmd->add_flag("--check", a->check, "open the written page in headless Chromium: it must play and draw (two browser launches)");
-  cmd->callback([a] { run_view(*a); });
 }
 
 }  // namespace
