@@ -25,6 +25,7 @@
 #include "nn/checkpoint.h"
 #include "nn/training_utils.h"
 #include "core/autograd.h"
+#include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
 #include "tests/support/random_flow_run.h"
@@ -161,17 +162,7 @@ kin::FeatureStats unit_stats(const kin::LoadedCharacter& lc) {
   return st;
 }
 
-kin::Motion walk(const kin::Character& c, int frames) {
-  kin::Motion m;
-  m.fps = 30;
-  for (int f = 0; f < frames; ++f) {
-    kin::Pose p = c.rest_pose();
-    p.root_position.x() += 1.2 * f / 30.0;
-    p.root_position.y() += 0.5;
-    m.frames.push_back(p);
-  }
-  return m;
-}
+using kin::test_motions::straight_walk;
 
 }  // namespace
 
@@ -585,7 +576,7 @@ TEST_CASE("continuous run end to end: train_flow, load_flow_run and retarget_mot
   ro.steps = 4;
   for (int frames : {20, 75}) {
     INFO("frames " << frames);
-    const kin::Motion in = walk(*human.character, frames);
+    const kin::Motion in = straight_walk(*human.character, frames);
     const kin::Motion out = retarget_motion(run, in, ro);
     REQUIRE(out.frames.size() == in.frames.size());
     // a motion of the target character: its pose has the target's joint count
@@ -598,7 +589,7 @@ TEST_CASE("continuous run end to end: train_flow, load_flow_run and retarget_mot
   CHECK(wr.output.shape() == Shape{2, Dt, 32});
   CHECK_FALSE(wr.output_codes.defined());
   ro.reverse = true;
-  CHECK(retarget_motion(run, walk(*half.character, 40), ro).frames.size() == 40);
+  CHECK(retarget_motion(run, straight_walk(*half.character, 40), ro).frames.size() == 40);
   CHECK_THROWS_WITH_AS(retarget_tokens(run, IndexTensor::zeros({1, 8}), Tensor(), ro), doctest::Contains("continuous"),
                        std::invalid_argument);
   fs::remove_all(o.run_dir);

@@ -17,6 +17,7 @@
 #include "kinematics/character/conditions.h"
 #include "kinematics/character/motion_features.h"
 #include "kinematics/character/spec.h"
+#include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
 #include "tests/support/random_flow_run.h"
 #include "vq/config.h"
@@ -54,17 +55,7 @@ RetargetOptions root_vel_options(int steps) {
   return o;
 }
 
-kin::Motion walk(const kin::Character& c, int frames) {
-  kin::Motion m;
-  m.fps = 30;
-  for (int f = 0; f < frames; ++f) {
-    kin::Pose p = c.rest_pose();
-    p.root_position.x() += 1.2 * f / 30.0;
-    p.root_position.y() += 0.5;
-    m.frames.push_back(p);
-  }
-  return m;
-}
+using kin::test_motions::straight_walk;
 
 }  // namespace
 
@@ -109,7 +100,7 @@ TEST_CASE("retarget_motion keeps the clip length, starts on the input's trajecto
     for (int frames : {1, 20, 32, 75}) {
       INFO("frames " << frames << " stitching " << stitching_name(st));
       o.stitching = st;
-      const kin::Motion in = walk(*run.pair.source_lc.character, frames);
+      const kin::Motion in = straight_walk(*run.pair.source_lc.character, frames);
       const kin::Motion out = retarget_motion(run, in, o);
       CHECK(out.frames.size() == in.frames.size());
       const kin::TrajectoryStart a = kin::trajectory_start(*run.pair.source_lc.character, in);
@@ -119,10 +110,10 @@ TEST_CASE("retarget_motion keeps the clip length, starts on the input's trajecto
     }
   o.stitching = Stitching::tokens;
   o.reverse = true;
-  const kin::Motion back = retarget_motion(run, walk(*run.pair.target_lc.character, 40), o);
+  const kin::Motion back = retarget_motion(run, straight_walk(*run.pair.target_lc.character, 40), o);
   CHECK(back.frames.size() == 40);
   o.condition = "local-ee:left-arm";
-  CHECK_THROWS_WITH_AS(retarget_motion(run, walk(*run.pair.source_lc.character, 40), o),
+  CHECK_THROWS_WITH_AS(retarget_motion(run, straight_walk(*run.pair.source_lc.character, 40), o),
                        doctest::Contains("not in the model's set"), std::invalid_argument);
   CHECK_THROWS_AS(retarget_motion(run, kin::Motion{}, RetargetOptions{}), std::invalid_argument);
 }

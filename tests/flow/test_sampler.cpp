@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <numeric>
 #include <vector>
 
 #include "core/autograd.h"
@@ -107,30 +108,28 @@ TEST_CASE("guided posterior mixes, clips negative mass and renormalises") {
   CHECK_ALLCLOSE(guided_posterior(pn, pc, 2.0), Tensor::from({2, 2}, two), 1e-6, 0.0);
 }
 
-TEST_CASE("guided posterior: flow's path and infer's engine path give identical bytes, equal to the old loop") {
+TEST_CASE("guided posterior: flow's path and infer's engine path give identical bytes, equal to the contract") {
   // flow: guided_posterior on [L, V] tensors; infer/engine.cpp: guided_posterior_rows over its
-  // probs buffer [2L, V] (the null copy's rows first, then the condition's). Both are compared with
-  // the loop each carried before they shared one (copied here) on softmaxes of random logits.
-  auto old_loop = [](const float* n0, const float* k0, int64_t rows, int64_t V, double g) {
-    std::vector<float> out(static_cast<size_t>(rows * V));
+  // probs buffer [2L, V] (the null copy's rows first, then the condition's). Both are compared
+  // byte for byte with guided_posterior.h's contract written out one row at a time (the float mix,
+  // then a row with a negative entry clipped and divided by its sum in double, or p_cond where that
+  // sum is 0), on softmaxes of random logits.
+  auto contract = [](const float* p_null, const float* p_cond, int64_t rows, int64_t V, double g) {
     const float a = static_cast<float>(1.0 - g), c = static_cast<float>(g);
+    std::vector<float> out;
     for (int64_t r = 0; r < rows; ++r) {
-      const float* n = n0 + r * V;
-      const float* k = k0 + r * V;
-      float* o = out.data() + r * V;
-      bool negative = false;
-      for (int64_t v = 0; v < V; ++v) {
-        o[v] = a * n[v] + c * k[v];
-        negative |= o[v] < 0;
+      std::vector<float> mix(static_cast<size_t>(V));
+      for (int64_t v = 0; v < V; ++v) mix[v] = a * p_null[r * V + v] + c * p_cond[r * V + v];
+      if (std::any_of(mix.begin(), mix.end(), [](float x) { return x < 0; })) {
+        for (float& x : mix) x = std::max(x, 0.0f);
+        const double sum = std::accumulate(mix.begin(), mix.end(), 0.0);
+        if (sum > 0) {
+          for (float& x : mix) x = static_cast<float>(x / sum);
+        } else {
+          mix.assign(p_cond + r * V, p_cond + (r + 1) * V);
+        }
       }
-      if (!negative) continue;
-      double sum = 0;
-      for (int64_t v = 0; v < V; ++v) sum += (o[v] = std::max(o[v], 0.0f));
-      if (sum > 0) {
-        for (int64_t v = 0; v < V; ++v) o[v] = static_cast<float>(o[v] / sum);
-      } else {
-        std::copy(k, k + V, o);
-      }
+      out.insert(out.end(), mix.begin(), mix.end());
     }
     return out;
   };
@@ -146,9 +145,9 @@ TEST_CASE("guided posterior: flow's path and infer's engine path give identical 
       const Tensor flow_path = guided_posterior(p_null, p_cond, g);
       std::vector<float> infer_path(static_cast<size_t>(L * V));
       guided_posterior_rows(infer_path.data(), probs.data(), probs.data() + L * V, L, V, g);
-      const std::vector<float> before = old_loop(probs.data(), probs.data() + L * V, L, V, g);
+      const std::vector<float> expected = contract(probs.data(), probs.data() + L * V, L, V, g);
       CHECK(std::memcmp(flow_path.data(), infer_path.data(), infer_path.size() * sizeof(float)) == 0);
-      CHECK(std::memcmp(infer_path.data(), before.data(), before.size() * sizeof(float)) == 0);
+      CHECK(std::memcmp(infer_path.data(), expected.data(), expected.size() * sizeof(float)) == 0);
       // and the formula itself, in double: p = (1 - g) p_null + g p_cond where nothing clips
       bool clipped = false;
       for (int64_t i = 0; i < L * V; ++i) clipped |= (1 - g) * p_null.data()[i] + g * p_cond.data()[i] < 0;

@@ -16,11 +16,6 @@ void load(const std::string& path) {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  static const std::string path = mf::fuzz::scratch_path("fuzz.ckpt");
-  mf::fuzz::write_file(path, data, size);
-  load(path);
-  const std::string sealed = mf::fuzz::sealed_framed_file(data, size);
-  mf::fuzz::write_file(path, sealed.data(), sealed.size());
-  load(path);
+  mf::fuzz::read_as_given_and_sealed("fuzz.ckpt", data, size, mf::fuzz::sealed_framed_file, load);
   return 0;
 }

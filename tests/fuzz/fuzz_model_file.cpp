@@ -56,13 +56,9 @@ void open(const std::string& path, uint32_t flags) {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  static const std::string path = mf::fuzz::scratch_path("fuzz.mfm");
-  mf::fuzz::write_file(path, data, size);
-  open(path, 0);
-  open(path, MF_OPEN_MMAP);
-  const std::string sealed = mf::fuzz::sealed_model_file(data, size);
-  mf::fuzz::write_file(path, sealed.data(), sealed.size());
-  open(path, 0);
-  open(path, MF_OPEN_MMAP);
+  mf::fuzz::read_as_given_and_sealed("fuzz.mfm", data, size, mf::fuzz::sealed_model_file, [](const std::string& path) {
+    open(path, 0);
+    open(path, MF_OPEN_MMAP);
+  });
   return 0;
 }

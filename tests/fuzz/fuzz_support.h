@@ -70,6 +70,18 @@ inline std::string sealed_model_file(const uint8_t* data, size_t size) {
   return b;
 }
 
+// The binary targets' one execution: the input written to the scratch file `name` and read by
+// read(path), then its sealed copy (seal: sealed_framed_file or sealed_model_file) read the same.
+template <class Seal, class Read>
+void read_as_given_and_sealed(const std::string& name, const uint8_t* data, size_t size, Seal seal, Read read) {
+  const std::string path = scratch_path(name);
+  write_file(path, data, size);
+  read(path);
+  const std::string sealed = seal(data, size);
+  write_file(path, sealed.data(), sealed.size());
+  read(path);
+}
+
 // The folder of the repository's assets (compiled in by tests/fuzz/CMakeLists.txt).
 inline std::string source_path(const std::string& rel) { return std::string(MF_SOURCE_DIR) + "/" + rel; }
 

@@ -1,7 +1,7 @@
 // Synthetic motions for the kinematics tests that work on any Character (BVH skeletons with
 // ball joints, MJCF robots with hinges, slides and balls): a root that walks and turns at known
 // rates while bobbing and tilting, and every joint swinging smoothly inside its limits.
-// Header-only; used by test_features.cpp and test_conditions.cpp.
+// Header-only; used by the kinematics tests and by the flow tests (straight_walk).
 #pragma once
 #include <Eigen/Geometry>
 #include <cmath>
@@ -10,6 +10,19 @@
 #include "kinematics/character/rotation.h"
 
 namespace mf::kin::test_motions {
+
+// The rest pose walking straight along +x at 1.2 m/s, 0.5 m to the left of the origin, 30 fps.
+inline Motion straight_walk(const Character& c, int frames) {
+  Motion m;
+  m.fps = 30;
+  for (int f = 0; f < frames; ++f) {
+    Pose p = c.rest_pose();
+    p.root_position.x() += 1.2 * f / 30.0;
+    p.root_position.y() += 0.5;
+    m.frames.push_back(p);
+  }
+  return m;
+}
 
 struct RobotWalkOptions {
   double speed = 0.8;     // m/s along the heading

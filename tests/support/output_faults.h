@@ -25,6 +25,7 @@
 
 #include "nn/checkpoint.h"
 #include "tests/support/real_kill.h"
+#include "tests/support/temp_dir.h"
 
 namespace mf::test {
 
@@ -159,6 +160,35 @@ inline void check_output_fault(const OutputFaultResult& r, const std::string& la
   CHECK_NOTHROW(load_checkpoint(latest));
   for (const auto& e : fs::directory_iterator(fs::path(latest).parent_path()))
     CHECK_MESSAGE(e.path().filename().string().find(".tmp.") == std::string::npos, "left behind: " << e.path());
+}
+
+// The two scenarios both suites run on a training run `train(run_dir)` of 6 steps with a
+// checkpoint every 2 (scratch folders named by temp_prefix): the disk fills up after the first
+// checkpoint (files capped at file_size_limit, above log.csv, below a checkpoint's size), or the
+// checkpoint folder becomes read-only then (skipped with a message where this process cannot make
+// one so). Either way the run must stop naming the checkpoint and leave step 2's intact.
+inline void check_disk_full_run(const std::function<void(const std::string&)>& train, const std::string& temp_prefix,
+                                rlim_t file_size_limit) {
+  ScopedTempDir dir(temp_prefix, "full");
+  const std::string run = dir.file("run"), latest = run + "/checkpoints/latest.mfckpt", good = dir.file("good.mfckpt");
+  const OutputFaultResult r = run_with_output_fault(train, dir.path.string(), run, latest, good, OutputFault::DiskFull,
+                                                    /*renames_before_fault=*/2, file_size_limit);
+  REQUIRE(r.ran);
+  check_output_fault(r, latest, good, "File too large");
+  CHECK(std::filesystem::file_size(good) > file_size_limit);  // the limit was below a checkpoint's size
+  CHECK(load_checkpoint(latest).step == 2);
+}
+inline void check_read_only_run(const std::function<void(const std::string&)>& train, const std::string& temp_prefix) {
+  ScopedTempDir dir(temp_prefix, "ro");
+  const std::string run = dir.file("run"), latest = run + "/checkpoints/latest.mfckpt", good = dir.file("good.mfckpt");
+  const OutputFaultResult r =
+      run_with_output_fault(train, dir.path.string(), run, latest, good, OutputFault::ReadOnlyFolder, 2);
+  if (!r.ran) {
+    MESSAGE("skipped: no way to make a folder read-only for this process (" << r.skip_reason << ")");
+    return;
+  }
+  check_output_fault(r, latest, good, "Permission denied");
+  CHECK(load_checkpoint(latest).step == 2);
 }
 
 }  // namespace mf::test

@@ -3,11 +3,9 @@
 // an error naming the checkpoint file and leave the last good checkpoint intact.
 #include <doctest/doctest.h>
 
-#include <filesystem>
 #include <string>
 
 #include "tests/support/output_faults.h"
-#include "tests/support/temp_dir.h"
 #include "tests/support/tiny_vq.h"
 #include "vq/trainer.h"
 
@@ -31,26 +29,9 @@ constexpr rlim_t kFileSizeLimit = 4096;  // above log.csv (6 rows), below a chec
 }  // namespace
 
 TEST_CASE("output faults: a tokenizer run whose disk fills up stops naming the checkpoint, the last good one intact") {
-  mf::test::ScopedTempDir dir("mf_vq_fault", "full");
-  const std::string run = dir.file("run"), latest = run + "/checkpoints/latest.mfckpt", good = dir.file("good.mfckpt");
-  const test::OutputFaultResult r =
-      test::run_with_output_fault(train_tiny, dir.path.string(), run, latest, good, test::OutputFault::DiskFull,
-                                  /*renames_before_fault=*/2, kFileSizeLimit);
-  REQUIRE(r.ran);
-  test::check_output_fault(r, latest, good, "File too large");
-  CHECK(std::filesystem::file_size(good) > kFileSizeLimit);  // the limit was below a checkpoint's size
-  CHECK(load_checkpoint(latest).step == 2);
+  test::check_disk_full_run(train_tiny, "mf_vq_fault", kFileSizeLimit);
 }
 
 TEST_CASE("output faults: a tokenizer run whose checkpoint folder becomes read-only stops naming the file") {
-  mf::test::ScopedTempDir dir("mf_vq_fault", "ro");
-  const std::string run = dir.file("run"), latest = run + "/checkpoints/latest.mfckpt", good = dir.file("good.mfckpt");
-  const test::OutputFaultResult r = test::run_with_output_fault(train_tiny, dir.path.string(), run, latest, good,
-                                                                test::OutputFault::ReadOnlyFolder, 2);
-  if (!r.ran) {
-    MESSAGE("skipped: no way to make a folder read-only for this process (" << r.skip_reason << ")");
-    return;
-  }
-  test::check_output_fault(r, latest, good, "Permission denied");
-  CHECK(load_checkpoint(latest).step == 2);
+  test::check_read_only_run(train_tiny, "mf_vq_fault");
 }
