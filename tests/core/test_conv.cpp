@@ -194,25 +194,17 @@ TEST_CASE("conv1d: forward and backward are bit-identical at 1 and 2 threads") {
 
 TEST_CASE("conv1d: bad arguments throw ShapeError naming conv1d and the shapes") {
   Tensor x = Tensor::zeros({2, 3, 8}), w = Tensor::zeros({4, 3, 3});
-  auto message_of = [](auto&& f) -> std::string {
-    try {
-      f();
-    } catch (const ShapeError& e) {
-      return e.what();
-    }
-    return "";
-  };
-  std::string m = message_of([&] { conv1d(x, Tensor::zeros({4, 5, 3})); });
+  std::string m = test::shape_error_message([&] { conv1d(x, Tensor::zeros({4, 5, 3})); });
   CHECK(m.find("conv1d") != std::string::npos);
   CHECK(m.find("[2, 3, 8]") != std::string::npos);
   CHECK(m.find("[4, 5, 3]") != std::string::npos);
-  m = message_of([&] { conv1d(Tensor::zeros({3, 8}), w); });
+  m = test::shape_error_message([&] { conv1d(Tensor::zeros({3, 8}), w); });
   CHECK(m.find("conv1d") != std::string::npos);
   CHECK(m.find("[3, 8]") != std::string::npos);
-  m = message_of([&] { conv1d(x, w, Tensor::zeros({5})); });
+  m = test::shape_error_message([&] { conv1d(x, w, Tensor::zeros({5})); });
   CHECK(m.find("bias") != std::string::npos);
   CHECK(m.find("[5]") != std::string::npos);
-  m = message_of([&] { conv1d(x, w, Tensor(), 1, 0, 9); });  // needs T >= 19
+  m = test::shape_error_message([&] { conv1d(x, w, Tensor(), 1, 0, 9); });  // needs T >= 19
   CHECK(m.find("output length") != std::string::npos);
   CHECK_THROWS_AS(conv1d(x, w, Tensor(), 0), ShapeError);
   CHECK_THROWS_AS(conv1d(x, w, Tensor(), 1, -1), ShapeError);

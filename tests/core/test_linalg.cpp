@@ -39,14 +39,7 @@ std::vector<double> reference_matmul(const Tensor& a_in, const Tensor& b_in) {
   return out;
 }
 
-std::string shape_error_message(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const ShapeError& e) {
-    return e.what();
-  }
-  return "";
-}
+using test::shape_error_message;
 
 }  // namespace
 

@@ -569,58 +569,48 @@ TEST_CASE("concat / split / stack0: values round-trip exactly") {
 // ---------------------------------------------------------------------------------------------
 // Misuse
 
-namespace {
-template <class F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const ShapeError& e) {
-    return e.what();
-  }
-  return "";
-}
-}  // namespace
+using test::shape_error_message;
 
 TEST_CASE("nn ops: misuse throws ShapeError naming the op and what was found") {
   Tensor x = Tensor::zeros({2, 3});
-  CHECK(contains(error_of([&] { softmax(Tensor::scalar(1.0f)); }), "softmax"));
-  CHECK(contains(error_of([&] { log_softmax(Tensor()); }), "log_softmax"));
+  CHECK(contains(shape_error_message([&] { softmax(Tensor::scalar(1.0f)); }), "softmax"));
+  CHECK(contains(shape_error_message([&] { log_softmax(Tensor()); }), "log_softmax"));
 
-  std::string m = error_of([&] { layer_norm(x, Tensor::zeros({4}), Tensor()); });
+  std::string m = shape_error_message([&] { layer_norm(x, Tensor::zeros({4}), Tensor()); });
   CHECK(contains(m, "layer_norm"));
   CHECK(contains(m, "[2, 3]"));
   CHECK(contains(m, "[4]"));
-  CHECK(contains(error_of([&] { layer_norm(x, Tensor(), Tensor::zeros({2})); }), "beta"));
+  CHECK(contains(shape_error_message([&] { layer_norm(x, Tensor(), Tensor::zeros({2})); }), "beta"));
 
   Tensor w = Tensor::zeros({10, 4});
-  m = error_of([&] { embedding(w, make_ids({3}, {1, 12, 0})); });
+  m = shape_error_message([&] { embedding(w, make_ids({3}, {1, 12, 0})); });
   CHECK(contains(m, "embedding"));
   CHECK(contains(m, "12"));
   CHECK(contains(m, "V=10"));
-  CHECK(contains(error_of([&] { embedding(w, make_ids({1}, {-1})); }), "-1"));
-  CHECK(contains(error_of([&] { embedding(Tensor::zeros({10}), make_ids({1}, {0})); }), "embedding"));
-  CHECK(contains(error_of([&] { index_select0(w, make_ids({1, 1}, {0})); }), "index_select0"));
-  CHECK(contains(error_of([&] { index_select0(w, make_ids({2}, {3, 10})); }), "V=10"));
+  CHECK(contains(shape_error_message([&] { embedding(w, make_ids({1}, {-1})); }), "-1"));
+  CHECK(contains(shape_error_message([&] { embedding(Tensor::zeros({10}), make_ids({1}, {0})); }), "embedding"));
+  CHECK(contains(shape_error_message([&] { index_select0(w, make_ids({1, 1}, {0})); }), "index_select0"));
+  CHECK(contains(shape_error_message([&] { index_select0(w, make_ids({2}, {3, 10})); }), "V=10"));
 
-  m = error_of([&] { concat({x, Tensor::zeros({3, 3})}, 1); });
+  m = shape_error_message([&] { concat({x, Tensor::zeros({3, 3})}, 1); });
   CHECK(contains(m, "concat"));
   CHECK(contains(m, "[3, 3]"));
-  CHECK(contains(error_of([&] { concat(std::vector<Tensor>{}, 0); }), "concat"));
-  CHECK(contains(error_of([&] { concat({x, x}, 2); }), "axis 2"));
-  m = error_of([&] { split(x, {1, 1}, 1); });
+  CHECK(contains(shape_error_message([&] { concat(std::vector<Tensor>{}, 0); }), "concat"));
+  CHECK(contains(shape_error_message([&] { concat({x, x}, 2); }), "axis 2"));
+  m = shape_error_message([&] { split(x, {1, 1}, 1); });
   CHECK(contains(m, "split"));
   CHECK(contains(m, "sum to 2"));
-  CHECK(contains(error_of([&] { split(x, {4, -1}, 1); }), "negative"));
-  CHECK(contains(error_of([&] { stack0({x, Tensor::zeros({3, 2})}); }), "stack0"));
+  CHECK(contains(shape_error_message([&] { split(x, {4, -1}, 1); }), "negative"));
+  CHECK(contains(shape_error_message([&] { stack0({x, Tensor::zeros({3, 2})}); }), "stack0"));
 
-  m = error_of([&] { cross_entropy(x, make_ids({2}, {0, 3})); });
+  m = shape_error_message([&] { cross_entropy(x, make_ids({2}, {0, 3})); });
   CHECK(contains(m, "cross_entropy"));
   CHECK(contains(m, "target 3"));
-  CHECK(contains(error_of([&] { cross_entropy(x, make_ids({3}, {0, 0, 0})); }), "[3]"));
-  CHECK(contains(error_of([&] { cross_entropy_with_probs(x, Tensor::zeros({2, 4})); }), "cross_entropy_with_probs"));
+  CHECK(contains(shape_error_message([&] { cross_entropy(x, make_ids({3}, {0, 0, 0})); }), "[3]"));
+  CHECK(contains(shape_error_message([&] { cross_entropy_with_probs(x, Tensor::zeros({2, 4})); }), "cross_entropy_with_probs"));
 
-  CHECK(contains(error_of([&] { argmin_rows(Tensor::zeros({6})); }), "argmin_rows"));
-  CHECK(contains(error_of([&] { argmin_rows(Tensor::zeros({2, 0})); }), "M >= 1"));
+  CHECK(contains(shape_error_message([&] { argmin_rows(Tensor::zeros({6})); }), "argmin_rows"));
+  CHECK(contains(shape_error_message([&] { argmin_rows(Tensor::zeros({2, 0})); }), "M >= 1"));
 }
 
 TEST_CASE("cross_entropy: every row ignored gives NaN and a zero gradient (as PyTorch)") {

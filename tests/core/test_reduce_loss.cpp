@@ -286,20 +286,7 @@ TEST_CASE("reduce/loss: bit-identical results with 1 and 2 threads") {
     keep(t.grad());
     return out;
   };
-  for (Isa isa : available_isas()) {
-    INFO("isa_name(isa): " << std::string(isa_name(isa)));
-    set_isa_for_testing(isa);
-    set_num_threads(1);
-    const auto one = run();
-    set_num_threads(2);
-    const auto two = run();
-    REQUIRE(one.size() == two.size());
-    for (size_t i = 0; i < one.size(); ++i) {
-      CAPTURE(i);
-      REQUIRE(one[i].size() == two[i].size());
-      CHECK(std::memcmp(one[i].data(), two[i].data(), sizeof(float) * one[i].size()) == 0);
-    }
-  }
+  test::check_same_bits_on_1_and_2_threads(run);
 }
 
 TEST_CASE("reduce/loss: bad arguments throw and name the op and shapes") {

@@ -28,6 +28,7 @@
 #include "tests/kinematics/kin_test_motions.h"
 #include "tests/support/check.h"
 #include "tests/support/fixture.h"
+#include "tests/support/flow_resume.h"
 #include "tests/support/random_flow_run.h"
 #include "vq/trainer.h"
 
@@ -368,36 +369,17 @@ TEST_CASE("continuous train_flow resumed at step k ends bit-identical and 1 and 
     for (int64_t s = 0; s < cfg.train.iterations; ++s) feat_steps += tr.step(s).feat > 0;
     REQUIRE(feat_steps > 0);  // the run below trains through the feature loss
   }
-  std::vector<float> ref;
-  for (int threads : {1, 2}) {
-    set_num_threads(threads);
-    const std::string a = temp_dir("full"), b = temp_dir("resumed");
-    FlowRunOptions o;
-    o.progress_out = nullptr;
-    o.run_dir = a;
-    FlowTrainResult full = train_flow(cfg, toy.data, o);
-    REQUIRE(full.continuous);
-    CHECK_FALSE(full.model);
-    o.run_dir = b;
-    o.stop_after = 4;
-    train_flow(cfg, toy.data, o);
-    o.stop_after = -1;
-    o.resume = true;
-    FlowTrainResult resumed = train_flow(cfg, toy.data, o);
-    CHECK(resumed.steps == 8);
-    const std::vector<float> pf = params_of(*full.continuous), pr = params_of(*resumed.continuous);
-    REQUIRE(pf.size() == pr.size());
-    CHECK(std::memcmp(pf.data(), pr.data(), pf.size() * sizeof(float)) == 0);
-    if (ref.empty()) ref = pf;
-    else CHECK(std::memcmp(ref.data(), pf.data(), pf.size() * sizeof(float)) == 0);
-    CHECK(fs::exists(fs::path(b) / "log.csv"));
+  auto params_of_run = [](const FlowTrainResult& r) {
+    REQUIRE(r.continuous);
+    CHECK_FALSE(r.model);
+    return params_of(*r.continuous);
+  };
+  test::check_resume_bit_identical(cfg, toy.data, temp_dir("full"), temp_dir("resumed"), params_of_run,
+                                   [](const FlowTrainResult&, const std::string&, const std::string& b) {
     const Checkpoint ck = load_checkpoint(RunDir(b, false).latest_checkpoint());
     CHECK(ck.config.at("train").at("latent") == "continuous");
     CHECK(ck.config.at("arch").at("code_dim") == kC);
-    fs::remove_all(a);
-    fs::remove_all(b);
-  }
-  set_num_threads(2);
+  });
 }
 
 TEST_CASE("continuous trainer stops on a non-finite loss naming the step and the tensor") {

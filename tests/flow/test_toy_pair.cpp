@@ -30,6 +30,7 @@
 #include "flow/trainer.h"
 #include "nn/checkpoint.h"
 #include "tests/support/check.h"
+#include "tests/support/flow_resume.h"
 
 using namespace mf;
 using namespace mf::flow;
@@ -201,32 +202,13 @@ TEST_CASE("train_flow resumed at step k ends bit-identical to an uninterrupted r
   cfg.train.coupling = "ot";
   cfg.train.checkpoint_every = 3;
   cfg.train.warmup = 2;
-  auto params_of = [](const FlowModel& m) {
+  auto params_of = [](const FlowTrainResult& r) {
     std::vector<float> v;
-    for (const Tensor& p : m.parameters()) v.insert(v.end(), p.data(), p.data() + p.numel());
+    for (const Tensor& p : r.model->parameters()) v.insert(v.end(), p.data(), p.data() + p.numel());
     return v;
   };
-  std::vector<float> ref;
-  for (int threads : {1, 2}) {
-    set_num_threads(threads);
-    const std::string a = temp_dir("full"), b = temp_dir("resumed");
-    FlowRunOptions o;
-    o.progress_out = nullptr;
-    o.run_dir = a;
-    FlowTrainResult full = train_flow(cfg, toy.data, o);
-    o.run_dir = b;
-    o.stop_after = 4;
-    train_flow(cfg, toy.data, o);
-    o.stop_after = -1;
-    o.resume = true;
-    FlowTrainResult resumed = train_flow(cfg, toy.data, o);
-    CHECK(resumed.steps == 8);
-    const std::vector<float> pf = params_of(*full.model), pr = params_of(*resumed.model);
-    REQUIRE(pf.size() == pr.size());
-    CHECK(std::memcmp(pf.data(), pr.data(), pf.size() * sizeof(float)) == 0);
-    if (ref.empty()) ref = pf;
-    else CHECK(std::memcmp(ref.data(), pf.data(), pf.size() * sizeof(float)) == 0);
-    CHECK(fs::exists(fs::path(b) / "log.csv"));
+  test::check_resume_bit_identical(cfg, toy.data, temp_dir("full"), temp_dir("resumed"), params_of,
+                                   [](const FlowTrainResult&, const std::string& a, const std::string& b) {
     // per-condition L_FM beside it: one row per log row (the resumed run's first part stopped at
     // step 4 and logged there), the last at step 8
     auto read_all = [](const fs::path& p) {
@@ -241,10 +223,7 @@ TEST_CASE("train_flow resumed at step k ends bit-identical to an uninterrupted r
     CHECK(std::count(cond_full.begin(), cond_full.end(), '\n') == 2);
     CHECK(std::count(cond_resumed.begin(), cond_resumed.end(), '\n') == 3);
     CHECK(cond_resumed.find("\n8,") != std::string::npos);
-    fs::remove_all(a);
-    fs::remove_all(b);
-  }
-  set_num_threads(2);
+  });
 }
 
 TEST_CASE("feature loss flows through a frozen decoder into the transformer, not into the decoder") {

@@ -23,12 +23,6 @@ using namespace mf::flow;
 
 namespace {
 
-#define CHECK_CLOSE_T(a, b, atol, rtol)                     \
-  do {                                                      \
-    auto r_ = mf::test::allclose((a), (b), (atol), (rtol)); \
-    CHECK_MESSAGE(r_.ok, r_.message);                       \
-  } while (0)
-
 const char* kParams[] = {"self_attn.in_proj_weight", "self_attn.in_proj_bias", "self_attn.out_proj.weight",
                          "self_attn.out_proj.bias",  "linear1.weight",         "linear1.bias",
                          "linear2.weight",           "linear2.bias",           "norm1.weight",
@@ -49,14 +43,14 @@ TEST_CASE("encoder layer matches PyTorch nn.TransformerEncoderLayer forward and 
   Tensor x = fx["x"].as_float();
   x.set_requires_grad(true);
   Tensor y = layer.forward(x);
-  CHECK_CLOSE_T(y, fx["y"].as_float(), 1e-5, 1e-4);
+  CHECK_ALLCLOSE(y, fx["y"].as_float(), 1e-5, 1e-4);
   Tensor loss = sum_all(mul(y, fx["g"].as_float()));
   layer.zero_grad();
   backward(loss);
-  CHECK_CLOSE_T(x.grad(), fx["grad.x"].as_float(), 1e-5, 1e-4);
+  CHECK_ALLCLOSE(x.grad(), fx["grad.x"].as_float(), 1e-5, 1e-4);
   for (const char* name : kParams) {
     INFO(name);
-    CHECK_CLOSE_T(layer.parameter(name).grad(), fx[std::string("grad.") + name].as_float(), 1e-5, 1e-4);
+    CHECK_ALLCLOSE(layer.parameter(name).grad(), fx[std::string("grad.") + name].as_float(), 1e-5, 1e-4);
   }
 }
 

@@ -56,6 +56,18 @@ CloseResult allclose(const BasicTensor<TA>& a, const BasicTensor<TB>& b, double 
   return allclose_arrays(ca.data(), cb.data(), ca.numel(), atol, rtol);
 }
 
+// The message of the ShapeError f() throws, or "" when it throws none (tests of misuse then
+// check the message names the op and the shapes).
+template <class F>
+std::string shape_error_message(F&& f) {
+  try {
+    f();
+  } catch (const ShapeError& e) {
+    return e.what();
+  }
+  return "";
+}
+
 }  // namespace mf::test
 
 #define CHECK_ALLCLOSE(a, b, atol, rtol)                              \

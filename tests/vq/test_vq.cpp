@@ -30,12 +30,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-#define CHECK_CLOSE_T(a, b, atol, rtol)                              \
-  do {                                                               \
-    auto r_ = mf::test::allclose((a), (b), (atol), (rtol));          \
-    CHECK_MESSAGE(r_.ok, r_.message);                                \
-  } while (0)
-
 std::string temp_dir(const std::string& name) {
   fs::path p = fs::temp_directory_path() / ("mf_vq_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
@@ -82,7 +76,7 @@ TEST_CASE("vq model matches the PyTorch T2M-GPT layout: forward, EMA update, gra
   x.set_requires_grad(true);
   VqForward fwd = model.forward_vq(x);
   // forward: 1e-4 relative (float32 against float64), a small absolute floor for values near 0
-  CHECK_CLOSE_T(fwd.latent, fx["z"].as_float(), 1e-5, 1e-4);
+  CHECK_ALLCLOSE(fwd.latent, fx["z"].as_float(), 1e-5, 1e-4);
   {
     const auto& codes = fx["codes"].data;
     REQUIRE(int64_t(codes.size()) == fwd.q.codes.numel());
@@ -90,15 +84,15 @@ TEST_CASE("vq model matches the PyTorch T2M-GPT layout: forward, EMA update, gra
     for (size_t i = 0; i < codes.size(); ++i) wrong += fwd.q.codes.data()[i] != int32_t(codes[i]);
     CHECK(wrong == 0);
   }
-  CHECK_CLOSE_T(fwd.reconstruction, fx["recon"].as_float(), 1e-5, 1e-4);
+  CHECK_ALLCLOSE(fwd.reconstruction, fx["recon"].as_float(), 1e-5, 1e-4);
   VqLoss loss = vq_loss(fwd, x, o, pos_off, pos_cnt);
   // relative 1e-4 (doctest's Approx adds 1 to its scale, too loose for values far below 1)
   CHECK(std::fabs(loss.commit / fx["commit"].data[0] - 1.0) < 1e-4);
   CHECK(std::fabs(loss.total.item() / fx["loss"].data[0] - 1.0) < 1e-4);
   // the quantizer's EMA-reset update (code 3 starts at count 0.5: reset unless it gets rows)
-  CHECK_CLOSE_T(model.quantizer->code_count, fx["code_count1"].as_float(), 1e-6, 1e-5);
-  CHECK_CLOSE_T(model.quantizer->code_sum, fx["code_sum1"].as_float(), 1e-6, 1e-4);
-  CHECK_CLOSE_T(model.quantizer->codebook, fx["codebook1"].as_float(), 1e-6, 1e-4);
+  CHECK_ALLCLOSE(model.quantizer->code_count, fx["code_count1"].as_float(), 1e-6, 1e-5);
+  CHECK_ALLCLOSE(model.quantizer->code_sum, fx["code_sum1"].as_float(), 1e-6, 1e-4);
+  CHECK_ALLCLOSE(model.quantizer->codebook, fx["codebook1"].as_float(), 1e-6, 1e-4);
 
   backward(loss.total);
   // backward: 1e-4 relative plus an absolute floor of 1e-4 of the largest gradient of the tensor
@@ -108,12 +102,12 @@ TEST_CASE("vq model matches the PyTorch T2M-GPT layout: forward, EMA update, gra
     for (int64_t i = 0; i < ref.numel(); ++i) mx = std::max(mx, double(std::fabs(ref.data()[i])));
     INFO("gradient of " << np.name);
     REQUIRE(np.tensor.grad().defined());
-    CHECK_CLOSE_T(np.tensor.grad(), ref, 1e-4 * mx + 1e-9, 1e-4);
+    CHECK_ALLCLOSE(np.tensor.grad(), ref, 1e-4 * mx + 1e-9, 1e-4);
   }
   Tensor gx = fx["grad.x"].as_float();
   double mx = 0;
   for (int64_t i = 0; i < gx.numel(); ++i) mx = std::max(mx, double(std::fabs(gx.data()[i])));
-  CHECK_CLOSE_T(x.grad(), gx, 1e-4 * mx + 1e-9, 1e-4);
+  CHECK_ALLCLOSE(x.grad(), gx, 1e-4 * mx + 1e-9, 1e-4);
 }
 
 TEST_CASE("ema_reset_update matches a hand-computed 3-code example (and the module does the same)") {
