@@ -108,15 +108,14 @@ void FlowBackbone::set_layers_inference_cache(bool on) {
   for (auto& layer : layers) layer->set_inference_cache(on);
 }
 
-Tensor FlowBackbone::encode_inputs(const Tensor& in, const std::vector<float>& q, const Tensor& cond,
-                                   const Tensor& null_mask, const IndexTensor& direction) {
+Tensor FlowBackbone::encode_inputs(const Tensor& in, const std::vector<float>& q, const FlowConditioning& c) {
   const int64_t B = in.size(0), L = in.size(1), d = arch.d_model;
   Tensor temb = time_mlp->forward(sinusoidal_embedding(q, d, 1000.0));        // [B, d]
-  Tensor cemb = cond_mlp->forward(cond);                                      // [B, d]
+  Tensor cemb = cond_mlp->forward(c.cond);                                    // [B, d]
   // e_cond = (1 - m) MLP_cond + m null    (m = null_mask)
-  Tensor keep = rsub_scalar(1.0f, null_mask);
-  Tensor e_cond = add(mul(cemb, keep), mul(null_mask, null_condition.reshape({1, d})));
-  Tensor per_row = add(add(temb, e_cond), direction_embedding->forward(direction));  // [B, d]
+  Tensor keep = rsub_scalar(1.0f, c.null_mask);
+  Tensor e_cond = add(mul(cemb, keep), mul(c.null_mask, null_condition.reshape({1, d})));
+  Tensor per_row = add(add(temb, e_cond), direction_embedding->forward(c.direction));  // [B, d]
   Tensor h = add(add(in, positions.reshape({1, L, d})), per_row.reshape({B, 1, d}));
   for (auto& layer : layers) h = layer->forward(h);
   return h;

@@ -24,6 +24,14 @@
 
 namespace mf::flow {
 
+// The conditioning inputs of one batch (B rows) that both flow models take (FlowInput,
+// ContinuousFlowInput add their state and times).
+struct FlowConditioning {
+  Tensor cond;            // [B, num_conditions + cond_max_dim] from condition_input
+  Tensor null_mask;       // [B, 1]: 1 where the condition is null (dropped or c = null), else 0
+  IndexTensor direction;  // [B] 0 forward, 1 reverse
+};
+
 class FlowBackbone : public Module {
  public:
   // Row b of the condition input for condition `c` with raw features phi[b, dim_c] (row-major;
@@ -57,8 +65,7 @@ class FlowBackbone : public Module {
   // Registers the buffers positions, cond_mean, cond_std.
   void build_buffers();
   // in [B, L, d] per-position inputs -> hidden [B, L, d] (the equation above).
-  Tensor encode_inputs(const Tensor& in, const std::vector<float>& q, const Tensor& cond, const Tensor& null_mask,
-                       const IndexTensor& direction);
+  Tensor encode_inputs(const Tensor& in, const std::vector<float>& q, const FlowConditioning& c);
   // Turns the encoder layers' W^T inference copies on or off (transformer.h).
   void set_layers_inference_cache(bool on);
 };

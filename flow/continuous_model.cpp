@@ -79,7 +79,7 @@ Tensor ContinuousFlowModel::encode(const ContinuousFlowInput& in) {
                           "], t [B], cond [B, " + std::to_string(cond_input_dim()) + "], null_mask [B, 1], direction [B]",
                       in.x.shape(), in.cond.shape());
   Tensor proj = input_projection->forward(in.x);  // [B, L, d]
-  return encode_inputs(proj, in.t, in.cond, in.null_mask, in.direction);
+  return encode_inputs(proj, in.t, in);
 }
 
 Tensor ContinuousFlowModel::velocity_target(const Tensor& hidden) { return head_velocity_target->forward(hidden); }

@@ -24,13 +24,10 @@
 
 namespace mf::flow {
 
-// One batch of model inputs (B rows).
-struct ContinuousFlowInput {
+// One batch of model inputs (B rows): the state and times, and cond, null_mask, direction.
+struct ContinuousFlowInput : FlowConditioning {
   Tensor x;               // [B, L, C] standardised state x_t
   std::vector<float> t;   // [B] times in [0, 1]
-  Tensor cond;            // [B, num_conditions + cond_max_dim] from condition_input
-  Tensor null_mask;       // [B, 1]: 1 where the condition is null (dropped or c = null), else 0
-  IndexTensor direction;  // [B] 0 forward, 1 reverse
 };
 
 class ContinuousFlowModel : public FlowBackbone {

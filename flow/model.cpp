@@ -56,7 +56,7 @@ Tensor FlowModel::encode(const FlowInput& in) {
                                                "], q [B], cond [B, " + std::to_string(cond_input_dim()) +
                                                "], null_mask [B, 1], direction [B]", in.tokens.shape(), in.cond.shape());
   Tensor tok = token_embedding->forward(in.tokens);  // [B, L, d]
-  return encode_inputs(tok, in.q, in.cond, in.null_mask, in.direction);
+  return encode_inputs(tok, in.q, in);
 }
 
 }  // namespace mf::flow

@@ -29,13 +29,10 @@ namespace mf::flow {
 
 enum class Direction : int32_t { Forward = 0, Reverse = 1 };
 
-// One batch of model inputs (B rows).
-struct FlowInput {
+// One batch of model inputs (B rows): the state and times, and cond, null_mask, direction.
+struct FlowInput : FlowConditioning {
   IndexTensor tokens;     // [B, L] unified ids
   std::vector<float> q;   // [B] times in [0, 1]
-  Tensor cond;            // [B, num_conditions + cond_max_dim] from FlowModel::condition_input
-  Tensor null_mask;       // [B, 1]: 1 where the condition is null (dropped or c = null), else 0
-  IndexTensor direction;  // [B] 0 forward, 1 reverse
 };
 
 class FlowModel : public FlowBackbone {
