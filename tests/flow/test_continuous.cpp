@@ -30,6 +30,7 @@
 #include "tests/support/fixture.h"
 #include "tests/support/flow_resume.h"
 #include "tests/support/random_flow_run.h"
+#include "tests/support/toy_flow.h"
 #include "vq/trainer.h"
 
 using namespace mf;
@@ -80,25 +81,10 @@ ContinuousToy make_continuous_toy(uint64_t seed) {
 }
 
 FlowConfig continuous_toy_config(int64_t iterations) {
-  FlowConfig c;
+  FlowConfig c = test::toy_pair_config(iterations);
   c.name = "toy-continuous";
-  c.arch.d_model = 32;
-  c.arch.layers = 2;
-  c.arch.heads = 2;
-  c.arch.d_ff = 64;
-  c.arch.dropout = 0.0;
   c.train.latent = "continuous";
-  c.train.iterations = iterations;
-  c.train.batch = 64;
-  c.train.coupling = "nn";
-  c.train.coupling_k = 64;
-  c.train.lr = 3e-3;
   c.train.warmup = std::min<int64_t>(20, iterations / 4);
-  c.train.min_lr = 2e-4;
-  c.train.p_mask = 0.1;
-  c.train.seed = 7;
-  c.train.log_every = 50;
-  c.train.checkpoint_every = 1000;
   return c;
 }
 

@@ -31,6 +31,7 @@
 #include "nn/checkpoint.h"
 #include "tests/support/check.h"
 #include "tests/support/flow_resume.h"
+#include "tests/support/toy_flow.h"
 
 using namespace mf;
 using namespace mf::flow;
@@ -83,27 +84,7 @@ Toy make_toy(uint64_t seed) {
   return t;
 }
 
-FlowConfig toy_config(int64_t iterations) {
-  FlowConfig c;
-  c.name = "toy";
-  c.arch.d_model = 32;
-  c.arch.layers = 2;
-  c.arch.heads = 2;
-  c.arch.d_ff = 64;
-  c.arch.dropout = 0.0;
-  c.train.iterations = iterations;
-  c.train.batch = 64;
-  c.train.coupling = "nn";
-  c.train.coupling_k = 64;
-  c.train.lr = 3e-3;
-  c.train.warmup = 20;
-  c.train.min_lr = 2e-4;
-  c.train.p_mask = 0.1;
-  c.train.seed = 7;
-  c.train.log_every = 50;
-  c.train.checkpoint_every = 1000;
-  return c;
-}
+using test::toy_pair_config;
 
 bool sanitized() {
   const char* v = std::getenv("MF_SANITIZED");
@@ -114,7 +95,7 @@ bool sanitized() {
 // lowered for the 4x wider model. 300 steps: measured 99.0 % forward and 98.2 % reverse-of-forward
 // accuracy (200 steps already gave 97.7 % / 95.9 %), about 19 s of CPU.
 FlowConfig toy_cpu_size_config(int64_t iterations) {
-  FlowConfig c = toy_config(iterations);
+  FlowConfig c = toy_pair_config(iterations);
   c.arch = load_flow_config("cpu").arch;
   c.name = "toy-cpu-size";
   c.train.lr = 1e-3;
@@ -138,7 +119,7 @@ double accuracy(const IndexTensor& got, const IndexTensor& want) {
 TEST_CASE("toy pair: the trained cpu-size flow recovers a known token mapping and reverse returns the input") {
   Toy toy = make_toy(21);
   const bool small = sanitized();
-  FlowConfig cfg = small ? toy_config(400) : toy_cpu_size_config(300);
+  FlowConfig cfg = small ? toy_pair_config(400) : toy_cpu_size_config(300);
   if (!small) {
     // the architecture really is the cpu config's (flow-cpu.json)
     CHECK(cfg.arch.d_model == 128);
@@ -195,7 +176,7 @@ TEST_CASE("toy pair: the trained cpu-size flow recovers a known token mapping an
 
 TEST_CASE("train_flow resumed at step k ends bit-identical to an uninterrupted run (1 and 2 threads)") {
   Toy toy = make_toy(5);
-  FlowConfig cfg = toy_config(8);
+  FlowConfig cfg = toy_pair_config(8);
   cfg.arch.dropout = 0.1;  // dropout streams are part of the state
   cfg.train.batch = 32;
   cfg.train.coupling_k = 48;
@@ -240,7 +221,7 @@ TEST_CASE("feature loss flows through a frozen decoder into the transformer, not
   }
   toy.data.decode_target = [dec_w](const Tensor& z, int64_t) { return mean(mul(z, dec_w), 2); };
   toy.data.decode_source = toy.data.decode_target;
-  FlowConfig cfg = toy_config(4);
+  FlowConfig cfg = toy_pair_config(4);
   cfg.train.warmup = 1;
   cfg.train.batch = 16;
   cfg.train.coupling_k = 16;
@@ -266,13 +247,13 @@ TEST_CASE("feature loss flows through a frozen decoder into the transformer, not
 TEST_CASE("flow trainer rejects inconsistent data with a clear message") {
   Toy toy = make_toy(1);
   toy.data.target.tokens.data()[3] = 99;
-  CHECK_THROWS_WITH_AS(FlowTrainer(toy_config(2), toy.data), doctest::Contains("outside the vocabulary"),
+  CHECK_THROWS_WITH_AS(FlowTrainer(toy_pair_config(2), toy.data), doctest::Contains("outside the vocabulary"),
                        std::invalid_argument);
   Toy toy2 = make_toy(1);
   toy2.data.condition_names[0] = "root-vel";
-  CHECK_THROWS_WITH_AS(FlowTrainer(toy_config(2), toy2.data), doctest::Contains("must start with null"),
+  CHECK_THROWS_WITH_AS(FlowTrainer(toy_pair_config(2), toy2.data), doctest::Contains("must start with null"),
                        std::invalid_argument);
-  FlowConfig bad = toy_config(2);
+  FlowConfig bad = toy_pair_config(2);
   bad.train.batch = 1000;
   CHECK_THROWS_WITH_AS(bad.train.validate("cfg"), doctest::Contains("batch"), std::invalid_argument);
   CHECK_THROWS_WITH_AS(parse_flow_config(nlohmann::json{{"train", {{"lr_typo", 1}}}}, "x.json"),

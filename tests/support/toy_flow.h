@@ -2,7 +2,8 @@
 // 8 tokens from a vocabulary of 12 on each side, a "per-position" condition whose features follow
 // the tokens, random 4-dim codebooks and a stateless "decoder" (the sum over code channels), so
 // the feature loss runs; a 1-layer transformer config with dropout, OT coupling and the feature
-// loss. Used by the accumulation and real-kill tests.
+// loss. Used by the accumulation and real-kill tests. Also toy_pair_config, the config of the
+// token-mapping toy pairs of test_toy_pair.cpp and test_continuous.cpp.
 #pragma once
 #include "core/ops/reduce.h"
 #include "core/rng.h"
@@ -63,6 +64,30 @@ inline FlowConfig toy_flow_config(int64_t iterations) {
   c.train.seed = 3;
   c.train.log_every = 1;
   c.train.checkpoint_every = 2;
+  return c;
+}
+
+// The token-mapping toy pairs' config (tests/flow/test_toy_pair.cpp, and with latent = continuous
+// test_continuous.cpp): 32 wide, two layers, no dropout, NN coupling.
+inline FlowConfig toy_pair_config(int64_t iterations) {
+  FlowConfig c;
+  c.name = "toy";
+  c.arch.d_model = 32;
+  c.arch.layers = 2;
+  c.arch.heads = 2;
+  c.arch.d_ff = 64;
+  c.arch.dropout = 0.0;
+  c.train.iterations = iterations;
+  c.train.batch = 64;
+  c.train.coupling = "nn";
+  c.train.coupling_k = 64;
+  c.train.lr = 3e-3;
+  c.train.warmup = 20;
+  c.train.min_lr = 2e-4;
+  c.train.p_mask = 0.1;
+  c.train.seed = 7;
+  c.train.log_every = 50;
+  c.train.checkpoint_every = 1000;
   return c;
 }
 
