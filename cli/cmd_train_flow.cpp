@@ -33,26 +33,20 @@ struct TrainFlowArgs {
   std::string tgt_tok;
   std::string src_data;
   std::string tgt_data;
-  std::string config = "cpu";
-  std::string out;
+  cli::TrainingRunArgs run;
   std::string conditions;
   std::string condition_weights;
-  bool resume = false;
-  int threads = 0;
-  int64_t iterations = 0;
-  cli::DataParallelOptions parallel;
 };
 
 void run_train_flow(const TrainFlowArgs& a) {
-  if (a.threads > 0) set_num_threads(a.threads);
   // Under mpirun (and built with MPI): data parallel over the ranks; else this process alone.
-  cli::TrainingCommunicator world = cli::make_training_communicator(a.threads, a.parallel.comm_timeout);
+  cli::TrainingCommunicator world = cli::start_training(a.run);
   Communicator& comm = world.get();
   const bool root = comm.is_root();
   const std::map<std::string, double> weights = parse_condition_weights(a.condition_weights);
-  FlowConfig cfg = flow_training_config(a.config, a.iterations, split_condition_list(a.conditions),
+  FlowConfig cfg = flow_training_config(a.run.config, a.run.iterations, split_condition_list(a.conditions),
                                         a.condition_weights.empty() ? nullptr : &weights);
-  check_continuous_single_process(cfg, comm.size(), a.parallel.accumulate);  // before the data is read
+  check_continuous_single_process(cfg, comm.size(), a.run.parallel.accumulate);  // before the data is read
   const FlowDatasetTraining t = flow_training_from_datasets(cfg, a.src_tok, a.tgt_tok, a.src_data, a.tgt_data);
   const FlowTrainData& data = t.data;
   if (root)
@@ -60,8 +54,8 @@ void run_train_flow(const TrainFlowArgs& a) {
       std::fprintf(stderr, "train-flow: coupling_base '%s' is not a condition of this pair (%s), left out\n", name.c_str(),
                    t.pair.target_lc.character->name().c_str());
   FlowRunOptions o;
-  cli::set_training_run(o, a.out, a.resume, comm, a.parallel);
-  if (!cfg.train.continuous()) cli::report_data_parallel("train-flow", comm, a.parallel.accumulate, cfg.train.batch);
+  cli::set_training_run(o, a.run, comm);
+  if (!cfg.train.continuous()) cli::report_data_parallel("train-flow", comm, a.run.parallel.accumulate, cfg.train.batch);
   o.identity = t.identity;
   const std::vector<std::string> names = t.identity["conditions"];
   std::string list;
@@ -90,12 +84,9 @@ void add_train_flow(CLI::App& app) {
   cmd->add_option("--target-tokenizer", a->tgt_tok, "target character's train-vq run directory")->required();
   cmd->add_option("--source-data", a->src_data, "source character's dataset file")->required();
   cmd->add_option("--target-data", a->tgt_data, "target character's dataset file")->required();
-  cmd->add_option("--config", a->config, "flow config: paper, cpu, cpu-continuous or a .json file")->default_val("cpu");
-  cmd->add_option("--out", a->out, "run directory (config.json, log.csv, checkpoints/)")->required();
-  cmd->add_flag("--resume", a->resume, "continue from the run's latest checkpoint (bit-identical to an uninterrupted run)");
-  cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
-  cmd->add_option("--iterations", a->iterations, "override the config's iteration count (0: keep)")->default_val(0);
-  cli::add_data_parallel_options(cmd, a->parallel);
+  cli::add_training_run_options(cmd, a->run, "flow config: paper, cpu, cpu-continuous or a .json file");
+  cmd->add_option("--iterations", a->run.iterations, "override the config's iteration count (0: keep)")->default_val(0);
+  cli::add_data_parallel_options(cmd, a->run.parallel);
   cmd->add_option("--conditions", a->conditions, "comma-separated condition names (default: the config's, else the target spec's)");
   cmd->add_option("--condition-weights", a->condition_weights,
                   "relative draw frequency per condition, NAME=W,... (unnamed conditions 1; default: the config's, "

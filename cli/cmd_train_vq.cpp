@@ -28,28 +28,22 @@ using namespace mf::vq;
 
 struct TrainVqArgs {
   std::string dataset_path;
-  std::string config = "cpu";
-  std::string out;
-  bool resume = false;
-  int threads = 0;
+  cli::TrainingRunArgs run;
   int window_stride = 4;
-  int64_t iterations = 0;
-  cli::DataParallelOptions parallel;
 };
 
 void run_train_vq(const TrainVqArgs& a) {
-  if (a.threads > 0) set_num_threads(a.threads);
   // Under mpirun (and built with MPI): data parallel over the ranks; else this process alone.
-  cli::TrainingCommunicator world = cli::make_training_communicator(a.threads, a.parallel.comm_timeout);
+  cli::TrainingCommunicator world = cli::start_training(a.run);
   Communicator& comm = world.get();
   const bool root = comm.is_root();
   const kin::Dataset ds = kin::Dataset::load(a.dataset_path);
-  const VqDatasetTraining t = vq_training_from_dataset(ds, a.dataset_path, a.config, a.iterations, a.window_stride);
+  const VqDatasetTraining t = vq_training_from_dataset(ds, a.dataset_path, a.run.config, a.run.iterations, a.window_stride);
   const VqConfig& cfg = t.cfg;
   const VqTrainData& data = t.data;
   VqRunOptions o;
-  cli::set_training_run(o, a.out, a.resume, comm, a.parallel);
-  cli::report_data_parallel("train-vq", comm, a.parallel.accumulate, cfg.train.batch);
+  cli::set_training_run(o, a.run, comm);
+  cli::report_data_parallel("train-vq", comm, a.run.parallel.accumulate, cfg.train.batch);
   o.identity = t.identity;
   if (root) std::fprintf(stderr, "train-vq: %s, config %s (width %lld, codes %lld x %lld), %lld training windows, %lld held out, %d threads\n",
                ds.character().c_str(), cfg.name.c_str(), (long long)cfg.arch.width, (long long)cfg.arch.nb_code,
@@ -69,13 +63,10 @@ void add_train_vq(CLI::App& app) {
   auto [cmd, a] = mf::cli::add_command<TrainVqArgs>(
       app, "train-vq", "Train a character's VQ-VAE motion tokenizer", run_train_vq);
   cmd->add_option("--dataset", a->dataset_path, "dataset file (moreflow prepare / dataset build)")->required();
-  cmd->add_option("--config", a->config, "tokenizer config: paper, cpu or a .json file")->default_val("cpu");
-  cmd->add_option("--out", a->out, "run directory (config.json, log.csv, checkpoints/)")->required();
-  cmd->add_flag("--resume", a->resume, "continue from RUN_DIR's latest checkpoint (bit-identical to an uninterrupted run)");
-  cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
+  cli::add_training_run_options(cmd, a->run, "tokenizer config: paper, cpu or a .json file");
   cmd->add_option("--window-stride", a->window_stride, "frames between training window starts")->default_val(4);
-  cmd->add_option("--iterations", a->iterations, "override the config's iteration count (0: keep)")->default_val(0);
-  cli::add_data_parallel_options(cmd, a->parallel);
+  cmd->add_option("--iterations", a->run.iterations, "override the config's iteration count (0: keep)")->default_val(0);
+  cli::add_data_parallel_options(cmd, a->run.parallel);
 }
 
 }  // namespace

@@ -58,16 +58,40 @@ inline void add_data_parallel_options(CLI::App* cmd, DataParallelOptions& o) {
       ->default_val(-1);
 }
 
+// The run options train-vq and train-flow share: the first four declared in this order by
+// add_training_run_options, --iterations by each command (where its help lists it), the
+// data-parallel ones by add_data_parallel_options.
+struct TrainingRunArgs {
+  std::string config = "cpu";    // --config: a built-in name or a .json file
+  std::string out;               // --out: the run directory
+  bool resume = false;           // --resume
+  int threads = 0;               // --threads (0: the default)
+  int64_t iterations = 0;        // --iterations: overrides the config's (0: keep)
+  DataParallelOptions parallel;  // --accumulate, --comm-timeout, --stop-after
+};
+
+inline void add_training_run_options(CLI::App* cmd, TrainingRunArgs& o, const std::string& config_help) {
+  cmd->add_option("--config", o.config, config_help)->default_val("cpu");
+  cmd->add_option("--out", o.out, "run directory (config.json, log.csv, checkpoints/)")->required();
+  cmd->add_flag("--resume", o.resume, "continue from the run's latest checkpoint (bit-identical to an uninterrupted run)");
+  cmd->add_option("--threads", o.threads, "OpenMP threads (0: the default)")->default_val(0);
+}
+
+// A training command's start: --threads applied when given, then the communicator it trains on.
+inline TrainingCommunicator start_training(const TrainingRunArgs& run) {
+  if (run.threads > 0) set_num_threads(run.threads);
+  return make_training_communicator(run.threads, run.parallel.comm_timeout);
+}
+
 // The run options train-vq and train-flow fill alike (VqRunOptions, FlowRunOptions): the run
 // directory --out, --resume, the ranks and the data-parallel options.
 template <class RunOptions>
-void set_training_run(RunOptions& o, const std::string& out, bool resume, Communicator& comm,
-                      const DataParallelOptions& parallel) {
-  o.run_dir = out;
-  o.resume = resume;
+void set_training_run(RunOptions& o, const TrainingRunArgs& run, Communicator& comm) {
+  o.run_dir = run.out;
+  o.resume = run.resume;
   o.comm = &comm;
-  o.accumulate = parallel.accumulate;
-  o.stop_after = parallel.stop_after;
+  o.accumulate = run.parallel.accumulate;
+  o.stop_after = run.parallel.stop_after;
 }
 
 // On rank 0, when the step is split: "<command>: data parallel: <world>, A micro-batch(es) ...".
