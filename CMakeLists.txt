@@ -18,9 +18,10 @@ option(MF_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 # libgomp is not instrumented and would show every parallel region as a race).
 option(MF_SANITIZE_THREAD "Build with -fsanitize=thread (use clang: libomp + Archer)" OFF)
 # libFuzzer targets for the readers of hostile input (tests/fuzz/, docs/reliability.md); clang
-# only. The libraries that hold the readers (kinematics, nn, vq, flow, infer) get
-# -fsanitize=fuzzer-no-link (coverage fed back to the fuzzer), the targets -fsanitize=fuzzer; the
-# rest (core's kernels, coupling, eval, viz, the CLI and the doctest suites) stays uninstrumented,
+# only. The libraries that hold the readers (kinematics, nn, vq, flow, infer, and core's framed
+# files, core/binary_io.cpp) get -fsanitize=fuzzer-no-link (coverage fed back to the fuzzer), the
+# targets -fsanitize=fuzzer; the rest (core's tensors and kernels, coupling, eval, viz, the CLI
+# and the doctest suites) stays uninstrumented,
 # so the rest of the ASan/UBSan suite does not pay for coverage counters in its training loops.
 # scripts/test turns it on in its ASan/UBSan build, where every target is also a short ctest run.
 option(MF_FUZZ "Build the libFuzzer targets of tests/fuzz (clang)" OFF)
@@ -98,7 +99,9 @@ foreach(dir ${MF_MODULES})
 endforeach()
 if(MF_FUZZ)  # the readers' libraries (the five kinematics ones share a precompiled header: all or none)
   foreach(lib mf_kin_formats mf_kin_character mf_kin_ik mf_kin_synth mf_kin_dataset mf_nn mf_vq mf_flow mf_infer)
-    target_compile_options(${lib} PRIVATE ${MF_FUZZ_COVERAGE_FLAGS})
+    if(TARGET ${lib})  # MF_MODULES may trim some away
+      target_compile_options(${lib} PRIVATE ${MF_FUZZ_COVERAGE_FLAGS})
+    endif()
   endforeach()
 endif()
 if(MF_BUILD_CLI)

@@ -52,12 +52,12 @@ void run_train_flow(const TrainFlowArgs& a) {
   if (root)
     for (const std::string& name : t.dropped_coupling_base)
       std::fprintf(stderr, "train-flow: coupling_base '%s' is not a condition of this pair (%s), left out\n", name.c_str(),
-                   t.pair.target_lc.character->name().c_str());
+                   t.pair->target_lc.character->name().c_str());
   FlowRunOptions o;
   cli::set_training_run(o, a.run, comm);
   if (!cfg.train.continuous()) cli::report_data_parallel("train-flow", comm, a.run.parallel.accumulate, cfg.train.batch);
   o.identity = t.identity;
-  const std::vector<std::string> names = t.identity["conditions"];
+  const std::vector<std::string> names = t.identity.at("conditions");
   std::string list;
   for (const auto& n : names) list += (list.empty() ? "" : " ") + n;
   std::fprintf(stderr,

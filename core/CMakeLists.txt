@@ -12,6 +12,10 @@ add_library(mf_core STATIC
   pool.cpp tensor.cpp autograd.cpp parallel.cpp version.cpp binary_io.cpp kernels/isa.cpp
   kernels/guided_posterior.cpp kernels/crossfade.cpp
   ${MF_CORE_OPS} ${MF_CORE_KERNEL_DISPATCH})
+if(MF_FUZZ_COVERAGE_FLAGS)  # MF_FUZZ (root CMakeLists.txt): the framed-file parser the binary fuzz targets reach first
+  set_source_files_properties(binary_io.cpp PROPERTIES COMPILE_OPTIONS "${MF_FUZZ_COVERAGE_FLAGS}"
+                              SKIP_UNITY_BUILD_INCLUSION ON)
+endif()
 target_include_directories(mf_core PUBLIC ${PROJECT_SOURCE_DIR} ${MF_XXHASH_INCLUDE_DIR})
 target_link_libraries(mf_core PUBLIC ${MF_XXHASH_LIBRARY})  # also used directly: dataset spec hashes, tests
 target_compile_definitions(mf_core PRIVATE MF_VERSION="${PROJECT_VERSION}")

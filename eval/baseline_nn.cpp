@@ -22,7 +22,7 @@ RetrievalPool build_retrieval_pool(const kin::Dataset& ds, const kin::Character&
     throw std::invalid_argument("nn baseline: the condition has no features (null): nothing to retrieve by");
   if (window < 1 || stride < 1) throw std::invalid_argument("nn baseline: window and stride must be >= 1");
   std::vector<int> clips = ds.clip_indices(kin::SplitPart::Target);
-  if (clips.empty()) clips = ds.clip_indices(kin::SplitPart::All);
+  if (clips.empty()) clips = ds.clip_indices(kin::SplitPart::Train);  // never the held-out eval clips
   RetrievalPool pool;
   pool.dim = term.dim();
   pool.window = window;

@@ -1,5 +1,5 @@
 // The nearest-neighbour retrieval baseline: every source window is replaced by the window of
-// the TARGET dataset (its target-split clips; every clip when it has no split) whose condition
+// the TARGET dataset (its target-split clips; every non-eval clip when it has none) whose condition
 // features are closest, then the picked windows are stitched into one clip the way
 // flow/retarget.cpp stitches decoded windows:
 //   windows of W frames starting 0, stride, 2 stride, ... plus one ending at the last frame
@@ -32,7 +32,8 @@ struct RetrievalPool {
 // The clip as a motion: its raw track when it has one, else its features decoded.
 kin::Motion dataset_clip_motion(const kin::Character& character, const kin::Dataset& dataset, int clip);
 
-// Every `stride`-th window of the dataset's target-split clips (all clips when there are none).
+// Every `stride`-th window of the dataset's target-split clips (when there are none, every clip
+// outside the eval part: the held-out clips are never retrieved).
 // Throws std::invalid_argument when the term has no features (null) or no window fits.
 RetrievalPool build_retrieval_pool(const kin::Dataset& dataset, const kin::Character& character,
                                    const kin::ConditionTerm& term, int window = 32, int stride = 4);

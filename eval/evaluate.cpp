@@ -198,7 +198,13 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
     std::unique_ptr<RetrievalPool> pool;
     nlohmann::json coverage = nullptr;
     if (cond.source.dim() > 0) {
-      pool = std::make_unique<RetrievalPool>(build_retrieval_pool(target.dataset, tch, cond.target, W, o.nn_pool_stride));
+      try {
+        pool = std::make_unique<RetrievalPool>(build_retrieval_pool(target.dataset, tch, cond.target, W, o.nn_pool_stride));
+      } catch (const std::invalid_argument&) {
+        // no window fits: coverage stays null; an nn row, if asked for, fails below with the reason
+      }
+    }
+    if (pool) {
       coverage = {{"radius_sigma", o.coverage_radius}};
       for (const std::string& cat : table.categories) {
         std::vector<Eigen::MatrixXd> phis;

@@ -208,9 +208,9 @@ std::string coverage_text(const EvalTable& t) {
       if (!cov.contains(cat)) continue;
       const nlohmann::json& c = cov.at(cat);
       char buf[96];
-      const double share = c.at("share").is_number() ? c.at("share").get<double>() : std::nan("");
-      std::snprintf(buf, sizeof buf, " %s %.1f %% (median %.2f sigma),", category_label(cat).c_str(), 100 * share,
-                    c.at("median_distance_sigma").get<double>());
+      auto value = [&](const char* key) { return c.at(key).is_number() ? c.at(key).get<double>() : std::nan(""); };
+      std::snprintf(buf, sizeof buf, " %s %.1f %% (median %.2f sigma),", category_label(cat).c_str(), 100 * value("share"),
+                    value("median_distance_sigma"));
       line += buf;
     }
     if (line.back() == ',') line.pop_back();

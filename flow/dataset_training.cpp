@@ -52,17 +52,17 @@ FlowDatasetTraining flow_training_from_datasets(FlowConfig& cfg, const std::stri
   const std::string src_abs = fs::absolute(source_tokenizer).lexically_normal().string();
   const std::string tgt_abs = fs::absolute(target_tokenizer).lexically_normal().string();
   FlowDatasetTraining t;
-  t.pair = load_flow_pair(src_abs, tgt_abs, cfg.train.conditions);
-  t.pair.condition_segments = condition_segments_of(cfg.train);
+  t.pair = std::make_unique<FlowPair>(load_flow_pair(src_abs, tgt_abs, cfg.train.conditions));
+  t.pair->condition_segments = condition_segments_of(cfg.train);
   std::vector<std::string> names;
-  for (const auto& c : t.pair.conditions) names.push_back(c.name);
+  for (const auto& c : t.pair->conditions) names.push_back(c.name);
   t.dropped_coupling_base = cfg.train.drop_missing_coupling_base(names, cfg.name);
   const kin::Dataset source_ds = kin::Dataset::load(source_data);
   const kin::Dataset target_ds = kin::Dataset::load(target_data);
-  t.data = build_flow_train_data(t.pair, source_ds, target_ds, cfg.train);  // latents too when train.latent is continuous
+  t.data = build_flow_train_data(*t.pair, source_ds, target_ds, cfg.train);  // latents too when train.latent is continuous
   t.identity = {{"source_tokenizer", src_abs}, {"target_tokenizer", tgt_abs},
-                {"source_character", t.pair.source_lc.character->name()},
-                {"target_character", t.pair.target_lc.character->name()}, {"conditions", names}};
+                {"source_character", t.pair->source_lc.character->name()},
+                {"target_character", t.pair->target_lc.character->name()}, {"conditions", names}};
   return t;
 }
 

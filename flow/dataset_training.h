@@ -7,6 +7,7 @@
 #pragma once
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -32,7 +33,9 @@ FlowConfig flow_training_config(const std::string& config, int64_t iterations, c
                                 const std::map<std::string, double>* weights);
 
 struct FlowDatasetTraining {
-  FlowPair pair;           // tokenizers (absolute paths), characters, condition set
+  // Tokenizers (absolute paths), characters, condition set. Held by pointer: `data`'s feature
+  // decoders point into it, so it must not move when the struct does.
+  std::unique_ptr<FlowPair> pair;
   FlowTrainData data;      // tokens (and latents for continuous runs) and condition features
   nlohmann::json identity; // source/target tokenizer and character, conditions
   std::vector<std::string> dropped_coupling_base;  // train.coupling_base names the pair lacks (left out of cfg)

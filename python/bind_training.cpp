@@ -5,6 +5,7 @@
 // the run after that step (no checkpoint of it; the last periodic checkpoint stays, so
 // resume=True continues from there) and propagates to the caller unchanged; so does Ctrl-C
 // (KeyboardInterrupt, checked after every step).
+#include <cstdio>
 #include <map>
 #include <stdexcept>
 
@@ -103,6 +104,10 @@ py::dict train_flow(const std::string& source_tokenizer, const std::string& targ
     flow::check_continuous_single_process(cfg, 1, 1);
     const flow::FlowDatasetTraining t =
         flow::flow_training_from_datasets(cfg, source_tokenizer, target_tokenizer, source_data, target_data);
+    if (verbose)
+      for (const std::string& name : t.dropped_coupling_base)
+        std::fprintf(stderr, "train_flow: coupling_base '%s' is not a condition of this pair (%s), left out\n",
+                     name.c_str(), t.pair->target_lc.character->name().c_str());
     flow::FlowRunOptions o;
     o.run_dir = out;
     o.resume = resume;

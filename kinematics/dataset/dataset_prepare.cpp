@@ -113,9 +113,10 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
     const double v = opt.speeds[k];
     if (!(v > 0) || !std::isfinite(v) || v > 100)
       throw std::invalid_argument(fn + ": speed " + std::to_string(v) + " must be finite, > 0 and <= 100");
-    if (std::find(opt.speeds.begin(), opt.speeds.begin() + static_cast<std::ptrdiff_t>(k), v) !=
-        opt.speeds.begin() + static_cast<std::ptrdiff_t>(k))
-      throw std::invalid_argument(fn + ": speed " + speed_copy_name("", v) + " given twice");
+    for (size_t e = 0; e < k; ++e)  // the copies' names must differ ("%g": 1.25 and 1.2500001 would not)
+      if (speed_copy_name("clip", opt.speeds[e]) == speed_copy_name("clip", v))
+        throw std::invalid_argument(fn + ": speeds " + std::to_string(opt.speeds[e]) + " and " + std::to_string(v) +
+                                    " give the same clip names (clip" + speed_copy_name("", v) + ")");
   }
 
   // Tags of every input clip, the split over all of them, then the kept ones.
@@ -200,7 +201,8 @@ Dataset prepare_dataset(const LoadedCharacter& source, const LoadedCharacter& ta
         try {
           std::rethrow_exception(p.error);
         } catch (const std::exception& e) {
-          throw std::runtime_error(files[fi] + ": " + e.what());
+          throw std::runtime_error(files[fi] + (job.speed != 1.0 ? " (at speed " + speed_copy_name("", job.speed).substr(1) + ")" : "") +
+                                   ": " + e.what());
         }
       }
       const ClipTag& tag = tags[fi];

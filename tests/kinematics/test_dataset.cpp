@@ -925,6 +925,7 @@ TEST_CASE("prepare: speeds add faster copies of each clip, in their original's s
   opt.categories = read_category_csv(dir.file("clips.csv"));
   opt.split = parse_split_option("ratio=0.25:0.5:0.25,seed=2");
   const Dataset plain = prepare_dataset(human(), human(), files, opt);
+  REQUIRE_FALSE(plain.clip_indices(SplitPart::Eval).empty());  // the eval check below is not 0 == 0
   CHECK_FALSE(plain.provenance().contains("speeds"));  // default datasets are what they were
   opt.speeds = {1.0, 2.0};
   PrepareReport rep;
@@ -959,7 +960,8 @@ TEST_CASE("prepare: speeds add faster copies of each clip, in their original's s
   CHECK(fast.clip_indices(SplitPart::Eval).size() == 2 * plain.clip_indices(SplitPart::Eval).size());
   CHECK(speed_copy_name("walk", 1.0) == "walk");
   CHECK(speed_copy_name("walk", 1.25) == "walk@1.25x");
-  for (const std::vector<double>& bad : {std::vector<double>{}, {0.0}, {-1.0}, {1.0, 1.0}, {std::nan("")}}) {
+  for (const std::vector<double>& bad :
+       {std::vector<double>{}, {0.0}, {-1.0}, {1.0, 1.0}, {1.25, 1.2500001}, {std::nan("")}}) {
     opt.speeds = bad;
     CHECK_THROWS_WITH_AS(prepare_dataset(human(), human(), files, opt), doctest::Contains("speed"), std::invalid_argument);
   }

@@ -23,6 +23,10 @@ try:
     IMPORT_ERROR = None
 except ImportError as e:  # the module is optional (pybind11 absent)
     IMPORT_ERROR = e
+    # ctest sets MOREFLOW_REQUIRE_MODULE=1 when CMake built the module: then a module that fails
+    # to import (a bad link, a missing symbol) is a failure, not a skip
+    if os.environ.get("MOREFLOW_REQUIRE_MODULE") == "1":
+        raise
 
 CLI = os.environ.get("MOREFLOW_CLI", "moreflow")
 
