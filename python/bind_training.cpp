@@ -58,6 +58,19 @@ struct PythonProgress {
   }
 };
 
+// The run options both trainers take from the Python call (vq::VqRunOptions, flow::FlowRunOptions).
+template <typename RunOptions>
+RunOptions python_run_options(const std::string& out, bool resume, const nlohmann::json& identity, bool verbose,
+                              PythonProgress& progress) {
+  RunOptions o;
+  o.run_dir = out;
+  o.resume = resume;
+  o.identity = identity;
+  o.progress_out = verbose ? stderr : nullptr;
+  o.on_progress = progress.callback();
+  return o;
+}
+
 py::dict train_vq(const std::string& dataset, const std::string& out, const std::string& config, int64_t iterations,
                   bool resume, int window_stride, int threads, const py::object& callback, bool verbose) {
   if (threads > 0) set_num_threads(threads);
@@ -65,13 +78,7 @@ py::dict train_vq(const std::string& dataset, const std::string& out, const std:
   vq::VqTrainResult r = progress.run([&] {
     const kin::Dataset ds = kin::Dataset::load(dataset);
     const vq::VqDatasetTraining t = vq::vq_training_from_dataset(ds, dataset, config, iterations, window_stride);
-    vq::VqRunOptions o;
-    o.run_dir = out;
-    o.resume = resume;
-    o.identity = t.identity;
-    o.progress_out = verbose ? stderr : nullptr;
-    o.on_progress = progress.callback();
-    return vq::train_vq(t.cfg, t.data, o);
+    return vq::train_vq(t.cfg, t.data, python_run_options<vq::VqRunOptions>(out, resume, t.identity, verbose, progress));
   });
   py::dict eval;
   eval["held_out"] = r.eval.held_out;
@@ -108,13 +115,8 @@ py::dict train_flow(const std::string& source_tokenizer, const std::string& targ
       for (const std::string& name : t.dropped_coupling_base)
         std::fprintf(stderr, "train_flow: coupling_base '%s' is not a condition of this pair (%s), left out\n",
                      name.c_str(), t.pair->target_lc.character->name().c_str());
-    flow::FlowRunOptions o;
-    o.run_dir = out;
-    o.resume = resume;
-    o.identity = t.identity;
-    o.progress_out = verbose ? stderr : nullptr;
-    o.on_progress = progress.callback();
-    return flow::train_flow(cfg, t.data, o);
+    return flow::train_flow(cfg, t.data,
+                            python_run_options<flow::FlowRunOptions>(out, resume, t.identity, verbose, progress));
   });
   py::dict d;
   d["run"] = out;
