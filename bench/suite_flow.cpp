@@ -8,7 +8,9 @@
 //   retarget [--config cpu|paper] [--frames T]: latency of retargeting one 32-frame window, batch
 //     1, 1 thread (encode, 16 guided Euler steps with gamma = 2, i.e. 2 rows per step, decode) with
 //     randomly initialised cpu-config tokenizers (human -> half-human); then frames per second of
-//     a long synthetic clip (T frames, windows every 16 frames, stitched, decoded to a motion).
+//     a long synthetic clip (T frames, windows every 16 frames, stitched, decoded to a motion);
+//     both with the graph sampler and with the graph-free one `moreflow retarget` uses
+//     (flow/fast_sampler.h), whose codes are checked equal first.
 // Results are validated (finite, decreasing loss; valid codes) before timing.
 #include <time.h>
 
@@ -26,6 +28,7 @@
 #include "flow/config.h"
 #include "flow/retarget.h"
 #include "flow/trainer.h"
+#include "infer/fast_sampler.h"
 #include "kinematics/character/conditions.h"
 #include "kinematics/character/motion_features.h"
 #include "kinematics/character/spec.h"
@@ -147,23 +150,6 @@ int run_retarget(const bench::Args& a) {
   o.condition = "root-vel";
   o.guidance = 2.0;
   set_num_threads(1);
-  WindowResult check = retarget_windows(run, window, o);
-  for (int64_t i = 0; i < check.output_codes.numel(); ++i)
-    if (check.output_codes.data()[i] < 0 || check.output_codes.data()[i] >= arch.target_vocab)
-      throw std::runtime_error("retarget: invalid output code");
-  const bench::Timing t = bench::time_repeats(a.repeats, [&] { retarget_windows(run, window, o); }, 2);
-  // CPU time of this (only) thread per window: on a shared, loaded machine the wall time counts
-  // the time other processes held the core; the thread's CPU time does not.
-  std::vector<double> cpu_ms;
-  for (int i = 0; i < a.repeats; ++i) {
-    timespec c0{}, c1{};
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
-    retarget_windows(run, window, o);
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
-    cpu_ms.push_back((c1.tv_sec - c0.tv_sec) * 1e3 + (c1.tv_nsec - c0.tv_nsec) * 1e-6);
-  }
-  std::sort(cpu_ms.begin(), cpu_ms.end());
-  const double cpu_median = cpu_ms[cpu_ms.size() / 2];
   // long clip: rest pose walking forward at 1 m/s
   const int64_t T = std::stoll(a.get("--frames", "900"));
   kin::Motion m;
@@ -174,15 +160,46 @@ int run_retarget(const bench::Args& a) {
     p.root_position.x() += double(f) / 30.0;
     m.frames.push_back(p);
   }
-  const bench::Timing tl = bench::time_repeats(std::max(1, a.repeats / 3), [&] { retarget_motion(run, m, o); }, 1);
-  const double fps = double(T) / (tl.median_ms / 1000.0);
-  if (a.json)
-    std::printf("{\"suite\":\"retarget\",\"config\":\"%s\",\"threads\":1,\"window_ms\":%.3f,\"window_min_ms\":%.3f,"
-                "\"window_cpu_ms\":%.3f,\"clip_frames\":%lld,\"clip_ms\":%.1f,\"frames_per_s\":%.0f}\n",
-                cfg.name.c_str(), t.median_ms, t.min_ms, cpu_median, (long long)T, tl.median_ms, fps);
-  else
-    std::printf("retarget %s, 1 thread: one 32-frame window %.2f ms (min %.2f, thread CPU %.2f); %lld-frame clip %.1f ms = "
-                "%.0f frames/s\n", cfg.name.c_str(), t.median_ms, t.min_ms, cpu_median, (long long)T, tl.median_ms, fps);
+  // the graph sampler, then the graph-free one of `moreflow retarget` (flow/fast_sampler.h); the
+  // same codes are checked first
+  infer::attach_fast_sampler(run);
+  const std::shared_ptr<FastTokenSampler> fast = run.fast;
+  run.fast = nullptr;
+  const WindowResult ref = retarget_windows(run, window, o);
+  for (int64_t i = 0; i < ref.output_codes.numel(); ++i)
+    if (ref.output_codes.data()[i] < 0 || ref.output_codes.data()[i] >= arch.target_vocab)
+      throw std::runtime_error("retarget: invalid output code");
+  run.fast = fast;
+  const WindowResult got = retarget_windows(run, window, o);
+  for (int64_t i = 0; i < ref.output_codes.numel(); ++i)
+    if (got.output_codes.data()[i] != ref.output_codes.data()[i])
+      throw std::runtime_error("retarget: the graph-free sampler's codes differ from the graph's");
+  for (const char* sampler : {"graph", "fast"}) {
+    run.fast = std::string(sampler) == "fast" ? fast : nullptr;
+    const bench::Timing t = bench::time_repeats(a.repeats, [&] { retarget_windows(run, window, o); }, 2);
+    // CPU time of this (only) thread per window: on a shared, loaded machine the wall time counts
+    // the time other processes held the core; the thread's CPU time does not.
+    std::vector<double> cpu_ms;
+    for (int i = 0; i < a.repeats; ++i) {
+      timespec c0{}, c1{};
+      clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
+      retarget_windows(run, window, o);
+      clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
+      cpu_ms.push_back((c1.tv_sec - c0.tv_sec) * 1e3 + (c1.tv_nsec - c0.tv_nsec) * 1e-6);
+    }
+    std::sort(cpu_ms.begin(), cpu_ms.end());
+    const double cpu_median = cpu_ms[cpu_ms.size() / 2];
+    const bench::Timing tl = bench::time_repeats(std::max(1, a.repeats / 3), [&] { retarget_motion(run, m, o); }, 1);
+    const double fps = double(T) / (tl.median_ms / 1000.0);
+    if (a.json)
+      std::printf("{\"suite\":\"retarget\",\"config\":\"%s\",\"sampler\":\"%s\",\"threads\":1,\"window_ms\":%.3f,"
+                  "\"window_min_ms\":%.3f,\"window_cpu_ms\":%.3f,\"clip_frames\":%lld,\"clip_ms\":%.1f,\"frames_per_s\":%.0f}\n",
+                  cfg.name.c_str(), sampler, t.median_ms, t.min_ms, cpu_median, (long long)T, tl.median_ms, fps);
+    else
+      std::printf("retarget %s, %s sampler, 1 thread: one 32-frame window %.2f ms (min %.2f, thread CPU %.2f); %lld-frame "
+                  "clip %.1f ms = %.0f frames/s\n",
+                  cfg.name.c_str(), sampler, t.median_ms, t.min_ms, cpu_median, (long long)T, tl.median_ms, fps);
+  }
   return 0;
 }
 

@@ -20,6 +20,7 @@
 #include "eval/evaluate.h"
 #include "eval/table.h"
 #include "flow/retarget.h"
+#include "infer/fast_sampler.h"
 #include "kinematics/dataset/dataset.h"
 #include "kinematics/character/spec.h"
 
@@ -35,6 +36,7 @@ struct EvalArgs {
   int steps = 16, max_clips = 0, threads = 0, window_stride = 8, nn_stride = 4, div_pairs = 300;
   uint64_t seed = 0;
   bool sample = false;
+  bool graph_sampler = false;
   int candidates = 1;
 };
 
@@ -95,6 +97,7 @@ void run_eval(EvalArgs a) {
   for (const auto& s : a.models) {
     const auto [label, run] = split_model(s);
     auto loaded = std::make_shared<flow::FlowRun>(flow::load_flow_run(run));
+    if (!a.graph_sampler) infer::attach_fast_sampler(*loaded);  // flow/fast_sampler.h
     if (tokenizer_rows) {
       eval::EvalMethod t;
       t.kind = eval::EvalMethod::Kind::Tokenizer;
@@ -196,6 +199,8 @@ void add_eval(CLI::App& app) {
   cmd->add_option("--nn-stride", a->nn_stride, "frames between nearest-neighbour pool windows")->default_val(4);
   cmd->add_option("--div-pairs", a->div_pairs, "random pairs for DIV")->default_val(300);
   cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
+  cmd->add_flag("--graph-sampler", a->graph_sampler,
+                "flow rows: sample tokens on the autograd graph path instead of the graph-free engine (for comparison)");
 }
 
 }  // namespace

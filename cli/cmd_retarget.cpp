@@ -1,6 +1,6 @@
 // `moreflow retarget --model RUN --input FILE --condition NAME --guidance G --out FILE
 //  [--reverse] [--via RUN] [--steps N] [--samples N --seed S] [--candidates K] [--stitch tokens|tokens-one-pass|crossfade]
-//  [--stream]`: retargets a clip with
+//  [--stream] [--graph-sampler]`: retargets a clip with
 // a trained codebook flow (flow/retarget.h) and writes BVH (skeleton targets) or qpos CSV
 // (MJCF targets; OUT.npz: the qpos .npz of kinematics/character/qpos_npz.h). --via RUN chains a second model (A -> B with --model, in the direction --reverse gives;
 // B -> C with --via, whose direction follows from B). --samples N writes N variations (sampled jumps and
@@ -12,6 +12,8 @@
 // they become final, at most W + 1 input frames behind per hop (--via adds a hop), continuous across windows;
 // with --stitch crossfade
 // (and for continuous-latent runs) each block of W frames is retargeted on its own, one window of latency.
+// Most-likely token sampling runs on the graph-free engine (infer/fast_sampler.h) unless
+// --graph-sampler; variations (--samples) and --candidates' proposals always sample on the graph.
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -26,6 +28,7 @@
 #include "flow/retarget_chain.h"
 #include "flow/retarget_stream.h"
 #include "flow/stream_input.h"
+#include "infer/fast_sampler.h"
 #include "vq/motion_io.h"
 
 namespace {
@@ -63,6 +66,7 @@ struct RetargetArgs {
   double guidance = 1.0;
   bool reverse = false;
   bool stream = false;
+  bool graph_sampler = false;
   int steps = 16;
   int samples = 0;
   int threads = 0;
@@ -73,11 +77,13 @@ struct RetargetArgs {
 void run_retarget(const RetargetArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
   FlowRun first = load_flow_run(a.model);
+  if (!a.graph_sampler) infer::attach_fast_sampler(first);  // flow/fast_sampler.h
   FlowRun second;
   std::vector<RetargetHop> hops{{&first, a.reverse}};
   const kin::LoadedCharacter& in_lc = input_character(first, a.reverse);
   if (!a.via.empty()) {
     second = load_flow_run(a.via);
+    if (!a.graph_sampler) infer::attach_fast_sampler(second);
     const std::string mid = output_character(first, a.reverse).character->name();
     hops.push_back({&second, hop_direction(second, mid, "--via")});
   }
@@ -187,6 +193,9 @@ void add_retarget(CLI::App& app) {
       ->default_val("tokens");
   cmd->add_flag("--stream", a->stream, "frames on stdin -> frames on stdout as they become final (token stitching: at most W + 1 frames behind per hop)");
   cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
+  cmd->add_flag("--graph-sampler", a->graph_sampler,
+                "sample tokens on the autograd graph path instead of the graph-free engine (flow/fast_sampler.h; for "
+                "comparison: same codes up to float rounding, about twice as slow)");
 }
 
 }  // namespace

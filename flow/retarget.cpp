@@ -110,13 +110,37 @@ IndexTensor retarget_tokens(FlowRun& run, const IndexTensor& codes, const Tensor
                             const IndexTensor* fixed, int first_step) {
   if (!run.model)
     throw std::invalid_argument("retarget_tokens: " + run.path + " is a continuous-latent flow run (no tokens)");
+  const int64_t c = condition_index(run, o.condition);
+  if (run.fast && !o.sample && run.pair.condition_segments == 1) {
+    // one window at a time through the graph-free sampler (flow/fast_sampler.h)
+    const IndexTensor in = codes.contiguous(), held = fixed ? fixed->contiguous() : IndexTensor();
+    const int64_t N = in.size(0), L = in.size(1);
+    if (fixed && (held.size(0) != N || held.size(1) != L))
+      throw std::invalid_argument("retarget_tokens: fixed is " + held.shape().str() + ", codes " + in.shape().str());
+    const Tensor ph = c != 0 ? phi.contiguous() : Tensor();
+    const int64_t dim = c != 0 ? ph.size(1) : 0;
+    IndexTensor out = IndexTensor::empty({N, L});
+    TokenSampleRequest req;
+    req.condition = c;
+    req.phi_dim = dim;
+    req.guidance = o.guidance;
+    req.steps = o.steps;
+    req.reverse = o.reverse;
+    req.first_step = first_step;
+    for (int64_t n = 0; n < N; ++n) {
+      req.phi = c != 0 ? ph.data() + n * dim : nullptr;
+      req.held = fixed ? held.data() + n * L : nullptr;
+      run.fast->sample(req, in.data() + n * L, out.data() + n * L);
+    }
+    return out;
+  }
   SamplerOptions so;
   so.steps = o.steps;
   so.sample = o.sample;
   so.seed = o.seed;
   so.kappa = run.kappa;
   so.first_step = first_step;
-  return sample_codes(*run.model, codes, condition_index(run, o.condition), phi, o.reverse, o.guidance, so, fixed);
+  return sample_codes(*run.model, codes, c, phi, o.reverse, o.guidance, so, fixed);
 }
 
 Stitching parse_stitching(const std::string& name) {

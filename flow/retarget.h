@@ -40,6 +40,7 @@
 
 #include "flow/continuous_model.h"
 #include "flow/data.h"
+#include "flow/fast_sampler.h"
 #include "flow/model.h"
 #include "flow/sampler.h"
 #include "kinematics/character/character.h"
@@ -54,6 +55,9 @@ struct FlowRun {
   FlowPair pair;
   std::string path;                  // the checkpoint read
   KappaScheduler kappa;
+  // Optional graph-free token sampler (flow/fast_sampler.h; infer::attach_fast_sampler). Shared by
+  // copies of the run; null: retarget_tokens uses the graph.
+  std::shared_ptr<FastTokenSampler> fast;
 };
 // A train-flow run directory (its latest checkpoint) or a checkpoint file. The tokenizers are
 // found through the paths recorded at training time, the characters' files in `search` then

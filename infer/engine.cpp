@@ -150,8 +150,11 @@ void Engine::load_side(int s, const nlohmann::json& m) {
   }
 }
 
-Engine::Engine(const std::string& path, int threads, bool map) : threads_(std::max(1, threads)) {
-  file_ = std::make_unique<ModelFile>(path, map);
+Engine::Engine(const std::string& path, int threads, bool map) : Engine(std::make_unique<ModelFile>(path, map), threads) {}
+
+Engine::Engine(std::unique_ptr<ModelFile> file, int threads) : file_(std::move(file)), threads_(std::max(1, threads)) {
+  if (!file_) throw EngineError(EngineError::Argument, "Engine: no model file");
+  const std::string& path = file_->path();
   kern_ = &sgemm_isa_kernels();
   rows_ = row_kernels();
   const nlohmann::json& m = file_->meta();
@@ -457,17 +460,8 @@ int64_t Engine::condition_index(const char* name) const {
   throw EngineError(EngineError::UnknownCondition, "condition '" + std::string(want) + "' is not in the model's set (" + all + ")");
 }
 
-void Engine::retarget(const RetargetRequest& req, const float* input, float* out, int32_t* codes_in, int32_t* codes_out,
-                      float* normalized_out) {
-  const int in_s = req.reverse ? 1 : 0, out_s = 1 - in_s;
-  const CharacterSide& is = sides_[in_s];
-  const CharacterSide& os = sides_[out_s];
-  // normalise: (x - mean) / std (double, as kin::normalize_features)
-  for (int64_t t = 0; t < window_; ++t)
-    for (int64_t c = 0; c < is.D; ++c)
-      norm_in_[t * is.D + c] = static_cast<float>((double(input[t * is.D + c]) - is.mean[c]) / is.std[c]);
-  encode(is, norm_in_, x_);
-  if (codes_in) std::copy(x_, x_ + L_, codes_in);
+// x_ [L] input codes (the input side's, in [0, V_in)) -> output codes [L] in [0, V_out).
+void Engine::sample_codes(const RetargetRequest& req) {
   // the per-copy condition embedding: null -> e_null; c -> MLP_c([onehot(c); (phi - mean_c) / std_c; 0])
   const int64_t c = req.condition, d = d_;
   const bool need_null = c == 0 || req.guidance != 1.0, need_cond = c != 0 && req.guidance != 0.0;
@@ -502,6 +496,7 @@ void Engine::retarget(const RetargetRequest& req, const float* input, float* out
     const double q0 = share <= 0 ? 0.0 : std::pow(share, 1.0 / kappa_exponent_);
     first_step = static_cast<int>(std::clamp<long long>(std::llround(q0 * req.steps), 0, std::max(0, req.steps - 1)));
   }
+  if (req.first_step >= 0) first_step = req.first_step;
   for (int s = first_step; s < req.steps; ++s) {
     const double q = s * h;
     const bool last = s + 1 == req.steps;
@@ -536,6 +531,45 @@ void Engine::retarget(const RetargetRequest& req, const float* input, float* out
     for (int64_t j = 0; j < n; ++j) x_[order_[j]] = static_cast<int32_t>(out_offset + argmax_row(p + order_[j] * V));
   }
   for (int64_t l = 0; l < L_; ++l) x_[l] -= static_cast<int32_t>(out_offset);
+}
+
+void Engine::sample_tokens(const RetargetRequest& req, const int32_t* codes_in, int32_t* codes_out) {
+  if (req.condition < 0 || req.condition >= num_cond_)
+    throw EngineError(EngineError::Argument, "sample_tokens: condition index " + std::to_string(req.condition) + " outside [0, " +
+                                                 std::to_string(num_cond_) + ")");
+  if (req.steps < 1) throw EngineError(EngineError::Argument, "sample_tokens: steps must be at least 1");
+  if (req.first_step >= req.steps)
+    throw EngineError(EngineError::Argument, "sample_tokens: first_step " + std::to_string(req.first_step) + " is not below steps " +
+                                                 std::to_string(req.steps));
+  if (req.condition != 0) {
+    const int64_t want = conditions_[size_t(req.condition)].dim[req.reverse ? 1 : 0];
+    if (!req.phi || req.phi_dim != want)
+      throw EngineError(EngineError::Argument, "sample_tokens: condition " + conditions_[size_t(req.condition)].name + " takes " +
+                                                   std::to_string(want) + " Phi values, got " + std::to_string(req.phi_dim));
+  }
+  const int64_t V_in = req.reverse ? Vt_ : Vs_;
+  for (int64_t l = 0; l < L_; ++l) {
+    if (codes_in[l] < 0 || codes_in[l] >= V_in)
+      throw EngineError(EngineError::Argument, "sample_tokens: input code " + std::to_string(codes_in[l]) + " at position " +
+                                                   std::to_string(l) + " outside [0, " + std::to_string(V_in) + ")");
+    x_[l] = codes_in[l];
+  }
+  sample_codes(req);
+  std::copy(x_, x_ + L_, codes_out);
+}
+
+void Engine::retarget(const RetargetRequest& req, const float* input, float* out, int32_t* codes_in, int32_t* codes_out,
+                      float* normalized_out) {
+  const int in_s = req.reverse ? 1 : 0, out_s = 1 - in_s;
+  const CharacterSide& is = sides_[in_s];
+  const CharacterSide& os = sides_[out_s];
+  // normalise: (x - mean) / std (double, as kin::normalize_features)
+  for (int64_t t = 0; t < window_; ++t)
+    for (int64_t c = 0; c < is.D; ++c)
+      norm_in_[t * is.D + c] = static_cast<float>((double(input[t * is.D + c]) - is.mean[c]) / is.std[c]);
+  encode(is, norm_in_, x_);
+  if (codes_in) std::copy(x_, x_ + L_, codes_in);
+  sample_codes(req);
   if (codes_out) std::copy(x_, x_ + L_, codes_out);
   float* dst = normalized_out ? normalized_out : norm_out_;
   decode(os, x_, dst);

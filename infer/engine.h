@@ -94,16 +94,27 @@ struct RetargetRequest {
   // TokenChain); the caller checks the values (others count as free). Held positions start as those output tokens and keep them; the sampler starts at
   // step round(kappa^-1(h / L) steps) for h held (capped at steps - 1), as flow::TokenChain does.
   const int32_t* held = nullptr;
+  // >= 0: the sampler starts at this step instead (flow::first_step_for_held's value for the
+  // caller's held share); below `steps`.
+  int first_step = -1;
 };
 
 class Engine {
  public:
   Engine(const std::string& path, int threads, bool map);
+  // From a verified model file already in memory (ModelFile's byte constructor).
+  Engine(std::unique_ptr<ModelFile> file, int threads);
   // input [W, D_in] de-normalised frames -> out [W, D_out] de-normalised; codes (may be null)
   // [L] each. When `normalized_out` is given the normalised decoded frames go there instead
   // ([W, D_out]) and `out` is not written (the stream blends before de-normalising).
   void retarget(const RetargetRequest& req, const float* input, float* out, int32_t* codes_in, int32_t* codes_out,
                 float* normalized_out = nullptr);
+  // The flow alone: input codes [L] (the input side's, in [0, V_in)) -> output codes [L] by the
+  // guided Euler sampler (most-likely jumps), as flow::retarget_tokens with sample = false. The
+  // graph-free fast path of `moreflow retarget` / `eval` (infer/fast_sampler.h) calls it with
+  // codes from the graph encoder. Throws EngineError(Argument) for a condition index, step
+  // count, Phi width or input code out of range.
+  void sample_tokens(const RetargetRequest& req, const int32_t* codes_in, int32_t* codes_out);
   // Index of a condition name; throws EngineError(UnknownCondition) listing the names.
   int64_t condition_index(const char* name) const;
 
@@ -139,6 +150,7 @@ class Engine {
   void res_blocks(const std::vector<ResBlockOp>& blocks, Buf& x);
   void encode(const CharacterSide& s, const float* normalized, int32_t* codes);  // normalized [W, D]
   void decode(const CharacterSide& s, const int32_t* codes, float* normalized);  // -> [W, D]
+  void sample_codes(const RetargetRequest& req);  // x_ input codes -> output codes, in place
   // Posterior [copies, L, V] into probs_ for state x_ at time q; returns the guided rows [L, V].
   const float* posterior(const RetargetRequest& req, double q, int64_t copies, bool need_null, int64_t V);
   void encoder_layer(const EncoderLayerOp& w, int64_t rows);

@@ -118,8 +118,9 @@ inline nlohmann::json add_side(ModelFileWriter& w, const std::string& key, const
 
 }  // namespace export_detail
 
-// Writes `run` to `path` atomically. reverse: also the target encoder and source decoder.
-inline void export_flow_run(const flow::FlowRun& run, const std::string& path, bool reverse, const nlohmann::json& origin) {
+// The model file of `run` (reverse: also the target encoder and source decoder), ready to write
+// or to serialize into memory (infer/fast_sampler.h).
+inline ModelFileWriter flow_model_writer(const flow::FlowRun& run, bool reverse, const nlohmann::json& origin) {
   using namespace export_detail;
   if (!run.model)
     throw std::invalid_argument("export-model: " + run.path +
@@ -174,7 +175,12 @@ inline void export_flow_run(const flow::FlowRun& run, const std::string& path, b
     add_tensor(w, p + "norm2.w", l.norm2->weight);
     add_tensor(w, p + "norm2.b", l.norm2->bias);
   }
-  w.write(path);
+  return w;
+}
+
+// Writes `run` to `path` atomically. reverse: also the target encoder and source decoder.
+inline void export_flow_run(const flow::FlowRun& run, const std::string& path, bool reverse, const nlohmann::json& origin) {
+  flow_model_writer(run, reverse, origin).write(path);
 }
 
 // A FlowRun of the given shapes with random weights (flow Rng(seed), tokenizers Rng(seed + 1, + 2),

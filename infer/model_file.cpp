@@ -50,7 +50,7 @@ void ModelFileWriter::add(const std::string& name, const std::vector<int64_t>& s
   add_bytes(name, "f64", shape, data, sizeof(double));
 }
 
-void ModelFileWriter::write(const std::string& path) const {
+std::vector<unsigned char> ModelFileWriter::serialize() const {
   nlohmann::json meta = meta_;
   nlohmann::json table = nlohmann::json::array();
   uint64_t off = 0;
@@ -77,7 +77,11 @@ void ModelFileWriter::write(const std::string& path) const {
   put_u64(buf.data() + 32, text.size());
   put_u64(buf.data() + 40, data_offset);
   put_u64(buf.data() + 48, XXH64(buf.data() + kModelHeaderBytes, file_bytes - kModelHeaderBytes, 0));
+  return buf;
+}
 
+void ModelFileWriter::write(const std::string& path) const {
+  const std::vector<unsigned char> buf = serialize();
   // Written atomically by core's writer (temporary file, fsync, rename, directory fsync): a
   // crash leaves the previous model file intact. Its own XXH3 digest is not used here (the
   // model file's checksum is the XXH64 above).
@@ -123,6 +127,24 @@ ModelFile::ModelFile(const std::string& path, bool map) : path_(path) {
     ::close(fd);
     base_ = dst;
   }
+  parse();
+}
+
+ModelFile::ModelFile(const std::vector<unsigned char>& bytes, const std::string& name) : path_(name) {
+  size_ = bytes.size();
+  if (size_ < kModelHeaderBytes)
+    throw ModelFileError(ModelFileError::BadFile, name + ": " + std::to_string(size_) +
+                                                      " bytes, shorter than the 64-byte model header (not a .mfm file)");
+  owned_.resize(static_cast<size_t>(size_ + kModelAlign));
+  owned_shift_ = (kModelAlign - reinterpret_cast<uintptr_t>(owned_.data()) % kModelAlign) % kModelAlign;
+  std::memcpy(owned_.data() + owned_shift_, bytes.data(), bytes.size());
+  base_ = owned_.data() + owned_shift_;
+  parse();
+}
+
+// Verifies the header, checksum and tensor table of base_[0, size_) and fills tensors_.
+void ModelFile::parse() {
+  const std::string& path = path_;
   auto bad = [&](const std::string& what) { return ModelFileError(ModelFileError::BadFile, path + ": " + what); };
   try {
     if (std::memcmp(base_, kModelMagic, 8) != 0) throw bad("bad magic (expected \"MFMODEL\", not a moreflow model file)");

@@ -42,6 +42,8 @@ class ModelFileWriter {
   nlohmann::json& meta() { return meta_; }
   // Writes atomically; throws std::runtime_error naming the path.
   void write(const std::string& path) const;
+  // The file's bytes (what write() writes).
+  std::vector<unsigned char> serialize() const;
 
  private:
   struct Entry {
@@ -67,6 +69,9 @@ struct TensorView {
 class ModelFile {
  public:
   ModelFile(const std::string& path, bool map);
+  // From bytes in memory (ModelFileWriter::serialize), copied and verified the same way; `name`
+  // stands for the path in messages.
+  ModelFile(const std::vector<unsigned char>& bytes, const std::string& name);
   ~ModelFile();
   ModelFile(const ModelFile&) = delete;
   ModelFile& operator=(const ModelFile&) = delete;
@@ -83,6 +88,7 @@ class ModelFile {
 
  private:
   const void* lookup(const std::string& name, const char* dtype, const std::vector<int64_t>& shape) const;
+  void parse();
   std::string path_;
   bool mapped_ = false;
   const unsigned char* base_ = nullptr;

@@ -11,6 +11,7 @@
 #include "flow/retarget.h"
 #include "flow/retarget_chain.h"
 #include "infer/moreflow.h"
+#include "infer/fast_sampler.h"
 #include "kinematics/character/conditions.h"
 #include "kinematics/character/motion_features.h"
 #include "kinematics/dataset/resample.h"
@@ -247,7 +248,8 @@ bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-PyRetargeter load_retargeter(const std::string& path, const std::vector<std::string>& roots, int threads) {
+PyRetargeter load_retargeter(const std::string& path, const std::vector<std::string>& roots, int threads,
+                             bool graph_sampler) {
   PyRetargeter r;
   kin::SpecSearchPaths search;
   search.roots.assign(roots.begin(), roots.end());
@@ -259,6 +261,7 @@ PyRetargeter load_retargeter(const std::string& path, const std::vector<std::str
     return r;
   }
   r.run = std::make_shared<flow::FlowRun>(flow::load_flow_run(path, search));
+  if (!graph_sampler) infer::attach_fast_sampler(*r.run);  // as the CLI: flow/fast_sampler.h
   r.source = std::shared_ptr<const kin::LoadedCharacter>(r.run, &r.run->pair.source_lc);
   r.target = std::shared_ptr<const kin::LoadedCharacter>(r.run, &r.run->pair.target_lc);
   return r;
@@ -388,10 +391,11 @@ void bind_retargeter(py::module_& m) {
   py::class_<PyRetargeter>(m, "Retargeter",
                            "A trained codebook flow: a train-flow run directory (or checkpoint), or an exported .mfm "
                            "model file. models_root: folders the characters' files (capture skeletons, robot MJCF) are "
-                           "found in, then $MOREFLOW_MODELS_ROOT; threads: an .mfm's (the C library's). One Retargeter "
-                           "per Python thread.")
+                           "found in, then $MOREFLOW_MODELS_ROOT; threads: an .mfm's (the C library's); graph_sampler: "
+                           "a run's most-likely tokens on the autograd graph path instead of the graph-free engine "
+                           "(as `moreflow retarget --graph-sampler`). One Retargeter per Python thread.")
       .def(py::init(&load_retargeter), py::arg("path"), py::arg("models_root") = std::vector<std::string>{},
-           py::arg("threads") = 1)
+           py::arg("threads") = 1, py::arg("graph_sampler") = false)
       .def_property_readonly("source", [](const PyRetargeter& r) { return PyCharacter{r.source}; })
       .def_property_readonly("target", [](const PyRetargeter& r) { return PyCharacter{r.target}; })
       .def_property_readonly("fps", &PyRetargeter::fps)
