@@ -251,13 +251,14 @@ void macro_kernel(int64_t mc, int64_t nc, int64_t kc, const float* pa, const flo
 
 // Direct (unpacked) tile of R rows x DV vectors at C[0:R, 0:DV*W]:
 //   a(i, k) = A[i*a_rs + k*a_cs],  b(k, j) = B[k*ldb + j] (row-major, contiguous in j).
-constexpr int DR = 4, DV = 2;
+// DR rows: 8 x 2 accumulators of 32 zmm registers (AVX-512), 4 x 2 of 16 ymm (AVX2).
+constexpr int DR = W == 16 ? 8 : 4, DV = 2;
 template <int R>
 inline void direct_tile(int64_t K, const float* A, int64_t a_rs, int64_t a_cs, const float* B,
                         int64_t ldb, float* C, int64_t ldc, float alpha, float beta,
                         const float* bias, bool relu) {
   vf acc[R][DV];
-#pragma GCC unroll 4
+#pragma GCC unroll 8
   for (int i = 0; i < R; ++i)
 #pragma GCC unroll 2
     for (int v = 0; v < DV; ++v) acc[i][v] = vzero();
@@ -265,7 +266,7 @@ inline void direct_tile(int64_t K, const float* A, int64_t a_rs, int64_t a_cs, c
     vf bv[DV];
 #pragma GCC unroll 2
     for (int v = 0; v < DV; ++v) bv[v] = vload(B + k * ldb + v * W);
-#pragma GCC unroll 4
+#pragma GCC unroll 8
     for (int i = 0; i < R; ++i) {
       const vf ai = vset1(A[i * a_rs + k * a_cs]);
 #pragma GCC unroll 2
@@ -273,7 +274,7 @@ inline void direct_tile(int64_t K, const float* A, int64_t a_rs, int64_t a_cs, c
     }
   }
   const vf valpha = vset1(alpha), vbeta = vset1(beta);
-#pragma GCC unroll 4
+#pragma GCC unroll 8
   for (int i = 0; i < R; ++i)
 #pragma GCC unroll 2
     for (int v = 0; v < DV; ++v) {
@@ -294,30 +295,29 @@ inline void direct_element(int64_t K, const float* A, int64_t a_cs, const float*
   *c = r;
 }
 
-template <int R>
-void direct_rows(int64_t N, int64_t K, const float* A, int64_t a_rs, int64_t a_cs, const float* B,
-                 int64_t ldb, float* C, int64_t ldc, float alpha, float beta, const float* bias,
-                 bool relu) {
-  int64_t j = 0;
-  for (; j + DV * W <= N; j += DV * W)
-    direct_tile<R>(K, A, a_rs, a_cs, B + j, ldb, C + j, ldc, alpha, beta, bias ? bias + j : nullptr, relu);
-  for (; j < N; ++j)
-    for (int i = 0; i < R; ++i)
-      direct_element(K, A + i * a_rs, a_cs, B + j, ldb, C + i * ldc + j, alpha, beta,
-                     bias ? bias + j : nullptr, relu);
-}
-
 // C = epi(alpha op(A) op(B) + beta C) without packing. op(B) must be row-major here (the
-// dispatcher transposes a trans_b operand into scratch first).
+// dispatcher transposes a trans_b operand into scratch first). Column panels outer, row tiles
+// inner: each K x DV*W panel of B is read from memory once and then reused from cache by every
+// row tile (the inference engine's products have few rows and weights larger than L2, which the
+// rows-outer order streamed once per DR rows). Each element is the same sequential k sum in either
+// order, so the results do not depend on it.
 void direct(bool trans_a, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
             int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc,
             const float* bias, int relu) {
   const int64_t a_rs = trans_a ? 1 : lda, a_cs = trans_a ? lda : 1;
-  int64_t i = 0;
-  for (; i + DR <= M; i += DR)
-    direct_rows<DR>(N, K, A + i * a_rs, a_rs, a_cs, B, ldb, C + i * ldc, ldc, alpha, beta, bias, relu != 0);
-  for (; i < M; ++i)
-    direct_rows<1>(N, K, A + i * a_rs, a_rs, a_cs, B, ldb, C + i * ldc, ldc, alpha, beta, bias, relu != 0);
+  int64_t j = 0;
+  for (; j + DV * W <= N; j += DV * W) {
+    const float* bias_j = bias ? bias + j : nullptr;
+    int64_t i = 0;
+    for (; i + DR <= M; i += DR)
+      direct_tile<DR>(K, A + i * a_rs, a_rs, a_cs, B + j, ldb, C + i * ldc + j, ldc, alpha, beta, bias_j, relu != 0);
+    for (; i < M; ++i)
+      direct_tile<1>(K, A + i * a_rs, a_rs, a_cs, B + j, ldb, C + i * ldc + j, ldc, alpha, beta, bias_j, relu != 0);
+  }
+  for (; j < N; ++j)
+    for (int64_t i = 0; i < M; ++i)
+      direct_element(K, A + i * a_rs, a_cs, B + j, ldb, C + i * ldc + j, alpha, beta, bias ? bias + j : nullptr,
+                     relu != 0);
 }
 
 // iterations x 12 independent vector FMA chains (a = a*x + y, which stays bounded and normal);
