@@ -1,7 +1,7 @@
 # moreflow-bench: every bench/suite_*.cpp registers one suite (suite_registry.h).
 # OpenBLAS is only a peer for the gemm suite and optional: without it that peer is skipped.
 file(GLOB MF_BENCH_SUITES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/suite_*.cpp)
-add_executable(moreflow-bench main.cpp ${MF_BENCH_SUITES})
+add_executable(moreflow-bench main.cpp phases.cpp ${MF_BENCH_SUITES})
 target_link_libraries(moreflow-bench PRIVATE mf_core Eigen3::Eigen)
 foreach(lib mf_nn mf_vq mf_flow mf_coupling mf_kinematics mf_eval mf_viz mf_infer mf_dist)
   if(TARGET ${lib})

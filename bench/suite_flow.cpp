@@ -1,10 +1,11 @@
 // Codebook-flow benchmarks.
-//   flow-train [--config cpu|paper] [--batch B]: one training step of the flow transformer (draw a
+//   flow-train [--config cpu|paper] [--batch B] [--phases]: one training step of the flow transformer (draw a
 //     condition, couple k windows per side, both directions' mixture-path batch, forward, L_FM
 //     cross-entropy, backward, clipping, AdamW) on synthetic tokens and a 6-D condition feature,
 //     per thread count, and the process's peak resident memory. The decoder feature loss is not
 //     part of it (it needs trained tokenizers; bench/flow_torch_peer.py times the same
-//     transformer step in PyTorch).
+//     transformer step in PyTorch). --phases: then the step's phases and autograd ops
+//     (core/profile.h; bench/phases.h prints the table, docs/training.md has it).
 //   retarget [--config cpu|paper] [--frames T]: latency of retargeting one 32-frame window, batch
 //     1, 1 thread (encode, 16 guided Euler steps with gamma = 2, i.e. 2 rows per step, decode) with
 //     randomly initialised cpu-config tokenizers (human -> half-human); then frames per second of
@@ -22,6 +23,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "bench/phases.h"
 #include "bench/suite_registry.h"
 #include "bench/timing.h"
 #include "core/parallel.h"
@@ -109,6 +111,8 @@ int run_flow_train(const bench::Args& a) {
       std::printf("flow-train %-6s threads %d batch %lld: %.2f ms/step (min %.2f), peak RSS %.0f MB; coupling nn k=512 "
                   "%.3f ms, ot k=256 %.3f ms\n", config.c_str(), threads, (long long)cfg.train.batch, t.median_ms, t.min_ms,
                   bench::peak_rss_mb(), nn512, ot256);
+    if (bench::wants_phases(a))
+      bench::profile_steps(a, "flow-train " + config, threads, std::max(3, a.repeats), [&] { tr.step(step++); });
   }
   return 0;
 }

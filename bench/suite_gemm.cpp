@@ -52,6 +52,7 @@
 
 #include <omp.h>
 
+#include "bench/phases.h"
 #include "bench/suite_registry.h"
 #include "bench/timing.h"
 #include "core/kernels/gemm.h"
@@ -66,6 +67,9 @@
 extern char** environ;
 
 namespace {
+
+using mf::bench::measure_fma_peak;
+using mf::bench::median_of;
 
 using Clock = std::chrono::steady_clock;
 
@@ -167,43 +171,6 @@ Sample sample_batch(int batch, F&& f) {
 
 int batch_for(double once_ms, double min_sample_ms) {
   return std::max(1, static_cast<int>(std::ceil(min_sample_ms / std::max(once_ms, 1e-3))));
-}
-
-double median_of(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t h = v.size() / 2;
-  return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
-}
-
-// FP32 FMA peak with `threads` threads: every thread runs the register-only probe and its rate
-// is its flops over its own thread CPU time, summed over the threads; median of 5. CPU time,
-// not wall time, because this is the hardware ceiling: on a loaded machine the wall clock
-// would charge other processes' time slices to the probe (the GEMM timings do see them).
-double thread_cpu_seconds() {
-  timespec ts;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
-
-double measure_fma_peak(int threads) {
-  const int64_t iterations = int64_t{1} << 23;
-  std::vector<double> rates;
-  float sink = 0.0f;
-  for (int rep = 0; rep < 6; ++rep) {
-    double rate = 0;
-#pragma omp parallel num_threads(threads) reduction(+ : rate)
-    {
-      float s = 0.0f;
-      const double c0 = thread_cpu_seconds();
-      const int64_t flops = mf::fma_peak_probe(iterations, &s);
-      rate += static_cast<double>(flops) / (thread_cpu_seconds() - c0) * 1e-9;
-#pragma omp atomic
-      sink += s;
-    }
-    if (rep > 0) rates.push_back(rate);  // rep 0 warms up
-  }
-  if (!std::isfinite(sink)) std::fprintf(stderr, "moreflow-bench gemm: FMA probe produced %g\n", sink);
-  return median_of(rates);
 }
 
 // ---- the OpenBLAS peer: a child process on pipes ----

@@ -1,5 +1,5 @@
 // Tokenizer benchmarks.
-//   vq-train [--config cpu|paper] [--character human] [--batch B]: one training step (forward,
+//   vq-train [--config cpu|paper] [--character human] [--batch B] [--phases]: one training step (forward,
 //     backward, AdamW) of the VQ-VAE at the config's batch on random windows of the character's
 //     feature width, per thread count; and the process's peak resident memory.
 //   vq-infer [--config cpu|paper] [--character human]: encode + quantize + decode of one 32-frame
@@ -14,6 +14,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "bench/phases.h"
 #include "bench/suite_registry.h"
 #include "bench/timing.h"
 #include "core/autograd.h"
@@ -70,11 +71,32 @@ int run_vq_train(const bench::Args& a) {
     const auto params = model.named_parameters();
     AdamW opt(params, ao);
     double loss_value = 0;
+    // vq/trainer.cpp's plain step, with core/profile.h scopes (nothing unless --phases)
     auto step = [&] {
-      VqForward fwd = model.forward_vq(x);
-      VqLoss loss = vq_loss(fwd, x, cfg.train, 0, 0);
-      opt.zero_grad();
-      backward(loss.total);
+      VqForward fwd;
+      {
+        const prof::Scope timed("encoder forward");
+        prof::forward_start();
+        fwd.latent = model.encoder->forward(x);
+      }
+      {
+        const prof::Scope timed("quantizer (nearest code, EMA)");
+        fwd.q = model.quantizer->quantize(fwd.latent);
+      }
+      {
+        const prof::Scope timed("decoder forward");
+        fwd.reconstruction = model.decoder->forward(fwd.q.quantized);
+      }
+      VqLoss loss = [&] {
+        const prof::Scope timed("loss");
+        return vq_loss(fwd, x, cfg.train, 0, 0);
+      }();
+      {
+        const prof::Scope timed("backward");
+        opt.zero_grad();
+        backward(loss.total);
+      }
+      const prof::Scope timed("optimizer (AdamW)");
       opt.step();
       loss_value = loss.total.item();
     };
@@ -97,6 +119,7 @@ int run_vq_train(const bench::Args& a) {
                   cfg.name.c_str(), threads, (long long)B, (long long)D, (long long)cfg.arch.width, t.median_ms, t.min_ms,
                   bench::peak_rss_mb());
     std::fflush(stdout);
+    if (bench::wants_phases(a)) bench::profile_steps(a, "vq-train " + cfg.name, threads, std::max(3, a.repeats), step);
   }
   return 0;
 }

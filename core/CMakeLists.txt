@@ -9,7 +9,7 @@ find_path(MF_XXHASH_INCLUDE_DIR xxhash.h REQUIRED)
 find_library(MF_XXHASH_LIBRARY NAMES xxhash REQUIRED)
 
 add_library(mf_core STATIC
-  pool.cpp tensor.cpp autograd.cpp parallel.cpp version.cpp binary_io.cpp kernels/isa.cpp
+  pool.cpp tensor.cpp autograd.cpp parallel.cpp profile.cpp version.cpp binary_io.cpp kernels/isa.cpp
   kernels/guided_posterior.cpp kernels/crossfade.cpp
   ${MF_CORE_OPS} ${MF_CORE_KERNEL_DISPATCH})
 if(MF_FUZZ_COVERAGE_FLAGS)  # MF_FUZZ (root CMakeLists.txt): the framed-file parser the binary fuzz targets reach first

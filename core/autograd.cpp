@@ -89,7 +89,10 @@ void backward(const BasicTensor<T>& root, const BasicTensor<T>* grad_root, bool 
     if (!node->grad.defined()) continue;  // no gradient reached it (e.g. unused output)
     BasicTensor<T> g = std::move(node->grad);
     node->grad = BasicTensor<T>();
-    node->run_backward(g);
+    {
+      const prof::BackwardOp timed(node->op);  // core/profile.h (off: nothing)
+      node->run_backward(g);
+    }
     if (g_anomaly) {
       for (auto& in : node->inputs) {
         BasicTensor<T> t(in);

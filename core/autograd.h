@@ -28,6 +28,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/profile.h"
 #include "core/tensor.h"
 
 namespace mf {
@@ -102,6 +103,7 @@ void link_node(BasicTensor<T>& out, Node<T>* node, const std::shared_ptr<Node<T>
 // Records `backward` as the grad_fn of `out`. Inputs that do not require grad are not edges.
 template <class T, class F, class Range>
 void attach_grad_fn_range(BasicTensor<T>& out, const char* op, const Range& inputs, F&& backward) {
+  if (prof::enabled()) prof::forward_op(op);  // core/profile.h: the op's forward time
   auto node = make_pooled<LambdaNode<T, std::decay_t<F>>>(std::forward<F>(backward));
   for (const auto& t : inputs)
     if (t.requires_grad()) node->inputs.push_back(t.impl_ptr());

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 
 #include "core/autograd.h"
@@ -241,7 +242,10 @@ int64_t FlowPairDraw::draw(Rng& rng, const FlowTrainData& data, const FlowBackbo
     }
   }
   add_base_columns(data, model, k, wc, w);
-  if (!paired_) pi = couple(fs_.data(), k, ft_.data(), k, w, coupling_, metric_);
+  if (!paired_) {
+    const prof::Scope timed("coupling");
+    pi = couple(fs_.data(), k, ft_.data(), k, w, coupling_, metric_);
+  }
   double cost = 0;
   for (int64_t i = 0; i < B; ++i)
     for (int64_t j = 0; j < w; ++j) {
@@ -370,15 +374,26 @@ FlowStepStats FlowTrainer::step(int64_t step) {
   st.lr = schedule.lr(step);
   optimizer->set_lr(st.lr);
   if (comm_) comm_->set_step(step + 1);
-  const int64_t c = draw_.draw(data_rng, data, *model, st);
+  // core/profile.h scopes: the phases of `moreflow-bench flow-train --phases` (off: nothing)
+  const int64_t c = [&] {
+    const prof::Scope timed("batch draw + coupling");
+    return draw_.draw(data_rng, data, *model, st);
+  }();
   // 3. every row's draws (the same on every rank), then the mixture-path rows (flow/train_rows.h)
+  std::optional<prof::Scope> rows_timed(std::in_place, "mixture-path rows");
   draw_flow_rows(data_rng, c, o.p_mask, &kappa, dirs, B, L, row_draws_);
-  if (plan_.shards() > 1) return step_sharded(step, st, c);
+  if (plan_.shards() > 1) {
+    rows_timed.reset();
+    return step_sharded(step, st, c);
+  }
   const int64_t dim = data.condition_dims[c];
   const FlowTokenRows rows = flow_token_rows(data, draw_, *model, c, row_draws_, dirs, B, 0, B);  // [0, B) fwd, [B, 2B) rev
   const FlowRowConditions& k = rows.conditions;
+  rows_timed.reset();
 
   // 4. losses
+  std::optional<prof::Scope> forward_timed(std::in_place, "transformer forward + L_FM");
+  prof::forward_start();
   Tensor hidden = model->encode(rows.in);  // [R, L, d]
   Tensor logits_f = model->logits_target(hidden.narrow0(0, B));                  // [B, L, Vt]
   Tensor loss = cross_entropy(logits_f.reshape({B * L, cfg.arch.target_vocab}), rows.target[0]);
@@ -388,7 +403,9 @@ FlowStepStats FlowTrainer::step(int64_t step) {
     loss = add(loss, cross_entropy(logits_r.reshape({B * L, Vs}), rows.target[1]));
   }
   st.fm = loss.item();
+  forward_timed.reset();
   if (c != 0 && o.alpha > 0 && (data.decode_target || data.decode_source)) {
+    const prof::Scope timed("feature loss forward (decode)");
     const Tensor inv_std = condition_inv_std(*model, c, dim);
     st.feat = add_feature_term(loss, data, k, o.reverse, o.alpha, [&](int64_t dir) {
       return feature_loss(dir == 0 ? logits_f : logits_r, data.codebook_of_output(dir), data.decoder_of_output(dir),

@@ -31,6 +31,7 @@
 
 #include "core/kernels/isa.h"
 #include "core/parallel.h"
+#include "core/profile.h"
 
 namespace mf {
 
@@ -210,6 +211,7 @@ void sgemm(const char* fn, bool ta, bool tb, int64_t M, int64_t N, int64_t K, fl
   }
   const SgemmIsaKernels& kern = sgemm_isa_kernels();
   const int64_t work = M * N * K;
+  if (prof::enabled()) prof::add_gemm_flops(2 * work);
   if (work <= kDirectMaxWork) {
     sgemm_direct(kern, ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, bias, relu);
     return;
