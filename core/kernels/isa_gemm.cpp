@@ -295,6 +295,38 @@ inline void direct_element(int64_t K, const float* A, int64_t a_cs, const float*
   *c = r;
 }
 
+#if MF_ISA_LEVEL == 2
+// Direct tile of R rows x the last n < 2W columns, one masked vector of up to W lanes at a time
+// (products narrower than a tile, e.g. attention's L x L scores at L = 8). Lane j is the same
+// sequential k sum, one FMA per k, and the same epilogue that direct_element computes for
+// column j (compiled with FMA contraction), so the result does not change with the path.
+template <int R>
+inline void direct_tile_masked(int64_t n, int64_t K, const float* A, int64_t a_rs, int64_t a_cs, const float* B,
+                               int64_t ldb, float* C, int64_t ldc, float alpha, float beta, const float* bias,
+                               bool relu) {
+  const __mmask16 m = static_cast<__mmask16>((1u << n) - 1u);
+  vf acc[R];
+#pragma GCC unroll 8
+  for (int i = 0; i < R; ++i) acc[i] = vzero();
+  for (int64_t k = 0; k < K; ++k) {
+    const vf bv = _mm512_maskz_loadu_ps(m, B + k * ldb);
+#pragma GCC unroll 8
+    for (int i = 0; i < R; ++i) acc[i] = vfmadd(vset1(A[i * a_rs + k * a_cs]), bv, acc[i]);
+  }
+  const vf valpha = vset1(alpha), vbeta = vset1(beta);
+#pragma GCC unroll 8
+  for (int i = 0; i < R; ++i) {
+    float* c = C + i * ldc;
+    vf r = vmul(valpha, acc[i]);
+    if (beta == 1.0f) r = vadd(r, _mm512_maskz_loadu_ps(m, c));
+    else if (beta != 0.0f) r = vfmadd(vbeta, _mm512_maskz_loadu_ps(m, c), r);
+    if (bias) r = vadd(r, _mm512_maskz_loadu_ps(m, bias));
+    if (relu) r = vmax(r, vzero());
+    _mm512_mask_storeu_ps(c, m, r);
+  }
+}
+#endif
+
 // C = epi(alpha op(A) op(B) + beta C) without packing. op(B) must be row-major here (the
 // dispatcher transposes a trans_b operand into scratch first). Column panels outer, row tiles
 // inner: each K x DV*W panel of B is read from memory once and then reused from cache by every
@@ -314,6 +346,19 @@ void direct(bool trans_a, int64_t M, int64_t N, int64_t K, float alpha, const fl
     for (; i < M; ++i)
       direct_tile<1>(K, A + i * a_rs, a_rs, a_cs, B + j, ldb, C + i * ldc + j, ldc, alpha, beta, bias_j, relu != 0);
   }
+#if MF_ISA_LEVEL == 2
+  for (; j < N; j += W) {  // the last columns, W at a time, masked
+    const int64_t n = kmin<int64_t>(W, N - j);
+    const float* bias_j = bias ? bias + j : nullptr;
+    int64_t i = 0;
+    for (; i + DR <= M; i += DR)
+      direct_tile_masked<DR>(n, K, A + i * a_rs, a_rs, a_cs, B + j, ldb, C + i * ldc + j, ldc, alpha, beta, bias_j,
+                             relu != 0);
+    for (; i < M; ++i)
+      direct_tile_masked<1>(n, K, A + i * a_rs, a_rs, a_cs, B + j, ldb, C + i * ldc + j, ldc, alpha, beta, bias_j,
+                            relu != 0);
+  }
+#endif
   for (; j < N; ++j)
     for (int64_t i = 0; i < M; ++i)
       direct_element(K, A + i * a_rs, a_cs, B + j, ldb, C + i * ldc + j, alpha, beta, bias ? bias + j : nullptr,

@@ -352,3 +352,65 @@ TEST_CASE("gemm: fma_peak_probe counts 12 vector FMAs per iteration") {
     CHECK(sink != 0.0f);
   }
 }
+
+// The AVX-512 direct kernel (isa_gemm.cpp direct: column panels of 2 vectors, then the last
+// columns as masked vectors) computes each column past the panels as one FMA chain over k
+// ascending with the scalar epilogue's order (alpha * acc, then + beta c as an FMA, + bias,
+// ReLU): bit for bit what direct_element, which those columns used before, gives. Checked
+// against that chain written with std::fma on widths 1..40 (masked tails alone and after full
+// panels), rows 1..17 (8-row tiles and single rows), beta 0 / 1 / 0.5, bias and ReLU; the
+// panels' columns against the reference within the suite's tolerance (their epilogue may fuse
+// alpha acc + c); C's padding untouched. Skipped without AVX-512.
+TEST_CASE("gemm: the AVX-512 direct kernel's masked tail columns are direct_element's FMA chain, bit for bit") {
+  bool has512 = false;
+  for (Isa isa : available_isas()) has512 = has512 || isa == Isa::Avx512;
+  if (!has512) {
+    MESSAGE("skipped: this CPU has no AVX-512");
+    return;
+  }
+  const SgemmIsaKernels& k = isa_avx512::kSgemmKernels;
+  Rng rng(41);
+  int64_t cases = 0;
+  for (int64_t M : {1, 3, 8, 9, 16, 17})
+    for (int64_t N = 1; N <= 40; N += (N < 34 ? 1 : 3))
+      for (float beta : {0.0f, 1.0f, 0.5f}) {
+        const int64_t K = 13, lda = K + 2, ldb = N + 1, ldc = N + 3;
+        std::vector<float> A(static_cast<size_t>(M * lda)), B(static_cast<size_t>(K * ldb)), C(static_cast<size_t>(M * ldc)),
+            bias(static_cast<size_t>(N));
+        for (float& x : A) x = rng.uniform(-1.0f, 1.0f);
+        for (float& x : B) x = rng.uniform(-1.0f, 1.0f);
+        for (float& x : C) x = rng.uniform(-1.0f, 1.0f);
+        for (float& x : bias) x = rng.uniform(-1.0f, 1.0f);
+        const bool relu = (N + M) % 2 == 0;
+        const float alpha = 0.75f;
+        std::vector<float> want = C;
+        for (int64_t i = 0; i < M; ++i)
+          for (int64_t j = 0; j < N; ++j) {
+            float acc = 0.0f;
+            for (int64_t kk = 0; kk < K; ++kk) acc = std::fma(A[i * lda + kk], B[kk * ldb + j], acc);
+            float r = alpha * acc;
+            if (beta != 0.0f) r = std::fma(beta, want[i * ldc + j], r);
+            r += bias[j];
+            if (relu) r = r > 0.0f ? r : 0.0f;
+            want[i * ldc + j] = r;
+          }
+        k.direct(false, M, N, K, alpha, A.data(), lda, B.data(), ldb, beta, C.data(), ldc, bias.data(), relu ? 1 : 0);
+        CAPTURE(M);
+        CAPTURE(N);
+        CAPTURE(beta);
+        const int64_t panels = N / 32 * 32;  // columns in full 2-vector panels
+        bool tail_exact = true, panels_close = true, padding_intact = true;
+        for (int64_t i = 0; i < M; ++i)
+          for (int64_t j = 0; j < ldc; ++j) {
+            const float got = C[i * ldc + j], w = want[i * ldc + j];
+            if (j >= N) padding_intact = padding_intact && std::memcmp(&got, &w, sizeof got) == 0;
+            else if (j >= panels) tail_exact = tail_exact && std::memcmp(&got, &w, sizeof got) == 0;
+            else panels_close = panels_close && std::fabs(got - w) <= 1e-5f * (1.0f + std::fabs(w));
+          }
+        CHECK(tail_exact);
+        CHECK(panels_close);
+        CHECK(padding_intact);
+        ++cases;
+      }
+  CHECK(cases > 300);
+}
