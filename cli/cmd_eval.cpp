@@ -4,7 +4,8 @@
 // evaluation (eval/evaluate.h, docs/eval.md). The source dataset's eval part gives the held-out
 // clips; each target dataset gives a target character and its nearest-neighbour pool. Prints
 // a Markdown table shaped like the paper's Table 1 (rows = method x target; FID, DIV, ALI, NAT
-// per category) on stdout, writes it as JSON to --out, and a progress line on stderr.
+// per category) and the jerk, speed, field-metric (eval/field_metrics.h) and per-feature tables
+// on stdout, writes it as JSON to --out, and a progress line on stderr.
 // Without --model and --baseline it runs both baselines.
 #include <cstdio>
 #include <cstdlib>
@@ -36,6 +37,7 @@ struct EvalArgs {
   uint64_t seed = 0;
   bool sample = false;
   int candidates = 1;
+  double joint_velocity_limit = 20.0;
 };
 
 // "label=RUN" -> (label, RUN); "RUN" -> (RUN's folder name, RUN).
@@ -127,6 +129,7 @@ void run_eval(EvalArgs a) {
   o.window_stride = a.window_stride;
   o.nn_pool_stride = a.nn_stride;
   o.div_pairs = a.div_pairs;
+  o.field.joint_velocity_limit = a.joint_velocity_limit;
   o.progress = [](const std::string& line) {
     std::fprintf(stderr, "\reval: %-78.78s", line.c_str());
     std::fflush(stderr);
@@ -147,6 +150,12 @@ void run_eval(EvalArgs a) {
   std::printf("\nforward speed per window (root-vel vx, heading frame): mean output, output / source, "
               "correlation with the source over windows\n\n%s",
               eval::speed_markdown(table).c_str());
+  std::printf("\nfield metrics (eval/field_metrics.h): frames with a foot > %g cm below the ground and the deepest; "
+              "frames with a contact foot moving > %g cm since the last frame and the largest move; source contact "
+              "frames whose target foot is within %g cm of the ground; frames outside a joint range, over %g rad/s "
+              "(one limit for every joint: --joint-velocity-limit), with a self-collision\n\n%s",
+              100 * o.field.penetration, 100 * o.field.slide, 100 * o.field.contact_kept, o.field.joint_velocity_limit,
+              eval::field_markdown(table).c_str());
   const std::string coverage = eval::coverage_text(table);
   if (!coverage.empty())
     std::printf("\ncoverage: held-out source windows with a target-data window within %g sigma (RMS over the "
@@ -195,6 +204,10 @@ void add_eval(CLI::App& app) {
   cmd->add_option("--window-stride", a->window_stride, "frames between metric windows")->default_val(8);
   cmd->add_option("--nn-stride", a->nn_stride, "frames between nearest-neighbour pool windows")->default_val(4);
   cmd->add_option("--div-pairs", a->div_pairs, "random pairs for DIV")->default_val(300);
+  cmd->add_option("--joint-velocity-limit", a->joint_velocity_limit,
+                  "field metrics: joint speed counted as a violation, rad/s (m/s for slide joints), one for every joint "
+                  "(MJCF has no velocity-limit field; 20 = the IK baseline's velocity box)")
+      ->default_val(20.0);
   cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
 }
 

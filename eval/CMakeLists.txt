@@ -6,6 +6,7 @@ add_library(mf_eval STATIC
   diversity.cpp
   alignment.cpp
   naturalness.cpp
+  field_metrics.cpp
   table.cpp
   baseline_ik.cpp
   baseline_nn.cpp

@@ -34,6 +34,7 @@ struct ClipMeasures {
   Eigen::MatrixXd phi;         // [windows, cdim]
   Eigen::MatrixXd speed;       // [windows, 6] root-vel (column 0: forward speed vx), any condition
   NaturalnessReport nat;
+  FieldReport field;
 };
 
 Eigen::MatrixXd condition_rows(const kin::Character& ch, const kin::Motion& m, const kin::ConditionTerm& term,
@@ -135,6 +136,22 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
     const std::vector<kin::PairCondition> vset = kin::build_condition_set(source, target.character, {"root-vel"});
     const kin::PairCondition& vel = find_condition(vset, "root-vel");
     const std::vector<double> tgt_clear = ground_clearances(tch, kin::ik_reference_pose(target.character));
+    // field metrics: the target's feet paired with the source feet that drive them (none when the
+    // target has no IK config: contact kept stays undefined), and each clip's source contacts
+    std::vector<FootPair> pairs;
+    const std::vector<FootPair> src_pairs = identity_foot_pairs(sch);
+    std::vector<std::vector<uint8_t>> src_contact(clips.size()), src_self_contact(clips.size());
+    if (o.field_metrics) {
+      try {
+        pairs = ik_foot_pairs(source, target.character);
+      } catch (const std::exception&) {
+        pairs.clear();
+      }
+      for (size_t i = 0; i < clips.size(); ++i) {
+        src_contact[i] = pair_source_contacts(sch, clips[i].motion, pairs, o.field.contact_height);
+        src_self_contact[i] = pair_source_contacts(sch, clips[i].motion, src_pairs, o.field.contact_height);
+      }
+    }
 
     // source measures (the reference of FID and ALI)
     std::vector<ClipMeasures> ref(clips.size());
@@ -143,6 +160,8 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
       ref[i].phi = condition_rows(sch, clips[i].motion, cond.source, clips[i].starts, W);
       ref[i].speed = condition_rows(sch, clips[i].motion, vel.source, clips[i].starts, W);
       ref[i].nat = naturalness(sch, clips[i].motion, src_clear, o.nat);
+      if (o.field_metrics)
+        ref[i].field = field_metrics(sch, clips[i].motion, src_clear, src_pairs, src_self_contact[i], o.field);
     }
     std::vector<Eigen::MatrixXd> all_d, all_phi;
     for (const auto& r : ref) all_d.push_back(r.descriptor), all_phi.push_back(r.phi);
@@ -156,6 +175,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
       for (const std::string& cat : table.categories) {
         std::vector<Eigen::MatrixXd> sd, rd, sp, rp, sv, rv;
         NaturalnessReport nat;
+        FieldReport field;
         CategoryMetrics m;
         for (size_t i = 0; i < clips.size(); ++i) {
           if (clips[i].category != cat) continue;
@@ -164,6 +184,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
           sp.push_back(ref[i].phi), rp.push_back(rows[i].phi);
           sv.push_back(ref[i].speed), rv.push_back(rows[i].speed);
           nat.add(rows[i].nat);
+          field.add(rows[i].field);
         }
         const Eigen::MatrixXd S = stdz.apply(stack_rows(sd, spec.dim())), R = stdz.apply(stack_rows(rd, spec.dim()));
         m.windows = R.rows();
@@ -186,6 +207,14 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
         m.jerk_p99_distal = percentile(nat.jerk_per_frame_distal, 99);
         m.jerk_p50_proximal = percentile(nat.jerk_per_frame_proximal, 50);
         m.jerk_p99_proximal = percentile(nat.jerk_per_frame_proximal, 99);
+        if (o.field_metrics) {
+          m.field_penetration = field.penetration_percent(), m.field_penetration_max = field.penetration_max;
+          m.field_slide = field.slide_percent(), m.field_slide_max = field.slide_max;
+          m.field_contact_kept = field.contact_kept_percent();
+          m.field_joint_limit = field.joint_limit_percent();
+          m.field_joint_velocity = field.joint_velocity_percent();
+          m.field_self_collision = field.self_collision_percent();
+        }
         row.metrics[cat] = m;
       }
       table.rows.push_back(std::move(row));
@@ -255,6 +284,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
         rows[i].phi = condition_rows(tch, out, cond.target, clips[i].starts, W);
         rows[i].speed = condition_rows(tch, out, vel.target, clips[i].starts, W);
         rows[i].nat = naturalness(tch, out, tgt_clear, o.nat);
+        if (o.field_metrics) rows[i].field = field_metrics(tch, out, tgt_clear, pairs, src_contact[i], o.field);
       }
       make_row(m.label, rows);
     }
@@ -264,7 +294,8 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
                           {"condition_dim", cond.target.dim()},
                           {"condition_columns", cond.source.column_names(sch)},
                           {"nn_pool_windows", pool ? pool->size() : 0},
-                          {"coverage", coverage}});
+                          {"coverage", coverage},
+                          {"field_foot_pairs", pairs.size()}});
   }
   nlohmann::json methods_j = nlohmann::json::array();
   for (const EvalMethod& m : methods)
@@ -293,7 +324,16 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
                   {"slide_speed_m_s", o.nat.slide_speed},
                   {"penetration_m", o.nat.penetration},
                   {"jerk_m_s3", o.nat.jerk},
-                  {"joint_limit_tolerance", o.nat.joint_limit_tolerance}}}};
+                  {"joint_limit_tolerance", o.nat.joint_limit_tolerance}}},
+                {"field_thresholds",
+                 o.field_metrics ? nlohmann::json{{"contact_height_m", o.field.contact_height},
+                                                  {"penetration_m", o.field.penetration},
+                                                  {"slide_m_per_frame", o.field.slide},
+                                                  {"contact_kept_m", o.field.contact_kept},
+                                                  {"joint_limit_tolerance", o.field.joint_limit_tolerance},
+                                                  {"joint_velocity_limit", o.field.joint_velocity_limit},
+                                                  {"self_collision_depth_m", o.field.self_collision_depth}}
+                                 : nlohmann::json(nullptr)}};
   return table;
 }
 

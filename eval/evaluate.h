@@ -12,7 +12,10 @@
 // Per category and (method, target): windows of `window` frames every `window_stride` frames of
 // each clip (kin::window_starts); FID between the source windows' and the retargeted windows'
 // standardised descriptors; DIV of the retargeted descriptors; ALI between Phi(source, c) and
-// Phi(retargeted, c) window by window; NAT over every frame of the retargeted clips.
+// Phi(retargeted, c) window by window; NAT over every frame of the retargeted clips; the field
+// metrics (field_metrics.h: ground penetration, foot sliding, contact kept, joint limit and
+// velocity, self-collision) over every frame, contact kept against the source clip's contacts
+// through the IK config's foot pairs (the source row: each source foot with itself).
 #pragma once
 #include <cmath>
 #include <cstdint>
@@ -21,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "eval/field_metrics.h"
 #include "eval/naturalness.h"
 #include "eval/table.h"
 #include "flow/retarget.h"
@@ -59,6 +63,8 @@ struct EvalOptions {
   double coverage_radius = 0.5;  // coverage.h: a source window is covered by a target window this near (RMS, in sigma)
   int div_pairs = 300;
   NaturalnessThresholds nat;
+  FieldThresholds field;
+  bool field_metrics = true;   // false: the field_ columns stay NaN (nothing else changes)
   // Called before each clip of each row: e.g. "ik -> t1 3/50 clipname".
   std::function<void(const std::string& line)> progress;
 };

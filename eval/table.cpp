@@ -61,6 +61,13 @@ nlohmann::json table_to_json(const EvalTable& t) {
       m[cat]["jerk_p99_proximal"] = number(c.jerk_p99_proximal);
       m[cat]["speed_source"] = number(c.speed_source), m[cat]["speed"] = number(c.speed);
       m[cat]["speed_ratio"] = number(c.speed_ratio), m[cat]["speed_corr"] = number(c.speed_corr);
+      m[cat]["field_penetration"] = number(c.field_penetration);
+      m[cat]["field_penetration_max_m"] = number(c.field_penetration_max);
+      m[cat]["field_slide"] = number(c.field_slide), m[cat]["field_slide_max_m"] = number(c.field_slide_max);
+      m[cat]["field_contact_kept"] = number(c.field_contact_kept);
+      m[cat]["field_joint_limit"] = number(c.field_joint_limit);
+      m[cat]["field_joint_velocity"] = number(c.field_joint_velocity);
+      m[cat]["field_self_collision"] = number(c.field_self_collision);
     }
     rows.push_back({{"method", r.method}, {"target", r.target}, {"metrics", m}});
   }
@@ -115,6 +122,15 @@ EvalTable table_from_json(const nlohmann::json& j, const std::string& origin) {
       c.jerk_p99_proximal = read_optional_number(m, "jerk_p99_proximal", w);
       c.speed_source = read_optional_number(m, "speed_source", w), c.speed = read_optional_number(m, "speed", w);
       c.speed_ratio = read_optional_number(m, "speed_ratio", w), c.speed_corr = read_optional_number(m, "speed_corr", w);
+      // optional (tables written before the field metrics)
+      c.field_penetration = read_optional_number(m, "field_penetration", w);
+      c.field_penetration_max = read_optional_number(m, "field_penetration_max_m", w);
+      c.field_slide = read_optional_number(m, "field_slide", w);
+      c.field_slide_max = read_optional_number(m, "field_slide_max_m", w);
+      c.field_contact_kept = read_optional_number(m, "field_contact_kept", w);
+      c.field_joint_limit = read_optional_number(m, "field_joint_limit", w);
+      c.field_joint_velocity = read_optional_number(m, "field_joint_velocity", w);
+      c.field_self_collision = read_optional_number(m, "field_self_collision", w);
       if (m.contains("ali_feature_error")) {
         if (!m.at("ali_feature_error").is_array()) throw std::runtime_error(w + ": field 'ali_feature_error': expected an array");
         for (const auto& v : m.at("ali_feature_error"))
@@ -223,6 +239,23 @@ std::string speed_markdown(const EvalTable& t) {
   return category_table(t, {"speed (m/s)", "speed ratio", "speed corr."}, [](const CategoryMetrics& m) {
     return std::vector<std::string>{cell(m.speed, 2), cell(m.speed_ratio, 2), cell(m.speed_corr, 2)};
   });
+}
+
+std::string field_markdown(const EvalTable& t) {
+  // a NaN share whose row has other field values is n/a for the character; all NaN: absent
+  auto share = [](double v, bool present) { return std::isfinite(v) ? cell(v, 1) : present ? "n/a" : "—"; };
+  return category_table(t, {"pen. % / max cm", "slide % / max cm", "contact kept %", "joint limit %", "joint vel. %",
+                            "self-coll. %"},
+                        [&](const CategoryMetrics& m) {
+                          const bool present = std::isfinite(m.field_penetration);
+                          return std::vector<std::string>{
+                              cell(m.field_penetration, 1) + " / " + cell(100 * m.field_penetration_max, 1),
+                              cell(m.field_slide, 1) + " / " + cell(100 * m.field_slide_max, 1),
+                              cell(m.field_contact_kept, 1),
+                              share(m.field_joint_limit, present),
+                              share(m.field_joint_velocity, present),
+                              share(m.field_self_collision, present)};
+                        });
 }
 
 std::string feature_error_markdown(const EvalTable& t, const std::vector<std::string>& columns) {

@@ -9,7 +9,11 @@
 //                  "clips", "windows", "frames", "slide", "penetration", "jerk", "joint_limit",
 //                  "ali_feature_error": [...], "jerk_p50", "jerk_p99", "jerk_p50_distal",
 //                  "jerk_p99_distal", "jerk_p50_proximal", "jerk_p99_proximal",
-//                  "speed_source", "speed", "speed_ratio", "speed_corr"}}}]}
+//                  "speed_source", "speed", "speed_ratio", "speed_corr",
+//                  "field_penetration", "field_penetration_max_m", "field_slide", "field_slide_max_m",
+//                  "field_contact_kept", "field_joint_limit", "field_joint_velocity",
+//                  "field_self_collision"}}}]}
+// (the field_ entries: field_metrics.h, percentages and metres, null where n/a; optional on read)
 #pragma once
 #include <cmath>
 #include <cstdint>
@@ -36,6 +40,15 @@ struct CategoryMetrics {
   // this row's output, output / source, and the Pearson correlation of the two over windows
   // (NaN when either side has no variance or the table predates these fields).
   double speed_source = NAN, speed = NAN, speed_ratio = NAN, speed_corr = NAN;
+  // The field metrics (field_metrics.h) over the category's frames: penetration and slide as
+  // the percentage of frames and the maximum (m); contact kept as the percentage of source contact
+  // frames; joint limit, joint velocity and self-collision as percentages of frames. NaN where
+  // undefined (n/a for the character: skeletons have no joint limits or collision geometry) or
+  // absent (tables written before these fields).
+  double field_penetration = NAN, field_penetration_max = NAN;
+  double field_slide = NAN, field_slide_max = NAN;
+  double field_contact_kept = NAN;
+  double field_joint_limit = NAN, field_joint_velocity = NAN, field_self_collision = NAN;
 };
 
 struct TableRow {
@@ -74,6 +87,10 @@ std::string speed_markdown(const EvalTable& table);
 // | Method | Target | Loco. <column> | ... : ALI's per-feature error E_j (ali_feature_error), one
 // column per condition feature (`columns`, e.g. vx vy vz wx wy wz), 2 decimals. E_j = 1 is the
 // error of predicting the source windows' mean; it shows which features decide ALI.
+// | Method | Target | Loco. pen. % / max cm | Loco. slide % / max cm | Loco. contact kept % |
+// Loco. joint limit % | Loco. joint vel. % | Loco. self-coll. % | ... (field_metrics.h; "n/a" where
+// the character has no joint limits or collision geometry, "—" where absent).
+std::string field_markdown(const EvalTable& table);
 std::string feature_error_markdown(const EvalTable& table, const std::vector<std::string>& columns);
 
 }  // namespace mf::eval

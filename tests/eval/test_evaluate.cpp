@@ -1,8 +1,9 @@
 // End to end on tiny synthetic data: synth -> prepare (human source+eval, small-humanoid
 // target by IK) -> evaluate with the IK and NN baselines and a randomly initialised flow
 // model (human -> small-humanoid) -> the table. Checks the table's shape and the metrics'
-// invariants (the source row is FID 0 / ALI 1, every value in range), not quality. Under
-// MF_SANITIZED (the ASan/UBSan CI run) it evaluates one clip per category instead of two.
+// invariants (the source row is FID 0 / ALI 1, every value in range), not quality, and that the
+// field metrics leave every other value as it was. Under MF_SANITIZED (the ASan/UBSan CI run)
+// it evaluates one clip per category instead of two.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -128,4 +129,48 @@ TEST_CASE("eval: end to end on synthetic clips with both baselines and a flow mo
   CHECK(coverage_text(t).find("small-humanoid: Loco. ") == 0);
   // the JSON written is the table read back
   CHECK(table_to_json(table_from_json(table_to_json(t), "mem")) == table_to_json(t));
+
+  // the field metrics (field_metrics.h): defined where they apply, in range
+  for (const TableRow& r : t.rows)
+    for (const std::string& cat : t.categories) {
+      const CategoryMetrics& m = r.metrics.at(cat);
+      const bool skeleton = r.method == "source";  // the human; every other row is the small humanoid
+      for (double v : {m.field_penetration, m.field_slide, m.field_contact_kept, m.field_joint_velocity}) {
+        CHECK(v >= 0);
+        CHECK(v <= 100);
+      }
+      CHECK(m.field_penetration_max >= 0);
+      CHECK(m.field_slide_max >= 0);
+      CHECK(std::isnan(m.field_joint_limit) == skeleton);
+      CHECK(std::isnan(m.field_self_collision) == skeleton);
+      if (r.method == "ik") CHECK(m.field_joint_limit == 0.0);  // IK clamps into the ranges
+      if (r.method == "still") {  // standing in the reference pose
+        CHECK(m.field_slide == 0.0);
+        CHECK(m.field_joint_velocity == 0.0);
+        CHECK(m.field_self_collision == 0.0);
+      }
+    }
+  CHECK(t.meta.at("targets").at(0).at("field_foot_pairs") == 2);
+
+  // Adding the field metrics changed nothing else: the same evaluation without them gives the
+  // same JSON once the field entries are removed (rows compared by method).
+  const std::vector<EvalMethod> plain_methods(methods.begin(), methods.begin() + 2);  // ik, nn
+  EvalOptions without = o;
+  without.field_metrics = false;
+  const EvalTable u = evaluate(sds, human, targets, plain_methods, without);
+  REQUIRE(u.rows.size() == 3);
+  auto strip = [](nlohmann::json j) {
+    for (auto& [cat, m] : j.at("metrics").items())
+      for (auto it = m.begin(); it != m.end();)
+        it = it.key().rfind("field_", 0) == 0 ? m.erase(it) : std::next(it);
+    return j;
+  };
+  const nlohmann::json jt = table_to_json(t), ju = table_to_json(u);
+  for (size_t i = 0; i < u.rows.size(); ++i) {
+    CHECK(u.rows[i].method == t.rows[i].method);
+    CHECK(strip(ju.at("rows").at(i)) == strip(jt.at("rows").at(i)));
+    for (const std::string& cat : u.categories) CHECK(std::isnan(u.rows[i].metrics.at(cat).field_penetration));
+  }
+  CHECK(table_markdown(t).rfind(table_markdown(u), 0) == 0);  // its rows: the first three of t's
+  CHECK(jerk_markdown(t).rfind(jerk_markdown(u), 0) == 0);
 }
