@@ -141,7 +141,24 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
     std::vector<FootPair> pairs;
     const std::vector<FootPair> src_pairs = identity_foot_pairs(sch);
     std::vector<std::vector<uint8_t>> src_contact(clips.size()), src_self_contact(clips.size());
+    // a skeleton's sole offset from its own clips: the held-out ones for the source, at most 64
+    // of the target dataset's (its target split, else every clip) for a target
+    std::vector<double> src_field_clear = src_clear, tgt_field_clear = tgt_clear;
     if (o.field_metrics) {
+      if (!heights_from_geometry(sch)) {
+        std::vector<kin::Motion> ms;
+        for (const SourceClip& c : clips) ms.push_back(c.motion);
+        src_field_clear = sole_clearances(sch, src_clear, ms);
+      }
+      if (!heights_from_geometry(tch)) {
+        std::vector<int> idx = target.dataset.clip_indices(kin::SplitPart::Target);
+        if (idx.empty())
+          for (int c = 0; c < int(target.dataset.clips().size()); ++c) idx.push_back(c);
+        if (idx.size() > 64) idx.resize(64);
+        std::vector<kin::Motion> ms;
+        for (int c : idx) ms.push_back(dataset_clip_motion(tch, target.dataset, c));
+        tgt_field_clear = sole_clearances(tch, tgt_clear, ms);
+      }
       try {
         pairs = ik_foot_pairs(source, target.character);
       } catch (const std::exception&) {
@@ -161,7 +178,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
       ref[i].speed = condition_rows(sch, clips[i].motion, vel.source, clips[i].starts, W);
       ref[i].nat = naturalness(sch, clips[i].motion, src_clear, o.nat);
       if (o.field_metrics)
-        ref[i].field = field_metrics(sch, clips[i].motion, src_clear, src_pairs, src_self_contact[i], o.field);
+        ref[i].field = field_metrics(sch, clips[i].motion, src_field_clear, src_pairs, src_self_contact[i], o.field);
     }
     std::vector<Eigen::MatrixXd> all_d, all_phi;
     for (const auto& r : ref) all_d.push_back(r.descriptor), all_phi.push_back(r.phi);
@@ -213,6 +230,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
           m.field_contact_kept = field.contact_kept_percent();
           m.field_joint_limit = field.joint_limit_percent();
           m.field_joint_velocity = field.joint_velocity_percent();
+          m.field_joint_speed_max = field.has_joints ? field.joint_speed_max : std::numeric_limits<double>::quiet_NaN();
           m.field_self_collision = field.self_collision_percent();
         }
         row.metrics[cat] = m;
@@ -284,7 +302,7 @@ EvalTable evaluate(const kin::Dataset& sds, const kin::LoadedCharacter& source, 
         rows[i].phi = condition_rows(tch, out, cond.target, clips[i].starts, W);
         rows[i].speed = condition_rows(tch, out, vel.target, clips[i].starts, W);
         rows[i].nat = naturalness(tch, out, tgt_clear, o.nat);
-        if (o.field_metrics) rows[i].field = field_metrics(tch, out, tgt_clear, pairs, src_contact[i], o.field);
+        if (o.field_metrics) rows[i].field = field_metrics(tch, out, tgt_field_clear, pairs, src_contact[i], o.field);
       }
       make_row(m.label, rows);
     }

@@ -62,6 +62,7 @@ void FieldReport::add(const FieldReport& o) {
   has_joints |= o.has_joints;
   velocity_frames += o.velocity_frames;
   joint_velocity += o.joint_velocity;
+  joint_speed_max = std::max(joint_speed_max, o.joint_speed_max);
   has_collision |= o.has_collision;
   self_collision += o.self_collision;
 }
@@ -142,6 +143,22 @@ std::vector<uint8_t> self_collision_flags(const kin::Character& ch, const kin::M
   return flags;
 }
 
+bool heights_from_geometry(const kin::Character& ch) { return dynamic_cast<const kin::MjcfCharacter*>(&ch) != nullptr; }
+
+std::vector<double> sole_clearances(const kin::Character& ch, const std::vector<double>& clearances,
+                                    const std::vector<kin::Motion>& reference) {
+  if (dynamic_cast<const kin::MjcfCharacter*>(&ch) || ch.foot_bodies().empty()) return clearances;
+  std::vector<double> lowest;  // per reference clip: its lowest foot joint height above its clearance
+  for (const kin::Motion& m : reference) {
+    const std::vector<double> h = ground_heights(ch, m, ch.foot_bodies(), clearances);
+    if (!h.empty()) lowest.push_back(*std::min_element(h.begin(), h.end()));
+  }
+  const double sole = lowest.empty() ? 0.0 : kin::percentile(lowest, 50);
+  std::vector<double> c = clearances;
+  for (double& v : c) v += sole;
+  return c;
+}
+
 std::vector<FootPair> identity_foot_pairs(const kin::Character& ch) {
   std::vector<FootPair> pairs;
   for (int f : ch.foot_bodies()) pairs.push_back({f, {f}});
@@ -213,15 +230,33 @@ FieldReport field_metrics(const kin::Character& ch, const kin::Motion& motion, c
     }
   }
 
-  // contact kept: the target foot near the ground where its source feet are in contact
+  // contact kept: the target foot near the ground where its source feet are in contact. A
+  // skeleton's foot is the lowest of the foot joints at or below the pair's body (ankle and toes:
+  // the ankle is above the floor when the toes are planted); an MJCF body's height is already its
+  // subtree's lowest geom.
   if (P > 0) {
+    const bool mjcf = dynamic_cast<const kin::MjcfCharacter*>(&ch) != nullptr;
+    std::vector<std::vector<int>> foot_of(P);  // [P] indices into `feet` (empty: the body itself)
+    for (int p = 0; p < P && !mjcf; ++p)
+      for (int i = 0; i < F; ++i)
+        for (int x = feet[i]; x >= 0; x = ch.body_parent()[x])
+          if (x == pairs[p].target_body) {
+            foot_of[p].push_back(i);
+            break;
+          }
     std::vector<int> targets;
     for (const FootPair& p : pairs) targets.push_back(p.target_body);
     const std::vector<double> ht = ground_heights(ch, motion, targets, clearances);
-    for (size_t k = 0; k < ht.size(); ++k)
-      if (source_contact[k]) {
+    for (int t = 0; t < T; ++t)
+      for (int p = 0; p < P; ++p) {
+        if (!source_contact[size_t(t) * P + p]) continue;
+        double hp = ht[size_t(t) * P + p];
+        if (!foot_of[p].empty()) {
+          hp = h[size_t(t) * F + foot_of[p][0]];
+          for (int i : foot_of[p]) hp = std::min(hp, h[size_t(t) * F + i]);
+        }
         ++r.contact_frames;
-        r.contact_kept += ht[k] <= th.contact_kept;
+        r.contact_kept += hp <= th.contact_kept;
       }
   }
 
@@ -248,6 +283,7 @@ FieldReport field_metrics(const kin::Character& ch, const kin::Motion& motion, c
       const double step = j.kind == kin::JointKind::Ball ? rotation_angle(&p[j.value_offset], &q[j.value_offset])
                                                          : std::fabs(v - p[j.value_offset]);
       if (step * motion.fps > th.joint_velocity_limit) too_fast = true;
+      if (step * motion.fps > r.joint_speed_max) r.joint_speed_max = step * motion.fps;
     }
     r.joint_limit += over_limit;
     if (t > 0) {

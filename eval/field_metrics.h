@@ -9,8 +9,11 @@
 //                       ellipsoids exactly, meshes from their vertices (mjcf_geom_lowest_z).
 //                       Skeletons (no geometry): the foot joint's height minus its ground
 //                       clearance c_f (naturalness.h: its height above the lowest foot joint in
-//                       the reference standing pose), so the standing pose's lowest foot joint
-//                       is the sole.
+//                       the reference standing pose) minus the sole offset s: how high the
+//                       lowest foot joint sits when planted (a joint centre is above the floor:
+//                       4.2 cm for the Bandai capture's toes), the median over reference clips
+//                       of each clip's lowest foot joint height (sole_clearances). A foot of a
+//                       contact pair is the lowest of the foot joints at or below the pair's body.
 //   contact(f, t)       NAT's rule (naturalness.h; ../shared/METRICS-NOTES.md): foot body f's
 //                       origin stays within contact_height (1 cm) of its planted height (its
 //                       lowest origin height in the clip) at t-1, t and t+1.
@@ -84,6 +87,7 @@ struct FieldReport {
   int64_t joint_limit = 0;     // frames
   bool has_joints = false;     // a non-root joint exists
   int64_t velocity_frames = 0, joint_velocity = 0;  // frames with a previous frame; over the limit
+  double joint_speed_max = 0;  // rad/s (m/s for slides): the fastest joint step
   bool has_collision = false;  // MJCF: self-collision is defined
   int64_t self_collision = 0;  // frames
   void add(const FieldReport& other);  // sums; maxima; "has" flags OR-ed
@@ -100,6 +104,14 @@ struct FieldReport {
 // (MJCF geometry, skeletons joint height minus clearances[b]); clearances [num_bodies].
 std::vector<double> ground_heights(const kin::Character& character, const kin::Motion& motion,
                                    const std::vector<int>& bodies, const std::vector<double>& clearances);
+
+// The clearances the field metrics use: `clearances` (ground_clearances, naturalness.h) for an
+// MJCF character (its heights come from geometry); for a skeleton each raised by the sole offset
+// s = the median over `reference` clips of each clip's lowest foot joint height z_f - c_f.
+// True for a character whose foot heights come from collision geometry (MJCF).
+bool heights_from_geometry(const kin::Character& character);
+std::vector<double> sole_clearances(const kin::Character& character, const std::vector<double>& clearances,
+                                    const std::vector<kin::Motion>& reference);
 
 // NAT's contact rule for `bodies` [T * bodies.size()] (frame-major, 1 = in contact).
 std::vector<uint8_t> foot_contacts(const kin::Character& character, const kin::Motion& motion,

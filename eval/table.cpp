@@ -67,6 +67,7 @@ nlohmann::json table_to_json(const EvalTable& t) {
       m[cat]["field_contact_kept"] = number(c.field_contact_kept);
       m[cat]["field_joint_limit"] = number(c.field_joint_limit);
       m[cat]["field_joint_velocity"] = number(c.field_joint_velocity);
+      m[cat]["field_joint_speed_max"] = number(c.field_joint_speed_max);
       m[cat]["field_self_collision"] = number(c.field_self_collision);
     }
     rows.push_back({{"method", r.method}, {"target", r.target}, {"metrics", m}});
@@ -130,6 +131,7 @@ EvalTable table_from_json(const nlohmann::json& j, const std::string& origin) {
       c.field_contact_kept = read_optional_number(m, "field_contact_kept", w);
       c.field_joint_limit = read_optional_number(m, "field_joint_limit", w);
       c.field_joint_velocity = read_optional_number(m, "field_joint_velocity", w);
+      c.field_joint_speed_max = read_optional_number(m, "field_joint_speed_max", w);
       c.field_self_collision = read_optional_number(m, "field_self_collision", w);
       if (m.contains("ali_feature_error")) {
         if (!m.at("ali_feature_error").is_array()) throw std::runtime_error(w + ": field 'ali_feature_error': expected an array");
@@ -244,8 +246,8 @@ std::string speed_markdown(const EvalTable& t) {
 std::string field_markdown(const EvalTable& t) {
   // a NaN share whose row has other field values is n/a for the character; all NaN: absent
   auto share = [](double v, bool present) { return std::isfinite(v) ? cell(v, 1) : present ? "n/a" : "—"; };
-  return category_table(t, {"pen. % / max cm", "slide % / max cm", "contact kept %", "joint limit %", "joint vel. %",
-                            "self-coll. %"},
+  return category_table(t, {"pen. % / max cm", "slide % / max cm", "contact kept %", "joint limit %",
+                            "joint vel. % / max rad/s", "self-coll. %"},
                         [&](const CategoryMetrics& m) {
                           const bool present = std::isfinite(m.field_penetration);
                           return std::vector<std::string>{
@@ -253,7 +255,7 @@ std::string field_markdown(const EvalTable& t) {
                               cell(m.field_slide, 1) + " / " + cell(100 * m.field_slide_max, 1),
                               cell(m.field_contact_kept, 1),
                               share(m.field_joint_limit, present),
-                              share(m.field_joint_velocity, present),
+                              share(m.field_joint_velocity, present) + " / " + cell(m.field_joint_speed_max, 1),
                               share(m.field_self_collision, present)};
                         });
 }

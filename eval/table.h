@@ -12,7 +12,7 @@
 //                  "speed_source", "speed", "speed_ratio", "speed_corr",
 //                  "field_penetration", "field_penetration_max_m", "field_slide", "field_slide_max_m",
 //                  "field_contact_kept", "field_joint_limit", "field_joint_velocity",
-//                  "field_self_collision"}}}]}
+//                  "field_joint_speed_max", "field_self_collision"}}}]}
 // (the field_ entries: field_metrics.h, percentages and metres, null where n/a; optional on read)
 #pragma once
 #include <cmath>
@@ -49,6 +49,7 @@ struct CategoryMetrics {
   double field_slide = NAN, field_slide_max = NAN;
   double field_contact_kept = NAN;
   double field_joint_limit = NAN, field_joint_velocity = NAN, field_self_collision = NAN;
+  double field_joint_speed_max = NAN;  // rad/s (m/s for slide joints), the fastest joint step
 };
 
 struct TableRow {
@@ -88,7 +89,7 @@ std::string speed_markdown(const EvalTable& table);
 // column per condition feature (`columns`, e.g. vx vy vz wx wy wz), 2 decimals. E_j = 1 is the
 // error of predicting the source windows' mean; it shows which features decide ALI.
 // | Method | Target | Loco. pen. % / max cm | Loco. slide % / max cm | Loco. contact kept % |
-// Loco. joint limit % | Loco. joint vel. % | Loco. self-coll. % | ... (field_metrics.h; "n/a" where
+// Loco. joint limit % | Loco. joint vel. % / max rad/s | Loco. self-coll. % | ... (field_metrics.h; "n/a" where
 // the character has no joint limits or collision geometry, "—" where absent).
 std::string field_markdown(const EvalTable& table);
 std::string feature_error_markdown(const EvalTable& table, const std::vector<std::string>& columns);

@@ -264,6 +264,36 @@ TEST_CASE("field: a skeleton's feet are its joints; limits and collision are n/a
   CHECK(std::isnan(r.joint_limit_percent()));
   CHECK(std::isnan(r.self_collision_percent()));
   CHECK(self_collision_flags(ch, s.motion, 0).empty());
+  CHECK(r.joint_speed_max == doctest::Approx(30.0).epsilon(1e-6));  // the 1 rad step; the sign flip is no motion
+
+  // A capture whose planted toes sit 4.2 cm above the floor (a joint centre, not the sole): the
+  // sole offset from reference clips puts its lowest foot joint back on the ground.
+  Standing raised = standing_human();
+  for (kin::Pose& p : raised.motion.frames) p.root_position.z() += 0.042;
+  for (int t = 20; t < 26; ++t) raised.motion.frames[t].root_position.z() -= 0.006 * (t - 19);
+  CHECK(measure(raised).penetration == 0);  // against z = 0 the 3.6 cm dip stays above the floor
+  const std::vector<double> soled = sole_clearances(ch, raised.clearance, {standing_human().motion, raised.motion,
+                                                                        raised.motion});
+  REQUIRE(soled.size() == raised.clearance.size());
+  CHECK(soled[0] - raised.clearance[0] == doctest::Approx(0.042 - 0.036).epsilon(1e-9));  // the median clip's lowest
+  raised.clearance = sole_clearances(ch, raised.clearance, {standing_human().motion});  // offset 0
+  CHECK(measure(raised).penetration == 0);
+  Standing offset = standing_human();
+  for (kin::Pose& p : offset.motion.frames) p.root_position.z() += 0.042;
+  offset.clearance = sole_clearances(ch, offset.clearance, {offset.motion});  // offset 4.2 cm
+  CHECK(measure(offset).contact_kept_percent() == 100.0);  // standing on its planted height
+  CHECK(measure(standing_human()).contact_kept_percent() == 100.0);
+  // (against z = 0 the raised capture's planted feet are 4.2 cm up: no contact kept)
+  CHECK(field_metrics(ch, offset.motion, standing_human().clearance, identity_foot_pairs(ch),
+                      pair_source_contacts(ch, offset.motion, identity_foot_pairs(ch), 0.01))
+            .contact_kept == 0);
+  for (int t = 20; t < 26; ++t) offset.motion.frames[t].root_position.z() -= 0.006 * (t - 19);
+  const FieldReport o = measure(offset);
+  CHECK(o.penetration == 5);
+  CHECK(o.penetration_max == doctest::Approx(0.036).epsilon(1e-6));
+  // an MJCF robot's heights come from geometry: its clearances pass unchanged
+  const Standing robot = standing_robot();
+  CHECK(sole_clearances(*robot.lc.character, robot.clearance, {robot.motion}) == robot.clearance);
 }
 
 TEST_CASE("field: reports add up, the table shows them, old tables read as absent") {
@@ -287,18 +317,20 @@ TEST_CASE("field: reports add up, the table shows them, old tables read as absen
   CategoryMetrics m;
   m.field_penetration = 12.5, m.field_penetration_max = 0.034, m.field_slide = 3.24, m.field_slide_max = 0.021;
   m.field_contact_kept = 88.0, m.field_joint_limit = 0.0, m.field_joint_velocity = 1.5;  // self-collision NaN: n/a
+  m.field_joint_speed_max = 24.24;
   row.metrics["locomotion"] = m;
   t.rows.push_back(row);
   const std::string md = field_markdown(t);
-  CHECK(md.find("| ik | t1 | 12.5 / 3.4 | 3.2 / 2.1 | 88.0 | 0.0 | 1.5 | n/a |") != std::string::npos);
+  CHECK(md.find("| ik | t1 | 12.5 / 3.4 | 3.2 / 2.1 | 88.0 | 0.0 | 1.5 / 24.2 | n/a |") != std::string::npos);
   const EvalTable back = table_from_json(table_to_json(t), "mem");
   CHECK(back.rows[0].metrics.at("locomotion").field_contact_kept == 88.0);
   CHECK(std::isnan(back.rows[0].metrics.at("locomotion").field_self_collision));
   nlohmann::json old = table_to_json(t);  // a table written before the field metrics
   for (const char* k : {"field_penetration", "field_penetration_max_m", "field_slide", "field_slide_max_m",
-                        "field_contact_kept", "field_joint_limit", "field_joint_velocity", "field_self_collision"})
+                        "field_contact_kept", "field_joint_limit", "field_joint_velocity", "field_joint_speed_max",
+                        "field_self_collision"})
     old["rows"][0]["metrics"]["locomotion"].erase(k);
   const EvalTable before = table_from_json(old, "old");
   CHECK(std::isnan(before.rows[0].metrics.at("locomotion").field_penetration));
-  CHECK(field_markdown(before).find("| ik | t1 | — / — | — / — | — | — | — | — |") != std::string::npos);
+  CHECK(field_markdown(before).find("| ik | t1 | — / — | — / — | — | — | — / — | — |") != std::string::npos);
 }
