@@ -244,14 +244,21 @@ FieldReport field_metrics(const kin::Character& ch, const kin::Motion& motion, c
             foot_of[p].push_back(i);
             break;
           }
-    std::vector<int> targets;
-    for (const FootPair& p : pairs) targets.push_back(p.target_body);
+    for (int p = 0; p < P && mjcf; ++p)  // a foot body's height is already in h
+      for (int i = 0; i < F; ++i)
+        if (feet[i] == pairs[p].target_body) foot_of[p] = {i};
+    std::vector<int> targets;  // the other pair bodies, measured here
+    for (int p = 0; p < P; ++p)
+      if (foot_of[p].empty()) targets.push_back(pairs[p].target_body);
     const std::vector<double> ht = ground_heights(ch, motion, targets, clearances);
+    const size_t K = targets.size();
     for (int t = 0; t < T; ++t)
-      for (int p = 0; p < P; ++p) {
+      for (int p = 0, k = 0; p < P; ++p) {
+        const bool own = foot_of[p].empty();  // measured in ht (column k)
+        const double measured = own ? ht[size_t(t) * K + k++] : 0.0;
         if (!source_contact[size_t(t) * P + p]) continue;
-        double hp = ht[size_t(t) * P + p];
-        if (!foot_of[p].empty()) {
+        double hp = measured;
+        if (!own) {
           hp = h[size_t(t) * F + foot_of[p][0]];
           for (int i : foot_of[p]) hp = std::min(hp, h[size_t(t) * F + i]);
         }

@@ -310,14 +310,15 @@ double mjcf_lowest_z(const MjcfModel& model, const MjcfData& data, int root_body
       if (b == root_body) return true;
     return root_body == 0;
   };
+  // the colliding geoms first; the others (visual meshes: many vertices) only when none collides
   double lo_collide = std::numeric_limits<double>::infinity(), lo_all = lo_collide;
-  for (int g = 0; g < m->ngeom; ++g) {
-    if (!in_subtree(m->geom_bodyid[g])) continue;
-    const double z = mjcf_geom_lowest_z(model, data, g);
-    lo_all = std::min(lo_all, z);
-    if (m->geom_contype[g] || m->geom_conaffinity[g]) lo_collide = std::min(lo_collide, z);
-  }
-  return std::isfinite(lo_collide) ? lo_collide : lo_all;
+  for (int g = 0; g < m->ngeom; ++g)
+    if ((m->geom_contype[g] || m->geom_conaffinity[g]) && in_subtree(m->geom_bodyid[g]))
+      lo_collide = std::min(lo_collide, mjcf_geom_lowest_z(model, data, g));
+  if (std::isfinite(lo_collide)) return lo_collide;
+  for (int g = 0; g < m->ngeom; ++g)
+    if (in_subtree(m->geom_bodyid[g])) lo_all = std::min(lo_all, mjcf_geom_lowest_z(model, data, g));
+  return lo_all;
 }
 
 // ------------------------------------------------------------------------------------------------
