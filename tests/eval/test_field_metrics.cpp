@@ -119,7 +119,7 @@ TEST_CASE("field: a toe pitched into the ground penetrates by the box corner's d
   CHECK(naturalness(ch, s.motion, s.clearance).penetration == 0);
 }
 
-TEST_CASE("field: a contact foot moving more than 1 cm per frame slides; a lifted foot does not") {
+TEST_CASE("field: a contact foot moving more than 1 cm per frame slides and a lifted foot does not") {
   Standing s = standing_robot();
   double x = 0;
   for (int t = 0; t < kFieldFrames; ++t) {
@@ -234,7 +234,7 @@ TEST_CASE("field: crossed legs collide, the standing robot does not") {
   }
 }
 
-TEST_CASE("field: a skeleton's feet are its joints; limits and collision are n/a") {
+TEST_CASE("field: a skeleton's feet are its joints and limits and collision are n/a") {
   Standing s = standing_human();
   const kin::Character& ch = *s.lc.character;
   for (int t = 20; t < 26; ++t) s.motion.frames[t].root_position.z() -= 0.006 * (t - 19);  // 0.6 .. 3.6 cm
