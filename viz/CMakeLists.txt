@@ -42,4 +42,6 @@ target_include_directories(mf_viz PUBLIC ${PROJECT_SOURCE_DIR})
 # pugixml writes the SVG (and tests/viz reads it back); zlib inflates PNG screenshots
 # (viz/png_read.h) for the headless-browser check.
 target_link_libraries(mf_viz PUBLIC mf_kinematics nlohmann_json::nlohmann_json pugixml::pugixml z)
+# robot_geometry.cpp reads the compiled mjModel's geoms and meshes (no public header includes MuJoCo).
+target_link_libraries(mf_viz PRIVATE mujoco::mujoco)
 mf_precompile_headers(mf_viz JSON EIGEN)

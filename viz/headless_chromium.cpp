@@ -3,6 +3,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -49,7 +50,7 @@ std::string run_chromium(const std::string& browser, const std::string& args, co
   TempDir profile;
   const fs::path err = profile.path / "stderr.txt";
   std::string cmd = "timeout -k 5 " + std::to_string(o.timeout_s) + " " + shell_quote(browser) +
-                    " --headless --disable-gpu --no-first-run --no-default-browser-check --disable-extensions"
+                    " --headless --disable-gpu --use-angle=swiftshader --enable-unsafe-swiftshader --no-first-run --no-default-browser-check --disable-extensions"
                     " --disable-dev-shm-usage --hide-scrollbars --mute-audio" +
                     std::string(geteuid() == 0 ? " --no-sandbox" : "") +
                     " --user-data-dir=" + shell_quote((profile.path / "profile").string()) +
@@ -127,6 +128,20 @@ std::string element_text_by_id(const std::string& html, const std::string& id) {
   return html.substr(open_end + 1, (close == std::string::npos ? html.size() : close) - open_end - 1);
 }
 
+std::vector<std::string> panel_renders(const std::string& html) {
+  std::vector<std::string> out;
+  const std::string key = "data-render=\"";
+  for (size_t at = html.find(key); at != std::string::npos; at = html.find(key, at + 1)) {
+    const size_t tag = html.rfind('<', at);
+    const size_t cls = html.find("class=\"panel\"", tag);
+    if (tag == std::string::npos || cls == std::string::npos || cls > html.find('>', tag)) continue;
+    const size_t end = html.find('"', at + key.size());
+    if (end == std::string::npos) break;
+    out.push_back(html.substr(at + key.size(), end - at - key.size()));
+  }
+  return out;
+}
+
 ViewerCheck check_viewer_page(const std::string& browser, const std::string& page_path, const std::string& screenshot_path,
                               const ChromiumOptions& o) {
   const auto frame_of = [&](const std::string& dom, const std::string& what) {
@@ -138,10 +153,30 @@ ViewerCheck check_viewer_page(const std::string& browser, const std::string& pag
     return v;
   };
   ViewerCheck c;
-  c.played_frame = frame_of(chromium_dump_dom(browser, file_url(page_path, "autoplay=1"), o), "playing");
-  chromium_screenshot(browser, file_url(page_path, "autoplay=1"), screenshot_path, o);
+  // The clock check draws no robot (robot=0): SwiftShader renders every frame of a meshed robot
+  // on the CPU (T1: 40 s of wall time for 3 s of play on the loaded 2-core machine, 15 s
+  // without); the robots are drawn in the screenshots.
+  const std::string dom = chromium_dump_dom(browser, file_url(page_path, "autoplay=1&robot=0&shadow=0"), o);
+  c.played_frame = frame_of(dom, "playing");
+  c.panel_render = panel_renders(dom);
+  const bool webgl = std::find(c.panel_render.begin(), c.panel_render.end(), "webgl") != c.panel_render.end();
   c.screenshot_path = screenshot_path;
-  c.screenshot = image_stats(read_png(screenshot_path));
+  if (!webgl) {
+    chromium_screenshot(browser, file_url(page_path, "autoplay=1"), screenshot_path, o);
+    c.screenshot = image_stats(read_png(screenshot_path));
+    return c;
+  }
+  const std::string still = "autoplay=0&frame=" + std::to_string(std::max(0L, c.played_frame)) + "&shadow=0";
+  chromium_screenshot(browser, file_url(page_path, still), screenshot_path, o);
+  fs::path empty = screenshot_path;
+  empty.replace_filename(empty.stem().string() + "-empty" + empty.extension().string());
+  c.empty_screenshot_path = empty.string();
+  chromium_screenshot(browser, file_url(page_path, still + "&robot=0"), c.empty_screenshot_path, o);
+  const RgbaImage with = read_png(screenshot_path), without = read_png(c.empty_screenshot_path);
+  c.screenshot = image_stats(with);
+  const int n = std::max<int>(1, static_cast<int>(c.panel_render.size()));
+  for (int i = 0; i < n; ++i)
+    c.silhouette.push_back(image_difference(with, without, i * with.width / n, 0, (i + 1) * with.width / n, with.height));
   return c;
 }
 

@@ -2,10 +2,13 @@
 // of it: the DOM after some virtual time (--dump-dom) and a screenshot. Used by the viewer's
 // test and by `moreflow view --check`. Each call is one browser launch with its own throw-away
 // profile folder (so parallel runs do not share a profile), --no-sandbox when running as root,
-// no GPU, and a wall-clock limit (coreutils `timeout`): Chromium starts slowly on a loaded
-// machine. Not a browser driver: nothing is clicked or typed.
+// no GPU but WebGL through SwiftShader, Chromium's CPU renderer (--use-angle=swiftshader
+// --enable-unsafe-swiftshader: the robot panels draw with WebGL), and a wall-clock limit
+// (coreutils `timeout`): Chromium starts slowly on a loaded machine. Not a browser driver:
+// nothing is clicked or typed.
 #pragma once
 #include <string>
+#include <vector>
 
 #include "viz/png_read.h"
 
@@ -34,12 +37,26 @@ void chromium_screenshot(const std::string& browser, const std::string& url, con
 // The text of the first element with id="ID" in serialised HTML (up to its next '<'); "" when absent.
 std::string element_text_by_id(const std::string& html, const std::string& id);
 
-// The viewer page check, two launches: the frame counter (id="frame", 0 in the page as written)
-// after options.virtual_time_ms of autoplay, and the statistics of a screenshot taken then.
+// The data-render attribute of every panel (class="panel") in serialised HTML, in order:
+// "sticks", "webgl" (a robot drawn as itself), or "sticks (no WebGL: why)".
+std::vector<std::string> panel_renders(const std::string& html);
+
+// The viewer page check. Launch 1: the frame counter (id="frame", 0 in the page as written) and
+// how each panel draws, after options.virtual_time_ms of autoplay with the robots hidden
+// (?robot=0&shadow=0: the WebGL panels are set up but draw only their ground, which keeps the
+// launch short under a CPU renderer). Launch 2: a screenshot after
+// the same time. When a panel draws a robot with WebGL, launch 2 is instead taken paused at the
+// frame launch 1 reached without cast shadows (?autoplay=0&frame=N&shadow=0), and launch 3 takes
+// the same view with the robots hidden (&robot=0, written as <screenshot>-empty.png): each
+// panel's difference between the two (its share of the panel, the panels splitting the width
+// evenly) is its robot's silhouette.
 struct ViewerCheck {
   long played_frame = -1;
+  std::vector<std::string> panel_render;  // [panels] as panel_renders()
   ImageStats screenshot;
   std::string screenshot_path;
+  std::string empty_screenshot_path;      // "" when no panel draws with WebGL
+  std::vector<ImageDifference> silhouette;  // [panels] when empty_screenshot_path is set
 };
 ViewerCheck check_viewer_page(const std::string& browser, const std::string& page_path, const std::string& screenshot_path,
                               const ChromiumOptions& options = {});

@@ -143,4 +143,26 @@ ImageStats image_stats(const RgbaImage& img) {
   return st;
 }
 
+ImageDifference image_difference(const RgbaImage& a, const RgbaImage& b, int x0, int y0, int x1, int y1, int threshold) {
+  if (a.width != b.width || a.height != b.height)
+    throw std::invalid_argument("image_difference: sizes differ (" + std::to_string(a.width) + "x" + std::to_string(a.height) +
+                                " and " + std::to_string(b.width) + "x" + std::to_string(b.height) + ")");
+  x0 = std::max(0, x0), y0 = std::max(0, y0), x1 = std::min(a.width, x1), y1 = std::min(a.height, y1);
+  if (x1 <= x0 || y1 <= y0) throw std::invalid_argument("image_difference: empty box");
+  ImageDifference d;
+  double sum[3] = {0, 0, 0};
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x) {
+      const uint8_t *p = a.pixel(x, y), *q = b.pixel(x, y);
+      if (std::abs(p[0] - q[0]) + std::abs(p[1] - q[1]) + std::abs(p[2] - q[2]) <= threshold) continue;
+      if (d.pixels == 0) d.left = d.right = x, d.top = d.bottom = y;
+      d.left = std::min(d.left, x), d.right = std::max(d.right, x), d.top = std::min(d.top, y), d.bottom = std::max(d.bottom, y);
+      for (int k = 0; k < 3; ++k) sum[k] += p[k];
+      ++d.pixels;
+    }
+  d.share = static_cast<double>(d.pixels) / (static_cast<double>(x1 - x0) * (y1 - y0));
+  for (int k = 0; k < 3; ++k) d.mean_rgb[k] = d.pixels ? sum[k] / d.pixels : 0;
+  return d;
+}
+
 }  // namespace mf::viz

@@ -32,4 +32,18 @@ struct ImageStats {
 };
 ImageStats image_stats(const RgbaImage& image);
 
+// Where two screenshots of one scene differ, inside the box [x0, x1) x [y0, y1): a pixel
+// differs when |r - r'| + |g - g'| + |b - b'| > threshold. The viewer's check compares a robot
+// panel with the same panel with the robot hidden (?robot=0): the difference is the robot's
+// silhouette. Throws std::invalid_argument when the sizes differ or the box is empty.
+struct ImageDifference {
+  long pixels = 0;        // differing pixels
+  double share = 0;       // pixels / box area
+  int left = -1, top = -1, right = -1, bottom = -1;  // their bounding box, inclusive (-1: none)
+  double mean_rgb[3] = {0, 0, 0};  // their mean colour in the first image
+  int width() const { return pixels ? right - left + 1 : 0; }
+  int height() const { return pixels ? bottom - top + 1 : 0; }
+};
+ImageDifference image_difference(const RgbaImage& a, const RgbaImage& b, int x0, int y0, int x1, int y1, int threshold = 60);
+
 }  // namespace mf::viz

@@ -4,6 +4,8 @@
 #include <cctype>
 #include <stdexcept>
 
+#include "kinematics/character/mjcf_character.h"
+
 namespace mf::viz {
 
 namespace {
@@ -57,6 +59,7 @@ StickFigure sample_stick_figure(const kin::Character& character, const kin::Moti
   fig.frames = static_cast<int>(motion.frames.size());
   const int nb = character.num_bodies();
   fig.positions.resize(static_cast<size_t>(fig.frames) * nb * 3);
+  fig.rotations.resize(static_cast<size_t>(fig.frames) * nb * 4);
   kin::BodyFrames frames;
   for (int f = 0; f < fig.frames; ++f) {
     const kin::Pose& pose = motion.frames[f];
@@ -68,8 +71,23 @@ StickFigure sample_stick_figure(const kin::Character& character, const kin::Moti
     float* out = fig.positions.data() + static_cast<size_t>(f) * nb * 3;
     for (int b = 0; b < nb; ++b)
       for (int k = 0; k < 3; ++k) out[3 * b + k] = static_cast<float>(frames.position[b][k]);
+    float* rot = fig.rotations.data() + static_cast<size_t>(f) * nb * 4;
+    for (int b = 0; b < nb; ++b) {
+      const Eigen::Quaterniond q = frames.rotation[b].normalized();
+      rot[4 * b] = static_cast<float>(q.w());
+      rot[4 * b + 1] = static_cast<float>(q.x());
+      rot[4 * b + 2] = static_cast<float>(q.y());
+      rot[4 * b + 3] = static_cast<float>(q.z());
+    }
   }
   return fig;
+}
+
+bool attach_robot_geometry(StickFigure& fig, const kin::Character& character, const RobotGeometryOptions& options) {
+  const auto* mjcf = dynamic_cast<const kin::MjcfCharacter*>(&character);
+  if (!mjcf) return false;
+  fig.geometry = robot_geometry(*mjcf, options);
+  return true;
 }
 
 }  // namespace mf::viz

@@ -1,14 +1,19 @@
 // moreflow view in a real browser: headless Chromium opens the page (two launches: the DOM after
 // 3 s of virtual time, and a screenshot), the frame counter advances while playing, and the
 // screenshot is not blank (several colours; blue and red pixels: the left and right bones).
-// Skips with a message when no chromium is installed. Chromium runs as an external program, so
-// the test also runs under MF_SANITIZED=1. The PNG decoder gets its own check first.
+// A second page shows two robots as themselves (WebGL through SwiftShader): each panel's
+// difference from the same view with the robots hidden is a robot-coloured silhouette of the
+// robot's shape, where the robot stands. Skips with a message when no chromium (or, for the
+// robot page, no three.js) is installed. Chromium runs as an external program, so the test also
+// runs under MF_SANITIZED=1. The PNG decoder gets its own check first.
 #include <doctest/doctest.h>
 
 #include <zlib.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <string>
 
 #include "viz/headless_chromium.h"
@@ -111,4 +116,85 @@ TEST_CASE("viewer: headless chromium plays the page and draws the figures") {
   CHECK(c.screenshot.distinct_colours >= 8);
   CHECK(c.screenshot.blue_pixels > 30);
   CHECK(c.screenshot.red_pixels > 30);
+}
+
+TEST_CASE("viewer: headless chromium draws the robots as themselves") {
+  const std::string browser = find_chromium();
+  if (browser.empty()) {
+    MESSAGE("skipped: no chromium on PATH (Debian package 'chromium'; or set MF_CHROMIUM)");
+    return;
+  }
+  if (!std::filesystem::is_regular_file(three_js_path())) {
+    MESSAGE("skipped: no three.js at " << three_js_path() << " (Debian package 'libjs-three'; or set MF_THREE_JS)");
+    return;
+  }
+  ScratchDir dir("browser_robots");
+  const kin::LoadedCharacter hl = kin::load_character_by_name("small-humanoid");
+  const kin::LoadedCharacter ql = kin::load_character_by_name("quadruped-arm");
+  ViewerPage page;
+  page.title = "robots";
+  page.condition = "root-vel";
+  page.figures.push_back(sample_stick_figure(*hl.character, test::robot_motion(*hl.character, 60, 30.0, 0.3), "source"));
+  // The quadruped walks in its rest pose (its arm swinging about would stand taller than its body).
+  kin::Motion rest;
+  rest.fps = 30.0;
+  for (int t = 0; t < 60; ++t) {
+    rest.frames.push_back(ql.character->rest_pose());
+    rest.frames.back().root_position.x() += 0.3 * t / 30.0;
+  }
+  page.figures.push_back(sample_stick_figure(*ql.character, rest, "target"));
+  REQUIRE(attach_robot_geometry(page.figures[0], *hl.character));
+  REQUIRE(attach_robot_geometry(page.figures[1], *ql.character));
+  page.three_js = read_three_js();
+  const std::string html = dir.file("robots.html");
+  write_viewer_page(html, page);
+
+  ChromiumOptions o;
+  o.timeout_s = 60;
+  o.virtual_time_ms = 1000;
+  const ViewerCheck c = check_viewer_page(browser, html, dir.file("robots.png"), o);
+  REQUIRE(c.panel_render.size() == 2);
+  CHECK(c.panel_render[0] == "webgl");
+  CHECK(c.panel_render[1] == "webgl");
+  CHECK(c.played_frame > 0);
+  REQUIRE(c.silhouette.size() == 2);
+  const RgbaImage img = read_png(c.screenshot_path), empty = read_png(c.empty_screenshot_path);
+  const std::string what[2] = {"small-humanoid", "quadruped-arm"};
+  // MF_VIEWER_TEST_OUT=DIR keeps the page and both screenshots there, to look at.
+  if (const char* keep = std::getenv("MF_VIEWER_TEST_OUT"); keep && *keep) {
+    for (const std::string& f : {html, c.screenshot_path, c.empty_screenshot_path})
+      std::filesystem::copy_file(f, std::filesystem::path(keep) / std::filesystem::path(f).filename(),
+                                 std::filesystem::copy_options::overwrite_existing);
+  }
+  for (int i = 0; i < 2; ++i) {
+    const ImageDifference& d = c.silhouette[i];
+    const int x0 = i * img.width / 2, x1 = (i + 1) * img.width / 2;
+    MESSAGE(what[i] << ": silhouette " << 100 * d.share << " % of the panel, " << d.width() << " x " << d.height()
+                    << " px at x " << d.left - x0 << ".." << d.right - x0 << ", y " << d.top << ".." << d.bottom
+                    << ", mean colour " << d.mean_rgb[0] << " " << d.mean_rgb[1] << " " << d.mean_rgb[2]);
+    CHECK(d.share > 0.01);  // a robot, not a few stray pixels (measured: 1.9 % and 2.6 %)
+    // It stands in the middle of its panel (the camera looks at the root).
+    const double centre = 0.5 * (d.left + d.right) - x0;
+    CHECK(centre > 0.3 * (x1 - x0));
+    CHECK(centre < 0.7 * (x1 - x0));
+    // Where it stands, robot-coloured pixels fill a good part of its box (a stick figure would
+    // not): pixels that differ from the empty view and have the colour of the robot's geoms,
+    // shaded (grey for the humanoid, dark grey and ochre for the quadruped), not the blue/red
+    // of bones.
+    long robot_coloured = 0;
+    for (int y = d.top; y <= d.bottom; ++y)
+      for (int x = d.left; x <= d.right; ++x) {
+        const uint8_t *p = img.pixel(x, y), *q = empty.pixel(x, y);
+        if (std::abs(p[0] - q[0]) + std::abs(p[1] - q[1]) + std::abs(p[2] - q[2]) <= 60) continue;  // the empty scene
+        const int mx = std::max({p[0], p[1], p[2]}), mn = std::min({p[0], p[1], p[2]});
+        const bool grey = mx - mn < 40, ochre = p[0] > p[2] + 50 && p[1] > p[2] + 30;
+        if (grey || ochre) ++robot_coloured;
+      }
+    const double fill = static_cast<double>(robot_coloured) / (static_cast<double>(d.width()) * d.height());
+    MESSAGE(what[i] << ": robot-coloured pixels fill " << 100 * fill << " % of its box");
+    CHECK(fill > 0.15);  // measured: 25 % and 26 %
+  }
+  // The shapes: the humanoid stands taller than it is wide, the quadruped wider than tall.
+  CHECK(c.silhouette[0].height() > 1.5 * c.silhouette[0].width());
+  CHECK(c.silhouette[1].width() > 1.1 * c.silhouette[1].height());
 }

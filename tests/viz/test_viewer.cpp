@@ -1,13 +1,16 @@
 // moreflow view without a browser: motion -> world positions (skeleton FK for the human, MuJoCo
 // FK for a robot read from a qpos CSV written here), body sides, the page's embedded JSON read
-// back, escaping, self-containment, and the errors for bad input.
+// back, escaping, self-containment, the errors for bad input, and the robots' own geometry
+// (geoms and meshes from the compiled model, the page's mesh encoding, mesh simplification).
 #include <doctest/doctest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "kinematics/character/qpos_csv.h"
 #include "viz/view_inputs.h"
@@ -202,4 +205,193 @@ TEST_CASE("viewer: bad input is refused with the file named") {
   const std::string_view tpl = viewer_template();
   CHECK(count(std::string(tpl), "{{MF_TITLE}}") == 1);
   CHECK(count(std::string(tpl), "{{MF_DATA}}") == 1);
+}
+
+namespace {
+
+std::vector<uint8_t> unbase64(const std::string& s) {
+  const std::string alphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::vector<uint8_t> out;
+  uint32_t acc = 0;
+  int bits = 0;
+  for (char c : s) {
+    if (c == '=') break;
+    const size_t v = alphabet.find(c);
+    REQUIRE(v != std::string::npos);
+    acc = (acc << 6) | static_cast<uint32_t>(v);
+    bits += 6;
+    if (bits >= 8) {
+      bits -= 8;
+      out.push_back(static_cast<uint8_t>((acc >> bits) & 0xff));
+    }
+  }
+  return out;
+}
+
+// A robot written for this test: a box body with a visual mesh (a unit cube given by its 8
+// vertices: MuJoCo builds the hull) and a collision box, and a leg with only collision geoms
+// (group 3), one of them a capsule; a hidden (alpha 0) geom and a material colour.
+const char* kMeshRobot = R"(<mujoco model="mesh_robot">
+  <asset>
+    <material name="orange" rgba="0.9 0.5 0.1 1"/>
+    <mesh name="cube" vertex="-0.1 -0.1 -0.1  0.1 -0.1 -0.1  -0.1 0.1 -0.1  0.1 0.1 -0.1  -0.1 -0.1 0.1  0.1 -0.1 0.1  -0.1 0.1 0.1  0.1 0.1 0.1"/>
+  </asset>
+  <worldbody>
+    <geom name="floor" type="plane" size="2 2 0.1"/>
+    <body name="base" pos="0 0 0.5">
+      <freejoint/>
+      <geom name="base_visual" type="mesh" mesh="cube" material="orange" group="2" contype="0" conaffinity="0"/>
+      <geom name="base_collision" type="box" size="0.1 0.1 0.1" group="3"/>
+      <geom name="ghost" type="sphere" size="0.05" rgba="1 1 1 0"/>
+      <body name="leg" pos="0 0 -0.1">
+        <joint name="hip" type="hinge" axis="0 1 0" range="-1 1"/>
+        <geom name="leg_capsule" type="capsule" fromto="0 0 0 0 0 -0.3" size="0.03" group="3" rgba="0.2 0.3 0.8 1"/>
+        <geom name="foot" type="sphere" size="0.04" pos="0 0 -0.33" group="3"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+)";
+
+}  // namespace
+
+TEST_CASE("viewer: robot geometry comes from the compiled model") {
+  SUBCASE("built-in small-humanoid: every geom of the model, on its own body, with its offset") {
+    const kin::LoadedCharacter rl = kin::load_character_by_name("small-humanoid");
+    StickFigure fig = sample_stick_figure(*rl.character, test::robot_motion(*rl.character, 3, 30.0), "target");
+    REQUIRE(attach_robot_geometry(fig, *rl.character));
+    const RobotGeometry& g = *fig.geometry;
+    const auto& mc = dynamic_cast<const kin::MjcfCharacter&>(*rl.character);
+    CHECK(static_cast<int>(g.geoms.size()) == mc.model().ngeom());  // all primitives, group 0, opaque
+    CHECK(g.meshes.empty());
+    bool head = false;
+    for (const GeomShape& s : g.geoms) {
+      CHECK(fig.bodies[s.body] == mc.model().body_name(mc.model().geom_body(mc.model().geom_id(s.name))));
+      if (s.name == "head") {
+        head = true;
+        CHECK(s.type == "sphere");
+        CHECK(s.size[0] == doctest::Approx(0.08));
+        CHECK(s.pos[0] == doctest::Approx(0.01));
+        CHECK(s.pos[2] == doctest::Approx(0.08));
+      }
+      if (s.name == "left_upper_arm") {
+        // fromto 0 0 -0.02 -> 0 0 -0.17: radius 0.03, half-length 0.075, centred at z = -0.095.
+        CHECK(s.type == "capsule");
+        CHECK(s.size[1] == doctest::Approx(0.075));
+        CHECK(s.pos[2] == doctest::Approx(-0.095));
+      }
+    }
+    CHECK(head);
+    // Rotations: unit quaternions, one per body and frame.
+    REQUIRE(fig.rotations.size() == static_cast<size_t>(fig.frames) * fig.bodies.size() * 4);
+    for (size_t i = 0; i < fig.rotations.size(); i += 4) {
+      const float* q = &fig.rotations[i];
+      CHECK(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] == doctest::Approx(1.0).epsilon(1e-5));
+    }
+  }
+  SUBCASE("a mesh robot: visual geoms win, collision geoms stand in for a body without any, mesh data round trip") {
+    ScratchDir dir("geometry");
+    const std::string xml = dir.file("mesh_robot.xml");
+    std::ofstream(xml) << kMeshRobot;
+    kin::MjcfLoadOptions quiet;
+    quiet.print_warnings = false;
+    const auto robot = kin::load_mjcf_character(xml, {}, {}, {}, quiet);
+    StickFigure fig = sample_stick_figure(*robot, test::robot_motion(*robot, 4, 30.0), "target");
+    REQUIRE(attach_robot_geometry(fig, *robot));
+    const RobotGeometry& g = *fig.geometry;
+    std::vector<std::string> names;
+    for (const GeomShape& s : g.geoms) names.push_back(s.name);
+    // base: its visual mesh only (not the collision box, not the invisible ghost); leg: the two
+    // collision geoms (it has nothing else); never the world's floor.
+    CHECK(names == std::vector<std::string>{"base_visual", "leg_capsule", "foot"});
+    REQUIRE(g.meshes.size() == 1);
+    CHECK(g.geoms[0].type == "mesh");
+    CHECK(g.geoms[0].mesh == 0);
+    CHECK(g.geoms[0].rgba[0] == doctest::Approx(0.9f));  // the material's colour (the geom keeps the default rgba)
+    CHECK(g.geoms[1].rgba[2] == doctest::Approx(0.8f));  // its own rgba
+    const MeshData& m = g.meshes[0];
+    CHECK(m.num_vertices() == 8);
+    CHECK(m.num_faces() == 12);  // the cube's hull: two triangles per side
+    // MuJoCo recentres a mesh at its centroid and turns it to its inertia axes (any axes for a
+    // cube): the corners stay 0.1 * sqrt(3) from the centre.
+    for (int v = 0; v < 8; ++v) {
+      const float* p = &m.vert[3 * v];
+      CHECK(std::sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) == doctest::Approx(0.1 * std::sqrt(3.0)).epsilon(1e-4));
+    }
+
+    ViewerPage page;
+    page.title = "mesh robot";
+    page.figures.push_back(fig);
+    CHECK_THROWS_WITH_AS(render_viewer_page(page), doctest::Contains("no three.js"), std::invalid_argument);
+    page.three_js = "/* stand-in for three.js */ var THREE;";
+    const std::string html = render_viewer_page(page);
+    CHECK(html.find("stand-in for three.js") != std::string::npos);
+    CHECK(html.find("{{MF_") == std::string::npos);
+    const nlohmann::json j = page_data(html)["figures"][0];
+    REQUIRE(j.contains("rot"));
+    CHECK(j["rot"].size() == fig.rotations.size());
+    const auto& jm = j["geometry"]["meshes"][0];
+    CHECK(jm["nv"] == 8);
+    CHECK(jm["nf"] == 12);
+    CHECK(jm["index"] == 2);
+    const std::vector<uint8_t> vb = unbase64(jm["vert"]), fb = unbase64(jm["face"]);
+    REQUIRE(vb.size() == 8 * 3 * 2);
+    REQUIRE(fb.size() == 12 * 3 * 2);
+    double worst = 0;
+    for (int i = 0; i < 24; ++i) {
+      const double q = vb[2 * i] | (vb[2 * i + 1] << 8);
+      const double v = jm["lo"][i % 3].get<double>() + jm["step"][i % 3].get<double>() * q;
+      worst = std::max(worst, std::fabs(v - m.vert[i]));
+    }
+    CHECK(worst < 0.2 / 65535 + 1e-7);  // half a quantisation step of a 0.2 m box, plus float rounding
+    for (int i = 0; i < 36; ++i) CHECK((fb[2 * i] | (fb[2 * i + 1] << 8)) == m.face[i]);
+  }
+  SUBCASE("a skeleton character keeps its sticks") {
+    const kin::LoadedCharacter hl = kin::load_character_by_name("human");
+    StickFigure fig = sample_stick_figure(*hl.character, test::human_walk(test::human(hl), 2.0), "source");
+    CHECK_FALSE(attach_robot_geometry(fig, *hl.character));
+    CHECK_FALSE(fig.geometry.has_value());
+    ViewerPage page;
+    page.figures.push_back(fig);
+    const nlohmann::json j = page_data(render_viewer_page(page))["figures"][0];
+    CHECK_FALSE(j.contains("rot"));
+    CHECK_FALSE(j.contains("geometry"));
+  }
+}
+
+TEST_CASE("viewer: vertex clustering keeps a mesh's shape within its triangle budget") {
+  // A UV sphere of radius 0.2 with 64 x 32 quads (3,968 triangles).
+  MeshData sphere;
+  sphere.name = "sphere";
+  const int nu = 64, nv = 32;
+  const double pi = 3.14159265358979323846;
+  for (int j = 0; j <= nv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      const double th = pi * j / nv, ph = 2 * pi * i / nu;
+      sphere.vert.insert(sphere.vert.end(), {static_cast<float>(0.2 * std::sin(th) * std::cos(ph)),
+                                             static_cast<float>(0.2 * std::sin(th) * std::sin(ph)), static_cast<float>(0.2 * std::cos(th))});
+    }
+  for (int j = 0; j < nv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      const int a = j * nu + i, b = j * nu + (i + 1) % nu, c = a + nu, d = b + nu;
+      if (j > 0) sphere.face.insert(sphere.face.end(), {a, c, b});
+      if (j < nv - 1) sphere.face.insert(sphere.face.end(), {b, c, d});
+    }
+  sphere.source_faces = sphere.num_faces();
+  REQUIRE(sphere.num_faces() == 2 * nu * (nv - 1));
+  CHECK(simplify_mesh(sphere, 100000).num_faces() == sphere.num_faces());  // within budget: unchanged
+  for (int budget : {2000, 500, 100}) {
+    const MeshData s = simplify_mesh(sphere, budget);
+    CAPTURE(budget);
+    CHECK(s.num_faces() <= budget);
+    CHECK(s.num_faces() >= budget / 4);  // the grid is as fine as the budget allows, not much coarser
+    for (int f : s.face) CHECK((f >= 0 && f < s.num_vertices()));
+    // Every vertex stays near the sphere: a cluster's mean lies inside it by less than a cell.
+    double worst = 0;
+    for (int v = 0; v < s.num_vertices(); ++v) {
+      const double r = std::sqrt(s.vert[3 * v] * s.vert[3 * v] + s.vert[3 * v + 1] * s.vert[3 * v + 1] + s.vert[3 * v + 2] * s.vert[3 * v + 2]);
+      worst = std::max(worst, std::fabs(r - 0.2));
+    }
+    CHECK(worst < 0.2 * (budget >= 500 ? 0.08 : 0.25));
+  }
 }
