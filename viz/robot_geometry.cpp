@@ -7,6 +7,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <stdexcept>
 #include <unordered_map>
 #include <unordered_set>
@@ -93,6 +94,33 @@ MeshData cluster(const MeshData& in, int cells) {
   return out;
 }
 
+// Vertices at exactly the same position merged into one (MuJoCo 2.2.2 keeps an OBJ's
+// per-face corners apart: Spot's meshes hold three vertices per triangle); faces renumbered.
+void merge_equal_vertices(MeshData& m) {
+  struct Key {
+    float x, y, z;
+    bool operator==(const Key& o) const { return x == o.x && y == o.y && z == o.z; }
+  };
+  struct Hash {
+    size_t operator()(const Key& k) const {
+      uint32_t b[3];
+      std::memcpy(b, &k, sizeof b);
+      return (static_cast<size_t>(b[0]) * 73856093u) ^ (static_cast<size_t>(b[1]) * 19349663u) ^ (static_cast<size_t>(b[2]) * 83492791u);
+    }
+  };
+  std::unordered_map<Key, int, Hash> first;
+  std::vector<int> remap(m.num_vertices());
+  std::vector<float> vert;
+  for (int v = 0; v < m.num_vertices(); ++v) {
+    const Key k{m.vert[3 * v], m.vert[3 * v + 1], m.vert[3 * v + 2]};
+    auto [it, fresh] = first.emplace(k, static_cast<int>(vert.size() / 3));
+    if (fresh) vert.insert(vert.end(), {k.x, k.y, k.z});
+    remap[v] = it->second;
+  }
+  for (int& i : m.face) i = remap[i];
+  m.vert = std::move(vert);
+}
+
 }  // namespace
 
 int RobotGeometry::triangles() const {
@@ -167,6 +195,7 @@ RobotGeometry robot_geometry(const kin::MjcfCharacter& character, const RobotGeo
           const int* f = m->mesh_face + 3 * m->mesh_faceadr[id];
           md.face.assign(f, f + 3 * m->mesh_facenum[id]);
           md.source_faces = m->mesh_facenum[id];
+          merge_equal_vertices(md);
           mesh_index[id] = static_cast<int>(g.meshes.size());
           g.meshes.push_back(std::move(md));
         }

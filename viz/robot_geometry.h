@@ -11,7 +11,8 @@
 // are missing) shows those instead, so that no body goes blank. Planes and height fields are
 // left out (they belong to the world, not the robot).
 //
-// Meshes above a triangle budget are simplified by vertex clustering (Rossignac & Borrel 1993:
+// Mesh vertices at exactly the same position are merged (MuJoCo keeps an OBJ's face corners
+// apart). Meshes above a triangle budget are simplified by vertex clustering (Rossignac & Borrel 1993:
 // vertices snapped to a grid and merged per cell, collapsed and repeated triangles dropped),
 // the grid as fine as the budget allows. Not here: HTML or JSON (viewer_page.cpp), MuJoCo
 // headers (only robot_geometry.cpp includes them).
@@ -38,7 +39,7 @@ struct GeomShape {
 
 struct MeshData {
   std::string name;             // MuJoCo mesh name
-  std::vector<float> vert;      // [num_vertices, 3] in the mesh frame, metres
+  std::vector<float> vert;      // [num_vertices, 3] in the mesh frame, metres (equal positions merged)
   std::vector<int> face;        // [num_faces, 3] vertex indices, counter-clockwise seen from outside
   int source_faces = 0;         // faces in the compiled model before simplification
   int num_vertices() const { return static_cast<int>(vert.size() / 3); }
