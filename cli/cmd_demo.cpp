@@ -28,6 +28,7 @@
 #include "cli/command_registry.h"
 #include "kinematics/formats/embedded_assets.h"
 #include "kinematics/character/spec.h"
+#include "viz/viewer_page.h"
 
 namespace {
 
@@ -229,13 +230,19 @@ void run_demo(const DemoOptions& o) {
   // 7. viewer pages
   t = begin_stage("viewer pages (open in any browser, no network needed)");
   if (has_command("view")) {
+    // The robot panels inline three.js (Debian libjs-three); without it the pages draw sticks.
+    const bool three = fs::is_regular_file(mf::viz::three_js_path());
+    if (!three)
+      std::printf("(no three.js at %s, Debian package libjs-three: the pages draw the robots as stick figures)\n",
+                  mf::viz::three_js_path().c_str());
     for (const auto& tgt : o.targets) {
       for (const auto& r : results) {
         if (r.target != tgt || r.condition != conditions[0]) continue;
         const std::string page = (out / ("view-" + tgt + ".html")).string();
-        run_moreflow(with_roots({"view", "--source", r.input, "--source-character", src, "--target", r.path, "--character",
-                                 tgt, "--condition", r.condition, "--out", page},
-                                o));
+        std::vector<std::string> args = {"view", "--source", r.input, "--source-character", src, "--target", r.path,
+                                         "--character", tgt, "--condition", r.condition, "--out", page};
+        if (!three) args.push_back("--sticks");
+        run_moreflow(with_roots(args, o));
         written.push_back({"viewer page " + src + " vs " + tgt, page});
         break;
       }

@@ -43,7 +43,9 @@ std::string fill_template(std::string_view tpl, const std::vector<std::pair<std:
   return out;
 }
 
-double round_to(double v, double unit) { return std::round(v / unit) * unit; }
+// v rounded to 1/per_unit (per_unit a power of ten: dividing by it gives the shortest decimal,
+// where multiplying by 1e-4 would print 0.9999979999999999).
+double round_to(double v, double per_unit) { return std::round(v * per_unit) / per_unit; }
 
 std::string base64(const std::vector<uint8_t>& bytes) {
   static const char* kAlphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
@@ -109,10 +111,10 @@ nlohmann::json geometry_json(const RobotGeometry& g) {
     e["type"] = s.type;
     e["name"] = s.name;
     e["body"] = s.body;
-    e["size"] = {round_to(s.size[0], 1e-5), round_to(s.size[1], 1e-5), round_to(s.size[2], 1e-5)};
-    e["pos"] = {round_to(s.pos[0], 1e-5), round_to(s.pos[1], 1e-5), round_to(s.pos[2], 1e-5)};
-    e["quat"] = {round_to(s.quat[0], 1e-6), round_to(s.quat[1], 1e-6), round_to(s.quat[2], 1e-6), round_to(s.quat[3], 1e-6)};
-    e["rgba"] = {round_to(s.rgba[0], 1e-3), round_to(s.rgba[1], 1e-3), round_to(s.rgba[2], 1e-3), round_to(s.rgba[3], 1e-3)};
+    e["size"] = {round_to(s.size[0], 1e5), round_to(s.size[1], 1e5), round_to(s.size[2], 1e5)};
+    e["pos"] = {round_to(s.pos[0], 1e5), round_to(s.pos[1], 1e5), round_to(s.pos[2], 1e5)};
+    e["quat"] = {round_to(s.quat[0], 1e6), round_to(s.quat[1], 1e6), round_to(s.quat[2], 1e6), round_to(s.quat[3], 1e6)};
+    e["rgba"] = {round_to(s.rgba[0], 1e3), round_to(s.rgba[1], 1e3), round_to(s.rgba[2], 1e3), round_to(s.rgba[3], 1e3)};
     if (s.mesh >= 0) e["mesh"] = s.mesh;
     j["geoms"].push_back(std::move(e));
   }
@@ -201,7 +203,7 @@ std::string viewer_page_json(const ViewerPage& page) {
                                     std::to_string(f.rotations.size()) + " rotation numbers, expected frames * bodies * 4 = " +
                                     std::to_string(static_cast<size_t>(f.frames) * f.bodies.size() * 4));
       std::vector<double> rot(f.rotations.size());
-      for (size_t i = 0; i < rot.size(); ++i) rot[i] = round_to(static_cast<double>(f.rotations[i]), 1e-4);
+      for (size_t i = 0; i < rot.size(); ++i) rot[i] = round_to(static_cast<double>(f.rotations[i]), 1e4);
       j["rot"] = std::move(rot);
       j["geometry"] = geometry_json(*f.geometry);
     }

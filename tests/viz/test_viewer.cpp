@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -394,4 +395,22 @@ TEST_CASE("viewer: vertex clustering keeps a mesh's shape within its triangle bu
     }
     CHECK(worst < 0.2 * (budget >= 500 ? 0.08 : 0.25));
   }
+}
+
+TEST_CASE("viewer: three.js is read from MF_THREE_JS or Debian's path, with a message naming the package") {
+  ScratchDir dir("three");
+  const char* before = std::getenv("MF_THREE_JS");
+  const std::string saved = before ? before : "";
+  CHECK((before || three_js_path() == "/usr/share/javascript/three/three.min.js"));
+  ::setenv("MF_THREE_JS", dir.file("missing.js").c_str(), 1);
+  CHECK(three_js_path() == dir.file("missing.js"));
+  CHECK_THROWS_WITH_AS(read_three_js(), doctest::Contains("missing.js (install the Debian package libjs-three"), std::runtime_error);
+  std::ofstream(dir.file("other.js")) << "var notThree = 1;";
+  ::setenv("MF_THREE_JS", dir.file("other.js").c_str(), 1);
+  CHECK_THROWS_WITH_AS(read_three_js(), doctest::Contains("does not look like three.js"), std::runtime_error);
+  std::ofstream(dir.file("closes.js")) << "THREE.REVISION; WebGLRenderer; '</script>'";
+  ::setenv("MF_THREE_JS", dir.file("closes.js").c_str(), 1);
+  CHECK_THROWS_WITH_AS(read_three_js(), doctest::Contains("cannot be inlined"), std::runtime_error);
+  if (before) ::setenv("MF_THREE_JS", saved.c_str(), 1);
+  else ::unsetenv("MF_THREE_JS");
 }
