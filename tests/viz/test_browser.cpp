@@ -151,7 +151,7 @@ TEST_CASE("viewer: headless chromium draws the robots as themselves") {
 
   ChromiumOptions o;
   o.timeout_s = 60;
-  o.virtual_time_ms = 1000;
+  o.virtual_time_ms = 500;  // the clock only has to move; the screenshots are paused
   const ViewerCheck c = check_viewer_page(browser, html, dir.file("robots.png"), o);
   REQUIRE(c.panel_render.size() == 2);
   CHECK(c.panel_render[0] == "webgl");
