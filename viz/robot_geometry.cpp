@@ -175,6 +175,7 @@ RobotGeometry robot_geometry(const kin::MjcfCharacter& character, const RobotGeo
       const char* name = mj_id2name(m, mjOBJ_GEOM, i);
       s.name = name ? name : "";
       s.body = body;
+      s.mujoco_geom = i;
       for (int k = 0; k < 3; ++k) s.size[k] = m->geom_size[3 * i + k];
       for (int k = 0; k < 3; ++k) s.pos[k] = m->geom_pos[3 * i + k];
       for (int k = 0; k < 4; ++k) s.quat[k] = m->geom_quat[4 * i + k];

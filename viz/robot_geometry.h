@@ -30,6 +30,7 @@ struct GeomShape {
   std::string type;       // "box", "sphere", "capsule", "cylinder", "ellipsoid", "mesh"
   std::string name;       // MuJoCo geom name ("" when unnamed)
   int body = -1;          // character body index the geom moves with
+  int mujoco_geom = -1;   // the geom's id in the compiled model
   double size[3] = {0, 0, 0};  // MuJoCo geom_size: box half-sizes; sphere r; capsule/cylinder r, half-length (along local z); ellipsoid radii
   double pos[3] = {0, 0, 0};   // offset in the body frame, metres
   double quat[4] = {1, 0, 0, 0};  // rotation in the body frame (w, x, y, z)

@@ -414,3 +414,51 @@ TEST_CASE("viewer: three.js is read from MF_THREE_JS or Debian's path, with a me
   if (before) ::setenv("MF_THREE_JS", saved.c_str(), 1);
   else ::unsetenv("MF_THREE_JS");
 }
+
+TEST_CASE("viewer: body pose x geom offset puts every geom where MuJoCo has it") {
+  // The page places a geom at (body position, body rotation) from the figure composed with the
+  // geom's (pos, quat) in the body frame. Checked against MuJoCo's own world geoms through the
+  // lowest point of each shape (mjcf_geom_lowest_z, exact for spheres, capsules, cylinders and
+  // boxes), which depends on the geom's world position and rotation both.
+  for (const char* name : {"small-humanoid", "quadruped-arm"}) {
+    CAPTURE(name);
+    const kin::LoadedCharacter lc = kin::load_character_by_name(name);
+    const auto& mc = dynamic_cast<const kin::MjcfCharacter&>(*lc.character);
+    const kin::Motion motion = test::robot_motion(mc, 5, 30.0);
+    StickFigure fig = sample_stick_figure(mc, motion, "target");
+    REQUIRE(attach_robot_geometry(fig, mc));
+    kin::MjcfData data(mc.model());
+    int checked = 0;
+    double worst = 0;
+    for (int f = 0; f < fig.frames; ++f) {
+      mc.pose_to_qpos(motion.frames[f], data.qpos());
+      kin::mjcf_kinematics(mc.model(), data);
+      for (const GeomShape& s : fig.geometry->geoms) {
+        const float* bp = fig.at(f, s.body);
+        const float* bq = &fig.rotations[(static_cast<size_t>(f) * fig.bodies.size() + s.body) * 4];
+        const Eigen::Quaterniond body_q(bq[0], bq[1], bq[2], bq[3]), geom_q(s.quat[0], s.quat[1], s.quat[2], s.quat[3]);
+        const Eigen::Vector3d p = Eigen::Vector3d(bp[0], bp[1], bp[2]) + body_q * Eigen::Vector3d(s.pos[0], s.pos[1], s.pos[2]);
+        const Eigen::Matrix3d r = (body_q * geom_q).toRotationMatrix();
+        double low = 0;
+        if (s.type == "sphere") {
+          low = p.z() - s.size[0];
+        } else if (s.type == "capsule") {
+          low = p.z() - std::fabs(r(2, 2)) * s.size[1] - s.size[0];
+        } else if (s.type == "cylinder") {
+          // The lowest point of the rim: centre - |axis_z| h - r * sqrt(1 - axis_z^2).
+          low = p.z() - std::fabs(r(2, 2)) * s.size[1] - s.size[0] * std::sqrt(std::max(0.0, 1 - r(2, 2) * r(2, 2)));
+        } else if (s.type == "box") {
+          low = p.z() - std::fabs(r(2, 0)) * s.size[0] - std::fabs(r(2, 1)) * s.size[1] - std::fabs(r(2, 2)) * s.size[2];
+        } else {
+          continue;
+        }
+        const double mj = kin::mjcf_geom_lowest_z(mc.model(), data, s.mujoco_geom);
+        worst = std::max(worst, std::fabs(low - mj));
+        ++checked;
+      }
+    }
+    MESSAGE(std::string(name) << ": " << checked << " geom placements, worst lowest-point difference " << worst << " m");
+    CHECK(checked >= 5 * 10);
+    CHECK(worst < 1e-5);  // float body poses (about 1e-7 relative) on metre-sized robots
+  }
+}
