@@ -4,8 +4,11 @@
 // A second page shows two robots as themselves (WebGL through SwiftShader): each panel's
 // difference from the same view with the robots hidden is a robot-coloured silhouette of the
 // robot's shape, where the robot stands. Skips with a message when no chromium (or, for the
-// robot page, no three.js) is installed. Chromium runs as an external program, so the test also
-// runs under MF_SANITIZED=1. The PNG decoder gets its own check first.
+// robot page, no three.js) is installed. Chromium runs as an external program, so the stick
+// page's test also runs under MF_SANITIZED=1; the robot page's (three launches, about 30 s of
+// wall time on the shared machine) runs in the Release build only, to keep CI's time, while
+// the image comparison it relies on gets its own synthetic test everywhere. The PNG decoder
+// gets its own check first.
 #include <doctest/doctest.h>
 
 #include <zlib.h>
@@ -15,6 +18,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "viz/headless_chromium.h"
 #include "viz/png_read.h"
@@ -118,7 +122,44 @@ TEST_CASE("viewer: headless chromium plays the page and draws the figures") {
   CHECK(c.screenshot.red_pixels > 30);
 }
 
+TEST_CASE("viewer: image difference finds a shape drawn on one of two images") {
+  RgbaImage a, b;
+  a.width = b.width = 40;
+  a.height = b.height = 30;
+  a.rgba.assign(40 * 30 * 4, 250);
+  b.rgba = a.rgba;
+  // A 6 x 12 dark rectangle at x 20..25, y 5..16 on `a`, and one pixel changed by only 30 (under the threshold).
+  for (int y = 5; y <= 16; ++y)
+    for (int x = 20; x <= 25; ++x)
+      for (int k = 0; k < 3; ++k) a.rgba[(y * 40 + x) * 4 + k] = 90;
+  a.rgba[0] = 220;
+  const ImageDifference whole = image_difference(a, b, 0, 0, 40, 30);
+  CHECK(whole.pixels == 72);
+  CHECK(whole.share == doctest::Approx(72.0 / 1200));
+  CHECK(whole.left == 20);
+  CHECK(whole.right == 25);
+  CHECK(whole.top == 5);
+  CHECK(whole.bottom == 16);
+  CHECK(whole.width() == 6);
+  CHECK(whole.height() == 12);
+  CHECK(whole.mean_rgb[0] == doctest::Approx(90));
+  const ImageDifference left = image_difference(a, b, 0, 0, 20, 30);  // the box ends before the shape
+  CHECK(left.pixels == 0);
+  CHECK(left.width() == 0);
+  CHECK(image_difference(a, b, 22, 0, 40, 30).left == 22);
+  RgbaImage c = b;
+  c.width = 20;
+  CHECK_THROWS_WITH_AS(image_difference(a, c, 0, 0, 10, 10), doctest::Contains("sizes differ"), std::invalid_argument);
+  CHECK_THROWS_WITH_AS(image_difference(a, b, 10, 10, 10, 20), doctest::Contains("empty box"), std::invalid_argument);
+  CHECK(panel_renders("<div class=\"panel\" data-render=\"sticks\"><canvas></canvas></div><div data-render=\"x\"></div>"
+                      "<div class=\"panel\" data-render=\"webgl\">") == std::vector<std::string>{"sticks", "webgl"});
+}
+
 TEST_CASE("viewer: headless chromium draws the robots as themselves") {
+  if (const char* v = std::getenv("MF_SANITIZED"); v && *v && std::string(v) != "0") {
+    MESSAGE("skipped under MF_SANITIZED: three browser launches, run in the Release build (CI time)");
+    return;
+  }
   const std::string browser = find_chromium();
   if (browser.empty()) {
     MESSAGE("skipped: no chromium on PATH (Debian package 'chromium'; or set MF_CHROMIUM)");
