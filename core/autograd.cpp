@@ -90,7 +90,7 @@ void backward(const BasicTensor<T>& root, const BasicTensor<T>* grad_root, bool 
     BasicTensor<T> g = std::move(node->grad);
     node->grad = BasicTensor<T>();
     {
-      const prof::BackwardOp timed(node->op);  // core/profile.h (off: nothing)
+      const prof::Scope timed(node->op, prof::Scope::Kind::BackwardOp);  // core/profile.h (off: nothing)
       node->run_backward(g);
     }
     if (g_anomaly) {

@@ -68,7 +68,7 @@ void forward_op(const char* op) {
 std::vector<Entry> phases() { return g_phases; }
 std::vector<Entry> ops() { return g_ops; }
 
-Scope::Scope(const char* name) : name_(name), on_(on_this_thread()) {
+Scope::Scope(const char* name, Kind kind) : name_(name), kind_(kind), on_(on_this_thread()) {
   if (!on_) return;
   flops0_ = g_flops;
   t0_ = std::chrono::steady_clock::now();
@@ -76,27 +76,15 @@ Scope::Scope(const char* name) : name_(name), on_(on_this_thread()) {
 
 Scope::~Scope() {
   if (!on_ || !g_enabled) return;
-  Entry& e = find(g_phases, name_);
+  const bool op = kind_ == Kind::BackwardOp;
+  Entry& e = op ? find(g_ops, std::string("bwd ") + name_) : find(g_phases, name_);
   e.ms += ms_since(t0_);
   e.flops += g_flops - flops0_;
   ++e.calls;
-}
-
-BackwardOp::BackwardOp(const char* op) : op_(op), on_(on_this_thread()) {
-  if (!on_) return;
-  flops0_ = g_flops;
-  t0_ = std::chrono::steady_clock::now();
-}
-
-BackwardOp::~BackwardOp() {
-  if (!on_ || !g_enabled) return;
-  Entry& e = find(g_ops, std::string("bwd ") + op_);
-  e.ms += ms_since(t0_);
-  e.flops += g_flops - flops0_;
-  ++e.calls;
-  // the next forward op's interval starts after this backward work
-  g_last_op = std::chrono::steady_clock::now();
-  g_last_op_flops = g_flops;
+  if (op) {  // the next forward op's interval starts after this backward work
+    g_last_op = std::chrono::steady_clock::now();
+    g_last_op_flops = g_flops;
+  }
 }
 
 }  // namespace mf::prof

@@ -41,30 +41,19 @@ struct Entry {
 std::vector<Entry> phases();  // in first-seen order
 std::vector<Entry> ops();     // in first-seen order
 
+// A timed region: a phase (summed under `name`) or, with Kind::BackwardOp, one autograd node's
+// run_backward (summed under "bwd <name>"; the next forward op's interval starts after it).
 class Scope {
  public:
-  explicit Scope(const char* name);
+  enum class Kind { Phase, BackwardOp };
+  explicit Scope(const char* name, Kind kind = Kind::Phase);
   ~Scope();
   Scope(const Scope&) = delete;
   Scope& operator=(const Scope&) = delete;
 
  private:
   const char* name_;
-  bool on_;
-  double flops0_ = 0;
-  std::chrono::steady_clock::time_point t0_;
-};
-
-// Backward: times one node's run_backward as "bwd <op>".
-class BackwardOp {
- public:
-  explicit BackwardOp(const char* op);
-  ~BackwardOp();
-  BackwardOp(const BackwardOp&) = delete;
-  BackwardOp& operator=(const BackwardOp&) = delete;
-
- private:
-  const char* op_;
+  Kind kind_;
   bool on_;
   double flops0_ = 0;
   std::chrono::steady_clock::time_point t0_;
