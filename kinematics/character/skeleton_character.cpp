@@ -30,6 +30,7 @@ SkeletonCharacter::SkeletonCharacter(const Bvh& skeleton, const SkeletonOptions&
   if (!(opt.scale > 0)) fail(skeleton, "scale must be positive, got " + std::to_string(opt.scale));
   if (opt.metres_per_unit < 0) fail(skeleton, "metres_per_unit must be positive or 0 (infer)");
   metres_per_unit_ = opt.metres_per_unit > 0 ? opt.metres_per_unit : infer_bvh_metres_per_unit(skeleton);
+  if (!(opt.metres_per_unit > 0)) inference_note_ = "units " + describe_bvh_units_inference(skeleton);
   scale_ = opt.scale;
   length_scale_ = metres_per_unit_ * opt.scale;
   file_skeleton_ = skeleton_;
@@ -38,14 +39,22 @@ SkeletonCharacter::SkeletonCharacter(const Bvh& skeleton, const SkeletonOptions&
     for (Eigen::Vector3d& e : j.end_sites) e *= opt.scale;
   }
 
-  if (opt.up_axis == "y" || opt.up_axis == "Y") {
+  std::string up = opt.up_axis;
+  if (up == "auto") {  // from the posed frames of the file itself (before values were cleared)
+    const BvhUpAxisGuess g = infer_bvh_up_axis(skeleton);
+    up = std::string(1, g.axis);
+    inference_note_ += (inference_note_.empty() ? "" : "; ") + std::string("up axis ") + g.describe();
+  }
+  if (up == "y" || up == "Y") {
     axis_map_ << 0, 0, 1,  //
         1, 0, 0,           //
         0, 1, 0;
-  } else if (opt.up_axis == "z" || opt.up_axis == "Z") {
+    up_axis_ = 'y';
+  } else if (up == "z" || up == "Z") {
     axis_map_.setIdentity();
+    up_axis_ = 'z';
   } else {
-    fail(skeleton, "up_axis must be \"y\" or \"z\", got \"" + opt.up_axis + "\"");
+    fail(skeleton, "up_axis must be \"y\", \"z\" or \"auto\", got \"" + opt.up_axis + "\"");
   }
   axis_map_q_ = Eigen::Quaterniond(axis_map_);
 

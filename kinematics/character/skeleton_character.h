@@ -4,7 +4,7 @@
 // free. `human` is our own assets/skeletons/human.bvh; `half-human` is the same skeleton with
 // every bone offset (and root translation) scaled by 0.5.
 //
-// Units and axes: the BVH file is Y up (or Z up, by option) in its own units; the character is
+// Units and axes: the BVH file is Y up (or Z up, by option or inferred) in its own units; the character is
 // Z up, X forward, metres. Positions map as world = s * P * file with P the cyclic permutation
 // (x, y, z)_file -> (z, x, y)_world (file Z = forward becomes world X, file Y = up becomes world
 // Z; det P = +1) and s = metres_per_unit * scale. Rotations map as R_world = P R_file P^T, so a
@@ -27,7 +27,7 @@ struct SkeletonOptions {
   std::string name = "skeleton";
   double metres_per_unit = 0;             // 0: infer_bvh_metres_per_unit()
   double scale = 1.0;                     // extra factor on every length (half-human: 0.5)
-  std::string up_axis = "y";              // the file's up axis: "y" or "z"
+  std::string up_axis = "y";              // the file's up axis: "y", "z" or "auto" (infer_bvh_up_axis())
   std::string root_joint;                 // empty: the BVH root
   // The root joint's facing and up directions in its local frame, file coordinates; they define
   // the character's reference frame (X forward, Z up) used for the heading.
@@ -77,6 +77,10 @@ class SkeletonCharacter final : public TabulatedCharacter {
   // The hierarchy motion_to_bvh writes: skeleton() with every OFFSET and End Site times `scale`.
   const Bvh& file_skeleton() const { return file_skeleton_; }
   double metres_per_unit() const { return metres_per_unit_; }  // file units, before `scale`
+  char up_axis() const { return up_axis_; }                    // 'y' or 'z', declared or inferred
+  // What was inferred rather than declared, one line ("units centimetres (skeleton extent ...);
+  // up axis y (posed extent ...)"); empty when both were declared.
+  const std::string& inference_note() const { return inference_note_; }
   double length_scale() const { return length_scale_; }        // metres_per_unit * scale
   int body_bvh_joint(int body) const { return body_bvh_joint_[body]; }
   // Body offset from its parent body (metres, world axes in the parent's frame): [num_bodies].
@@ -92,6 +96,8 @@ class SkeletonCharacter final : public TabulatedCharacter {
   Bvh file_skeleton_;  // skeleton_ at the character's size (offsets times `scale`)
   double scale_ = 1;
   double metres_per_unit_ = 1, length_scale_ = 1;
+  char up_axis_ = 'y';
+  std::string inference_note_;
   Eigen::Matrix3d axis_map_;
   Eigen::Quaterniond axis_map_q_;
   std::vector<int> body_bvh_joint_;          // [num_bodies] BVH joint index

@@ -210,7 +210,8 @@ CharacterSpec parse_character_spec(const json& doc, const fs::path& base_dir, co
     if (src.contains("scale")) spec.scale = get_number(spec, src.at("scale"), "source.scale", true);
     if (src.contains("up_axis")) {
       spec.up_axis = get_string(spec, src, "up_axis", "source.up_axis");
-      if (spec.up_axis != "y" && spec.up_axis != "z") spec.fail("source.up_axis", "expected \"y\" or \"z\", found \"" + spec.up_axis + "\"");
+      if (spec.up_axis != "y" && spec.up_axis != "z" && spec.up_axis != "auto")
+        spec.fail("source.up_axis", "expected \"y\", \"z\" or \"auto\", found \"" + spec.up_axis + "\"");
     }
   } else {
     check_keys(spec, src, "source", {"mjcf"});

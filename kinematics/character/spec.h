@@ -55,7 +55,8 @@ struct CharacterSpec {
   // BVH sources only.
   std::optional<double> metres_per_unit;  // "units": "m" | "cm" | "mm" | "inch" | "cmu" | number; absent: inferred
   double scale = 1.0;                  // "scale": every bone offset and root translation x this
-  std::string up_axis = "y";           // "up_axis": "y" (BVH convention) or "z"
+  std::string up_axis = "auto";        // "up_axis": "y" (BVH convention), "z" or "auto" (absent: inferred,
+                                       // infer_bvh_up_axis() on the source file's frames)
   Eigen::Vector3d root_forward{0, 0, 1};  // "root_forward": root body local axes, file coordinates
   Eigen::Vector3d root_up{0, 1, 0};       // "root_up"
 

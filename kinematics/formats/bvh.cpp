@@ -426,15 +426,124 @@ double infer_bvh_metres_per_unit(const Bvh& bvh) {
   const double extent = bvh_skeleton_extent(bvh);
   if (extent > 1000.0) return 0.001;            // millimetres
   if (extent > 100.0) return 0.01;              // centimetres
+  if (extent > 55.0) return kInchMetres;        // a human in inches (about 83)
   if (extent > 15.0) return kCmuMetresPerUnit;  // a human in CMU ASF units (about 38 units)
   if (extent > 3.0) return 0.01;                // a small skeleton in centimetres
   return 1.0;
+}
+
+std::string describe_bvh_units_inference(const Bvh& bvh) {
+  const double extent = bvh_skeleton_extent(bvh);
+  const char* band = extent > 1000.0 ? "over 1000 -> mm"
+                     : extent > 100.0 ? "100-1000 -> cm"
+                     : extent > 55.0  ? "55-100 -> inches"
+                     : extent > 15.0  ? "15-55 -> CMU units"
+                     : extent > 3.0   ? "3-15 -> cm"
+                                      : "up to 3 -> m";
+  char buf[160];
+  std::snprintf(buf, sizeof(buf), "%s (skeleton extent %.4g units: %s)", bvh_units_name(infer_bvh_metres_per_unit(bvh)).c_str(),
+                extent, band);
+  return buf;
+}
+
+namespace {
+
+// A frame row of the rest pose: position channels = the offsets (so joints keep their bones),
+// rotations zero.
+std::vector<double> bvh_rest_row(const Bvh& bvh) {
+  std::vector<double> row(static_cast<size_t>(bvh.num_channels), 0.0);
+  for (const BvhJoint& j : bvh.joints)
+    for (size_t c = 0; c < j.channels.size(); ++c)
+      if (!is_rotation(j.channels[c])) row[j.channel_offset + c] = j.offset[channel_axis(j.channels[c])];
+  return row;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+BvhUpAxisGuess infer_bvh_up_axis(const Bvh& bvh) {
+  BvhUpAxisGuess g;
+  std::vector<int> frames;
+  const int S = std::min(bvh.num_frames, 64);
+  for (int i = 0; i < S; ++i) frames.push_back(S == 1 ? 0 : int((int64_t(i) * (bvh.num_frames - 1)) / (S - 1)));
+  g.frames = S;
+  // The body: the subtree of the first joint with two or more children (Bandai's joint_Root, a
+  // floor-level parent of Hips, stays behind while the body walks away from it).
+  const int nj = static_cast<int>(bvh.joints.size());
+  int body = 0;
+  for (int j = 0; j < nj; ++j)
+    if (bvh.children(j).size() >= 2) {
+      body = j;
+      break;
+    }
+  std::vector<char> in_body(nj, 0);
+  for (int j = 0; j < nj; ++j) in_body[j] = j == body || (bvh.joints[j].parent >= 0 && in_body[bvh.joints[j].parent]);
+  const std::vector<double> rest = bvh_rest_row(bvh);
+  std::vector<double> ey, ez;
+  std::vector<Eigen::Vector3d> pos;
+  std::vector<Eigen::Quaterniond> rot;
+  Eigen::Vector3d root_lo = Eigen::Vector3d::Constant(1e300), root_hi = Eigen::Vector3d::Constant(-1e300);
+  for (int k = 0; k < std::max(S, 1); ++k) {
+    bvh_forward_kinematics(bvh, S == 0 ? rest.data() : bvh.frame(frames[k]), pos, rot);
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e300), hi = Eigen::Vector3d::Constant(-1e300);
+    for (size_t j = 0; j < pos.size(); ++j) {
+      if (!in_body[j]) continue;
+      lo = lo.cwiseMin(pos[j]), hi = hi.cwiseMax(pos[j]);
+      for (const Eigen::Vector3d& e : bvh.joints[j].end_sites) {
+        const Eigen::Vector3d p = pos[j] + rot[j] * e;
+        lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+      }
+    }
+    ey.push_back(hi.y() - lo.y());
+    ez.push_back(hi.z() - lo.z());
+    if (!pos.empty()) root_lo = root_lo.cwiseMin(pos[body]), root_hi = root_hi.cwiseMax(pos[body]);
+  }
+  g.extent_y = median(ey);
+  g.extent_z = median(ez);
+  if (!pos.empty()) {
+    g.travel_y = root_hi.y() - root_lo.y();
+    g.travel_z = root_hi.z() - root_lo.z();
+  }
+  if (g.extent_z > 1.25 * g.extent_y) {
+    g.axis = 'z', g.rule = 1;
+  } else if (g.extent_y > 1.25 * g.extent_z) {
+    g.axis = 'y', g.rule = 1;
+  } else {
+    const double body = std::max(g.extent_y, g.extent_z);
+    const double lo = std::min(g.travel_y, g.travel_z), hi = std::max(g.travel_y, g.travel_z);
+    if (hi > 2 * lo && hi > 0.5 * body) {
+      g.axis = g.travel_y < g.travel_z ? 'y' : 'z', g.rule = 2;
+    } else {
+      g.axis = 'y', g.rule = 3;
+    }
+  }
+  return g;
+}
+
+std::string BvhUpAxisGuess::describe() const {
+  char buf[240];
+  const std::string over = frames > 0 ? "median of " + std::to_string(frames) + " frames" : std::string("rest pose");
+  if (rule == 1)
+    std::snprintf(buf, sizeof(buf), "%c (posed extent y %.4g, z %.4g units, %s)", axis, extent_y, extent_z, over.c_str());
+  else if (rule == 2)
+    std::snprintf(buf, sizeof(buf), "%c (posed extent y %.4g, z %.4g units, too close; root travel y %.4g, z %.4g)", axis,
+                  extent_y, extent_z, travel_y, travel_z);
+  else
+    std::snprintf(buf, sizeof(buf), "y, ambiguous (posed extent y %.4g, z %.4g units, root travel y %.4g, z %.4g): the BVH convention",
+                  extent_y, extent_z, travel_y, travel_z);
+  return buf;
 }
 
 std::string bvh_units_name(double metres_per_unit) {
   if (metres_per_unit == 1.0) return "metres";
   if (metres_per_unit == 0.01) return "centimetres";
   if (metres_per_unit == 0.001) return "millimetres";
+  if (metres_per_unit == kInchMetres) return "inches";
   if (metres_per_unit == kCmuMetresPerUnit) return "CMU units (0.05644 m)";
   char buf[64];
   std::snprintf(buf, sizeof(buf), "%g m per unit", metres_per_unit);

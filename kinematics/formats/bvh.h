@@ -76,15 +76,43 @@ void bvh_forward_kinematics(const Bvh& bvh, const double* frame_row, std::vector
 double bvh_skeleton_extent(const Bvh& bvh);
 // Units inference (docs/kinematics.md) from the extent E in file units; a standing adult's
 // extent (fingertip to toe tip) is about 2.1 m:
-//   E > 1000 -> millimetres;  100 < E <= 1000 -> centimetres;
-//   15 < E <= 100 -> CMU ASF units (1/0.45 inch = 0.05644 m; the CMU BVH conversions, whose
-//                    humans measure about 38 units);
+//   E > 1000 -> millimetres;  100 < E <= 1000 -> centimetres (LAFAN1, Bandai: about 180-200);
+//   55 < E <= 100 -> inches (a human is about 83);
+//   15 < E <= 55 -> CMU ASF units (1/0.45 inch = 0.05644 m; the CMU BVH conversions, whose
+//                   humans measure about 38 units; 55 is the geometric midpoint of 38 and 83);
 //   3 < E <= 15 -> centimetres;  E <= 3 -> metres.
-// Declare the units in the spec for anything else (inches, a 15-100 cm creature, ...).
+// Declare the units in the spec for anything else (a 15-100 cm creature, ...).
 double infer_bvh_metres_per_unit(const Bvh& bvh);
 // Metres per CMU ASF length unit (0.0254 / 0.45).
 inline constexpr double kCmuMetresPerUnit = 0.0254 / 0.45;
-// "metres", "centimetres", "millimetres", "CMU units (0.05644 m)" or "<x> m per unit".
+inline constexpr double kInchMetres = 0.0254;
+// "metres", "centimetres", "millimetres", "inches", "CMU units (0.05644 m)" or "<x> m per unit".
 std::string bvh_units_name(double metres_per_unit);
+// One line saying what infer_bvh_metres_per_unit chose and why ("centimetres (skeleton extent
+// 183.2 units: 100-1000 -> cm)").
+std::string describe_bvh_units_inference(const Bvh& bvh);
+
+// Up-axis inference (docs/kinematics.md "Units and axes"): which file axis, +Y (the BVH
+// convention) or +Z, points up. A human is taller than it is deep, so along the up axis the
+// posed body's extent is the larger one; the zero-rotation rest pose cannot be trusted for that
+// (LAFAN1's and Bandai's bones lie along their local X, so their rest pose is not upright):
+//   1. posed extent: e_a = median over up to 64 evenly spaced frames of (max - min) of the
+//      body's joint and End Site positions along a (the rest pose when the file has no frames);
+//      the body is the subtree of the first joint with two or more children (Hips; Bandai's
+//      floor-level joint_Root above it stays at the origin while the body walks away);
+//      up = Z when e_z > 1.25 e_y, Y when e_y > 1.25 e_z;
+//   2. else the root trajectory: the body's root travels over the ground, not up and down: with
+//      its ranges r_y, r_z over the clip, up = the axis of the smaller range when the larger one is
+//      over 2 times it and over half the body's extent;
+//   3. else Y (the BVH convention), reported as ambiguous.
+struct BvhUpAxisGuess {
+  char axis = 'y';                    // 'y' or 'z'
+  double extent_y = 0, extent_z = 0;  // rule 1, file units
+  double travel_y = 0, travel_z = 0;  // rule 2, file units
+  int frames = 0;                     // frames looked at (0: the rest pose)
+  int rule = 1;                       // the rule that decided: 1, 2 or 3
+  std::string describe() const;       // "y (posed extent y 171.3, z 40.2 units, median of 64 frames)"
+};
+BvhUpAxisGuess infer_bvh_up_axis(const Bvh& bvh);
 
 }  // namespace mf::kin

@@ -135,7 +135,7 @@ TEST_CASE("bvh: CRLF line ends, '.5', '+5' and exponents parse and metres inferr
   CHECK(infer_bvh_metres_per_unit(b) == 1.0);
 }
 
-TEST_CASE("bvh: units are inferred from the skeleton extent (metres, centimetres, CMU units, millimetres)") {
+TEST_CASE("bvh: units are inferred from the skeleton extent (metres, centimetres, CMU units, inches, millimetres)") {
   // One chain of bones along Y: its extent is the sum of the offsets (plus the End Site).
   auto chain = [](double bone) {
     std::string t = "HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n";
@@ -148,6 +148,7 @@ TEST_CASE("bvh: units are inferred from the skeleton extent (metres, centimetres
     const char* name;
   };
   for (const Case c : {Case{0.9, 1.0, "metres"}, Case{5.0, 0.01, "centimetres"}, Case{19.0, kCmuMetresPerUnit, "CMU units (0.05644 m)"},
+                       Case{40.0, kInchMetres, "inches"},
                        Case{60.0, 0.01, "centimetres"}, Case{900.0, 0.001, "millimetres"}}) {
     INFO(c.bone);
     const Bvh b = chain(c.bone);
@@ -155,7 +156,8 @@ TEST_CASE("bvh: units are inferred from the skeleton extent (metres, centimetres
     CHECK(infer_bvh_metres_per_unit(b) == c.metres_per_unit);
     CHECK(bvh_units_name(infer_bvh_metres_per_unit(b)) == c.name);
   }
-  CHECK(bvh_units_name(0.0254) == "0.0254 m per unit");
+  CHECK(bvh_units_name(0.0254) == "inches");
+  CHECK(bvh_units_name(0.3048) == "0.3048 m per unit");
   // Our own files: tiny.bvh is a small skeleton in centimetres (extent 111.5).
   CHECK(infer_bvh_metres_per_unit(read_bvh(data_file("tiny.bvh"))) == 0.01);
   CHECK(infer_bvh_metres_per_unit(read_bvh(std::string(MF_SOURCE_DIR) + "/assets/skeletons/human.bvh")) == 0.01);
