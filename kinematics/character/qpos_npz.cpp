@@ -33,18 +33,24 @@ Eigen::Vector3d rotation_vector(Eigen::Quaterniond q) {
 
 }  // namespace
 
-void write_qpos_npz(const std::string& path, const MjcfCharacter& character, const Motion& motion) {
-  const MjcfModel& model = character.model();
-  const std::vector<std::string> qpos_names = qpos_column_names(model);
-  const int nq = model.nq(), T = static_cast<int>(motion.frames.size()), B = character.num_bodies();
+void require_free_root_and_hinges(const MjcfCharacter& character, const std::string& who, const std::string& path) {
+  const std::vector<std::string> qpos_names = qpos_column_names(character.model());
+  const int nq = character.model().nq();
   const char* root_names[7] = {"root_x", "root_y", "root_z", "root_qw", "root_qx", "root_qy", "root_qz"};
   bool free_root = nq >= 7;
   for (int k = 0; free_root && k < 7; ++k) free_root = qpos_names[k] == root_names[k];
   int hinges = 0;
   for (const JointInfo& j : character.joints()) hinges += j.kind != JointKind::Ball;
   if (!free_root || hinges != nq - 7 || int(character.joints().size()) != hinges)
-    throw std::invalid_argument("write_qpos_npz: " + path + ": " + character.name() +
+    throw std::invalid_argument(who + ": " + path + ": " + character.name() +
                                 "'s qpos is not a free root followed by hinge and slide joints");
+}
+
+void write_qpos_npz(const std::string& path, const MjcfCharacter& character, const Motion& motion) {
+  const MjcfModel& model = character.model();
+  const std::vector<std::string> qpos_names = qpos_column_names(model);
+  const int nq = model.nq(), T = static_cast<int>(motion.frames.size()), B = character.num_bodies();
+  require_free_root_and_hinges(character, "write_qpos_npz", path);
   if (T == 0) throw std::invalid_argument("write_qpos_npz: " + path + ": the motion has no frames");
   const int J = nq - 7;
   const double fps = motion.fps;

@@ -32,4 +32,8 @@ inline constexpr const char* kQposNpzSchema = "moreflow.qpos.v1";
 // Writes `motion` (poses of `character`) to `path` (atomically; compressed members).
 void write_qpos_npz(const std::string& path, const MjcfCharacter& character, const Motion& motion);
 
+// Throws std::invalid_argument("<who>: <path>: <character>'s qpos is not a free root followed by
+// hinge and slide joints") unless it is (the layouts of robot_layouts.h share the rule).
+void require_free_root_and_hinges(const MjcfCharacter& character, const std::string& who, const std::string& path);
+
 }  // namespace mf::kin
