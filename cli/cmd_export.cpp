@@ -5,13 +5,15 @@
 // `--motions DIR` (instead of or with --npz) writes every selected clip as a motion file of the
 // dataset's character, rebuilt from its raw track: DIR/<clip>.bvh (skeleton characters) or
 // DIR/<clip>.csv (qpos CSV, MJCF characters) -- e.g. IK results to retarget or view; with
-// --motions-npz, MJCF clips as DIR/<clip>.npz (the qpos .npz of kinematics/character/qpos_npz.h).
+// --motions-npz, MJCF clips as DIR/<clip>.npz (the qpos .npz of kinematics/character/qpos_npz.h);
+// --layout gmr|beyondmimic: the layouts of kinematics/character/robot_layouts.h (.pkl / .csv).
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <string>
 
 #include "cli/command_registry.h"
+#include "kinematics/character/robot_layouts.h"
 #include "kinematics/dataset/dataset.h"
 #include "vq/motion_io.h"
 
@@ -25,6 +27,7 @@ struct ExportArgs {
   std::string motions_dir;
   std::string part = "all";
   std::string category;
+  std::string layout;  // --layout for --motions of MJCF datasets (kinematics/character/robot_layouts.h)
   std::vector<std::string> roots;
   bool stored = false;
   bool no_raw = false;
@@ -39,16 +42,19 @@ void run_export(const ExportArgs& a) {
     const MotionFileFormat format = lc.character->motion_file_format();
     if (a.motions_npz && format != MotionFileFormat::QposCsv)
       throw std::invalid_argument("--motions-npz: " + d.character() + " is not an MJCF character (its clips are BVH)");
-    const std::string extension = a.motions_npz ? ".npz" : motion_file_extension(format);
+    std::string extension = a.motions_npz ? ".npz" : motion_file_extension(format);
+    if (!a.layout.empty() && parse_robot_layout(a.layout) == RobotLayout::Gmr && !a.motions_npz) extension = ".pkl";
     std::filesystem::create_directories(a.motions_dir);
     int written = 0;
     for (int i : d.clip_indices(parse_split_part(a.part), a.category)) {
       const std::string path = (std::filesystem::path(a.motions_dir) / (d.clips()[i].name + extension)).string();
-      mf::vq::write_character_motion(lc, motion_from_raw_track(*lc.character, d, i), path);
+      mf::vq::write_character_motion(lc, motion_from_raw_track(*lc.character, d, i), path, a.layout);
       ++written;
     }
-    std::printf("wrote %d %s motion files of %s to %s\n", written, a.motions_npz ? "qpos .npz" : motion_file_format_name(format),
-                d.character().c_str(), a.motions_dir.c_str());
+    const std::string what = !a.layout.empty() ? a.layout + " " + extension
+                             : a.motions_npz   ? std::string("qpos .npz")
+                                               : std::string(motion_file_format_name(format));
+    std::printf("wrote %d %s motion files of %s to %s\n", written, what.c_str(), d.character().c_str(), a.motions_dir.c_str());
     if (a.npz.empty()) return;
   }
   NpzExportOptions opt;
@@ -76,6 +82,9 @@ void add_export(CLI::App& app) {
   cmd->add_flag("--motions-npz", a->motions_npz,
                 "--motions of an MJCF dataset: qpos .npz files (fps, root_pos, root_quat wxyz, joint_names, joint_pos, "
                 "body poses; README \"Python\") instead of qpos .csv");
+  cmd->add_option("--layout", a->layout,
+                  "--motions of an MJCF dataset in this layout: moreflow (default), gmr (.pkl; .npz with --motions-npz) "
+                  "or beyondmimic (.csv for csv_to_npz; .npz with --motions-npz)");
 }
 
 }  // namespace

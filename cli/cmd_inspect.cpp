@@ -2,6 +2,7 @@
 // "human"), an MJCF model (.xml) or a dataset file contains: joints, frames, fps, duration,
 // end-effectors and the motion feature layout (names and offsets). Datasets are recognised by
 // their magic and summarised by kinematics/dataset/dataset.h (print_dataset_summary).
+#include <algorithm>
 #include <cctype>
 #include <cstdio>
 #include <filesystem>
@@ -79,8 +80,16 @@ void print_character(const Character& c, bool all) {
   print_layout(c, all);
 }
 
-void inspect_bvh(const std::string& path, bool all) {
+// `units` / `up`: --bvh-units / --bvh-up ("" = infer).
+void inspect_bvh(const std::string& path, bool all, const std::string& units, const std::string& up) {
   const Bvh b = read_bvh(path);
+  double declared_mpu = 0;
+  if (!units.empty()) {
+    const auto m = metres_per_unit_from_name(units);
+    if (!m) throw std::invalid_argument("--bvh-units: expected m, cm, mm, inch or cmu, found '" + units + "'");
+    declared_mpu = *m;
+  }
+  if (!up.empty() && up != "y" && up != "z") throw std::invalid_argument("--bvh-up: expected y or z, found '" + up + "'");
   const double mpu = infer_bvh_metres_per_unit(b);
   std::printf("BVH: %s\n", path.c_str());
   std::printf("joints: %zu, channels per frame: %d\n", b.joints.size(), b.num_channels);
@@ -96,11 +105,24 @@ void inspect_bvh(const std::string& path, bool all) {
                 jt.parent < 0 ? "-" : b.joints[jt.parent].name.c_str(), jt.offset.x(), jt.offset.y(), jt.offset.z(),
                 ch.empty() ? "(no channels)" : ch.c_str(), jt.end_sites.empty() ? "" : "  + end site");
   }
+  std::printf("up axis: inferred %s (declare \"up_axis\" in a spec otherwise)\n", infer_bvh_up_axis(b).describe().c_str());
   // As a bare character (BVH root as root, no spec): bodies and the feature layout.
   SkeletonOptions opt;
   opt.name = fs::path(path).stem().string();
+  opt.metres_per_unit = declared_mpu;
+  opt.up_axis = up.empty() ? "auto" : up;
   const SkeletonCharacter c(b, opt);
-  std::printf("as a character without a spec (root %s, units inferred, Y up):\n", c.body_names()[0].c_str());
+  std::printf("as a character without a spec (root %s, %s, %c up): %s\n", c.body_names()[0].c_str(),
+              bvh_units_name(c.metres_per_unit()).c_str(), c.up_axis(),
+              c.inference_note().empty() ? "units and up axis declared" : ("inferred " + c.inference_note()).c_str());
+  if (b.num_frames > 0) {  // frame 0 in metres, Z up: what the declared or inferred conventions give
+    const Motion m = c.motion_from_bvh(b);
+    BodyFrames fr;
+    c.forward_kinematics(m.frames[0], fr);
+    double lo = 1e300, hi = -1e300;
+    for (const auto& p : fr.position) lo = std::min(lo, p.z()), hi = std::max(hi, p.z());
+    std::printf("frame 0: root at z %.4f m, bodies from z %.4f to %.4f m (height %.4f m)\n", fr.position[0].z(), lo, hi, hi - lo);
+  }
   print_layout(c, all);
 }
 
@@ -111,6 +133,8 @@ void inspect_spec(const std::string& name_or_path, const SpecSearchPaths& search
   std::printf("source: %s %s -> %s\n", s.source_kind == SourceKind::Bvh ? "bvh" : "mjcf", s.source_path.c_str(),
               s.resolved_source.string().c_str());
   print_character(*lc.character, all);
+  if (const auto* sc = dynamic_cast<const SkeletonCharacter*>(lc.character.get()); sc && !sc->inference_note().empty())
+    std::printf("inferred (not declared in the spec): %s\n", sc->inference_note().c_str());
   std::printf("contact thresholds: height %.3f m, speed %.3f m/s\n", lc.contact.height, lc.contact.speed);
   std::printf("limbs:");
   for (const auto& [n, m] : s.limbs) {
@@ -161,6 +185,7 @@ bool has_ext(const std::string& p, const char* ext) {
 struct InspectArgs {
   std::string file;
   std::vector<std::string> roots;
+  std::string bvh_units, bvh_up;  // .bvh files: declared instead of inferred
   bool all = false;
 };
 
@@ -170,7 +195,7 @@ void run_inspect(const InspectArgs& a) {
   if (looks_like_dataset_file(a.file)) {
     print_dataset_summary(a.file, stdout, a.all);
   } else if (has_ext(a.file, ".bvh")) {
-    inspect_bvh(a.file, a.all);
+    inspect_bvh(a.file, a.all, a.bvh_units, a.bvh_up);
   } else if (has_ext(a.file, ".xml")) {
     inspect_mjcf(a.file, a.all);
   } else if (has_ext(a.file, ".json") || fs::path(a.file).extension().empty()) {
@@ -190,6 +215,8 @@ void add_inspect(CLI::App& app) {
       ->required();
   cmd->add_option("--models-root", a->roots, "folder to resolve a spec's relative model paths against (repeatable)");
   cmd->add_flag("--all", a->all, "list every feature channel name");
+  cmd->add_option("--bvh-units", a->bvh_units, "a .bvh's units instead of inferring them: m, cm, mm, inch or cmu");
+  cmd->add_option("--bvh-up", a->bvh_up, "a .bvh's up axis instead of inferring it: y or z");
 }
 
 }  // namespace

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "cli/command_registry.h"
+#include "kinematics/character/skeleton_character.h"
 #include "kinematics/dataset/dataset_prepare.h"
 
 namespace {
@@ -76,6 +77,9 @@ void run_prepare(const PrepareArgs& a) {
   const SpecSearchPaths search = search_paths_with_env(std::vector<fs::path>(a.roots.begin(), a.roots.end()));
   const LoadedCharacter source = load_character_by_name(a.source_character, search);
   const LoadedCharacter target = load_character_by_name(a.character, search);
+  for (const LoadedCharacter* lc : {&source, &target})  // the BVH conventions not declared in a spec
+    if (const auto* sc = dynamic_cast<const SkeletonCharacter*>(lc->character.get()); sc && !sc->inference_note().empty())
+      std::fprintf(stderr, "prepare: %s: inferred %s\n", lc->spec.origin().c_str(), sc->inference_note().c_str());
   const std::vector<std::string> files = collect_motion_files(a.source, ".bvh");
 
   PrepareOptions opt;

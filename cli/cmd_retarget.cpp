@@ -2,7 +2,8 @@
 //  [--reverse] [--via RUN] [--steps N] [--samples N --seed S] [--candidates K] [--stitch tokens|tokens-one-pass|crossfade]
 //  [--stream]`: retargets a clip with
 // a trained codebook flow (flow/retarget.h) and writes BVH (skeleton targets) or qpos CSV
-// (MJCF targets; OUT.npz: the qpos .npz of kinematics/character/qpos_npz.h). --via RUN chains a second model (A -> B with --model, in the direction --reverse gives;
+// (MJCF targets; OUT.npz: the qpos .npz of kinematics/character/qpos_npz.h; OUT.pkl or --layout
+// gmr|beyondmimic: the layouts of kinematics/character/robot_layouts.h). --via RUN chains a second model (A -> B with --model, in the direction --reverse gives;
 // B -> C with --via, whose direction follows from B). --samples N writes N variations (sampled jumps and
 // tokens, seeds S, S+1, ...) to OUT_0.ext, OUT_1.ext, ... (OUT itself when N = 1).
 // --stream reads input frames on stdin (skeleton inputs: one BVH MOTION row per line in the
@@ -60,6 +61,7 @@ struct RetargetArgs {
   std::string via;
   std::string condition = "null";
   std::string stitch = "tokens";
+  std::string layout;  // --layout: robot output layout (kinematics/character/robot_layouts.h); "" by extension
   double guidance = 1.0;
   bool reverse = false;
   bool stream = false;
@@ -158,7 +160,7 @@ void run_retarget(const RetargetArgs& a) {
     o.seed = a.seed + static_cast<uint64_t>(i);
     const kin::Motion result = retarget_chain(hops, motion, o);
     const std::string path = variation_path(a.out, i, a.samples);
-    vq::write_character_motion(out_lc, result, path);
+    vq::write_character_motion(out_lc, result, path, a.layout);
     std::fprintf(stderr, "retarget: %s -> %s: %zu frames -> %s\n", in_lc.character->name().c_str(),
                  out_lc.character->name().c_str(), result.frames.size(), path.c_str());
   }
@@ -172,6 +174,9 @@ void add_retarget(CLI::App& app) {
   cmd->add_option("--condition", a->condition, "condition name (null: unconditional)")->default_val("null");
   cmd->add_option("--guidance", a->guidance, "guidance scale gamma (Eq. 10)")->default_val(1.0);
   cmd->add_option("--out", a->out, "output motion (.bvh for skeleton targets, qpos .csv or .npz for MJCF targets)");
+  cmd->add_option("--layout", a->layout,
+                  "robot output layout: moreflow (.npz, qpos .csv), gmr (.pkl, .npz) or beyondmimic (.csv for "
+                  "csv_to_npz, .npz); default moreflow, gmr for .pkl (docs/kinematics.md \"Robot motion layouts\")");
   cmd->add_flag("--reverse", a->reverse, "run the model target -> source");
   cmd->add_option("--via", a->via, "a second train-flow run: chain the first model's output through it");
   cmd->add_option("--steps", a->steps, "Euler steps")->default_val(16);

@@ -293,13 +293,21 @@ void bind_motion(py::module_& m) {
              return out;
            },
            py::arg("start"), py::arg("stop"), "Frames [start, stop) as a new Motion.")
-      .def("save", [](const PyMotion& mo, const std::string& path) { vq::write_character_motion(*mo.lc, mo.motion, path); },
-           py::arg("path"),
+      .def("save",
+           [](const PyMotion& mo, const std::string& path, const std::string& layout) {
+             vq::write_character_motion(*mo.lc, mo.motion, path, layout);
+           },
+           py::arg("path"), py::arg("layout") = "",
            "Writes .bvh (skeleton characters), qpos .csv or qpos .npz (MJCF characters). The .npz schema "
            "('moreflow.qpos.v1'): fps [1]; qpos [T, nq] and qpos_names; root_pos [T, 3]; root_quat [T, 4] in w, x, y, z "
            "order (root_quat_order 'wxyz'); joint_names [J] and joint_pos [T, J] (radians) in the MJCF's order; "
            "joint_vel; body_names, body_pos_w, body_quat_w (wxyz), body_lin_vel_w, body_ang_vel_w (world frame) -- the "
-           "arrays a BeyondMimic-style motion loader reads.")
+           "arrays a BeyondMimic-style motion loader reads.\n\n"
+           "layout (MJCF characters): 'moreflow' (the default: .npz above, qpos .csv), 'gmr' (the default for .pkl: "
+           "GMR's pickle, a dict fps, root_pos [T, 3], root_rot [T, 4] in x, y, z, w order, dof_pos [T, J], "
+           "local_body_pos [T, B, 3] in the root's frame, link_body_list; .npz: the same keys) or 'beyondmimic' "
+           "(.csv: BeyondMimic's csv_to_npz input, no header, x y z qx qy qz qw then the joints per row; .npz: the "
+           "schema above).")
       .def("__repr__", [](const PyMotion& mo) {
         return "<moreflow.Motion of " + mo.lc->character->name() + ": " + std::to_string(mo.motion.frames.size()) +
                " frames at " + std::to_string(mo.motion.fps) + " fps>";

@@ -6,6 +6,7 @@
 
 #include "kinematics/character/mjcf_character.h"
 #include "kinematics/character/qpos_npz.h"
+#include "kinematics/character/robot_layouts.h"
 #include "kinematics/dataset/resample.h"
 
 namespace mf::vq {
@@ -35,13 +36,19 @@ kin::Motion read_character_motion(const kin::LoadedCharacter& lc, const std::str
   return m;
 }
 
-void write_character_motion(const kin::LoadedCharacter& lc, const kin::Motion& motion, const std::string& path) {
+void write_character_motion(const kin::LoadedCharacter& lc, const kin::Motion& motion, const std::string& path,
+                            const std::string& layout) {
   const kin::MotionFileFormat format = lc.character->motion_file_format();
   const auto* robot = dynamic_cast<const kin::MjcfCharacter*>(lc.character.get());
-  if (robot && ends_with(path, ".npz")) return kin::write_qpos_npz(path, *robot, motion);
+  if (robot && (!layout.empty() || ends_with(path, ".npz") || ends_with(path, ".pkl")))
+    return kin::write_robot_motion(path, *robot, motion,
+                                   layout.empty() ? kin::default_robot_layout(path) : kin::parse_robot_layout(layout));
+  if (!robot && !layout.empty() && kin::parse_robot_layout(layout) != kin::RobotLayout::Moreflow)
+    throw std::runtime_error(path + ": --layout " + layout + " is for robot (MJCF) characters; " + lc.character->name() +
+                             " writes .bvh files");
   if (!ends_with(path, kin::motion_file_extension(format)))
     throw std::runtime_error(path + (format == kin::MotionFileFormat::Bvh ? ": skeleton characters write .bvh files"
-                                                                          : ": MJCF characters write qpos .csv or .npz files"));
+                                                                          : ": MJCF characters write qpos .csv, .npz or .pkl files"));
   lc.character->write_motion_file(motion, path);
 }
 

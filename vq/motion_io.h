@@ -23,9 +23,13 @@ double tokenizer_fps(const LoadedTokenizer& tok);
 
 // A motion file for `lc`: .bvh (skeleton characters) or qpos .csv (MJCF), resampled to fps.
 kin::Motion read_character_motion(const kin::LoadedCharacter& lc, const std::string& path, double fps);
-// Writes .bvh (skeleton characters) or qpos .csv or .npz (MJCF characters; the .npz schema of
-// kinematics/character/qpos_npz.h); throws naming the path for another extension or character kind.
-void write_character_motion(const kin::LoadedCharacter& lc, const kin::Motion& motion, const std::string& path);
+// Writes .bvh (skeleton characters) or, for MJCF characters, the robot motion layout `layout`
+// ("moreflow", "gmr", "beyondmimic"; kinematics/character/robot_layouts.h) in the container the
+// extension names: empty `layout` = moreflow (qpos .csv, the .npz of qpos_npz.h), gmr for .pkl.
+// Throws naming the path for another extension, an unknown layout or a non-moreflow layout of a
+// skeleton character.
+void write_character_motion(const kin::LoadedCharacter& lc, const kin::Motion& motion, const std::string& path,
+                            const std::string& layout = "");
 
 // Features of `motion` normalised and transposed: [1, D, T'] with T' = T rounded down to a
 // multiple of the downsampling factor. Throws std::invalid_argument naming `what` when the

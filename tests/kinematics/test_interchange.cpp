@@ -689,7 +689,7 @@ TEST_CASE("bvh conventions: declared units and up axis override inference (optio
   CHECK_THROWS_WITH_AS(parse_character_spec(doc, dir.path), doctest::Contains("expected \"y\", \"z\" or \"auto\""), SpecError);
 }
 
-TEST_CASE("bvh conventions: the up-axis rules on the rest pose, the root trajectory and an ambiguous file; inches") {
+TEST_CASE("bvh conventions: the up-axis rules on the rest pose, the root trajectory and an ambiguous file, and inches") {
   // a Z-up chain with no frames: the rest pose decides (rule 1)
   const std::string z_chain =
       "HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"

@@ -296,6 +296,44 @@ class MoreflowTest(unittest.TestCase):
             "--guidance", "2", "--out", self.path("cli.npz"))
         self.assertEqual(read(self.path("py.npz")), read(self.path("cli.npz")))
 
+    def test_gmr_and_beyondmimic_layouts(self):
+        import pickle
+        r = moreflow.Retargeter(self.path("flow"))
+        t1 = r.retarget(self.f.clip, condition="root-vel", guidance=2.0)
+        qpos = t1.qpos
+        t1.save(self.path("py.pkl"))  # .pkl: the gmr layout by default
+        t1.save(self.path("py-gmr.npz"), layout="gmr")
+        t1.save(self.path("py-bm.csv"), layout="beyondmimic")
+        with open(self.path("py.pkl"), "rb") as f:
+            g = pickle.load(f)
+        self.assertEqual(list(g), ["fps", "root_pos", "root_rot", "dof_pos", "local_body_pos", "link_body_list"])
+        self.assertEqual(g["fps"], int(t1.fps))
+        np.testing.assert_array_equal(g["root_pos"], qpos[:, :3])
+        np.testing.assert_array_equal(g["root_rot"], qpos[:, [4, 5, 6, 3]])  # x y z w
+        np.testing.assert_array_equal(g["dof_pos"], qpos[:, 7:])
+        self.assertEqual(g["link_body_list"], self.robot.body_names)
+        z = np.load(self.path("py-gmr.npz"))
+        for k in ["root_pos", "root_rot", "dof_pos", "local_body_pos"]:
+            np.testing.assert_array_equal(z[k], g[k])
+        c = np.loadtxt(self.path("py-bm.csv"), delimiter=",")
+        np.testing.assert_array_equal(c[:, :3], qpos[:, :3])
+        np.testing.assert_array_equal(c[:, [6, 3, 4, 5]], qpos[:, 3:7])
+        np.testing.assert_array_equal(c[:, 7:], qpos[:, 7:])
+        with self.assertRaisesRegex(ValueError, "expected moreflow, gmr or beyondmimic"):
+            t1.save(self.path("x.npz"), layout="amass")
+        cli("retarget", "--model", self.path("flow"), "--input", self.f.clip, "--condition", "root-vel",
+            "--guidance", "2", "--out", self.path("cli.pkl"))
+        self.assertEqual(read(self.path("py.pkl")), read(self.path("cli.pkl")))
+        cli("retarget", "--model", self.path("flow"), "--input", self.f.clip, "--condition", "root-vel",
+            "--guidance", "2", "--out", self.path("cli-bm.csv"), "--layout", "beyondmimic")
+        self.assertEqual(read(self.path("py-bm.csv")), read(self.path("cli-bm.csv")))
+        out = self.path("export-gmr")
+        cli("export", self.path("sh.mfd"), "--motions", out, "--layout", "gmr", "--split", "target")
+        d = moreflow.Dataset(self.path("sh.mfd"))
+        clip = d.clips("target")[0]
+        with open(os.path.join(out, clip["name"] + ".pkl"), "rb") as f:
+            np.testing.assert_array_equal(pickle.load(f)["dof_pos"], d.motion(clip["index"]).qpos[:, 7:])
+
     def test_export_motions_npz(self):
         out = self.path("export-npz")
         cli("export", self.path("sh.mfd"), "--motions", out, "--motions-npz", "--split", "target")
