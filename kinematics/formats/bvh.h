@@ -111,7 +111,7 @@ struct BvhUpAxisGuess {
   double travel_y = 0, travel_z = 0;  // rule 2, file units
   int frames = 0;                     // frames looked at (0: the rest pose)
   int rule = 1;                       // the rule that decided: 1, 2 or 3
-  std::string describe() const;       // "y (posed extent y 171.3, z 40.2 units, median of 64 frames)"
+  std::string describe() const;       // "y (posed extent y 132.8, z 53.7 units, median of 64 frames)"
 };
 BvhUpAxisGuess infer_bvh_up_axis(const Bvh& bvh);
 
