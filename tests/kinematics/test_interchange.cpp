@@ -40,14 +40,14 @@ using mf::test::contains;
 
 namespace {
 
-std::string read_text(const std::string& path) {
+std::string file_bytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   std::ostringstream s;
   s << in.rdbuf();
   return s.str();
 }
 
-std::string to_hex(const std::string& b) {
+std::string hex_of(const std::string& b) {
   static const char* d = "0123456789abcdef";
   std::string h;
   for (unsigned char c : b) h += d[c >> 4], h += d[c & 15];
@@ -117,12 +117,12 @@ TEST_CASE("pickle: the bytes equal CPython's protocol-3 pickle (no memo) of the 
   d.add_array("a0", &a0, {});
   d.add_array("a2", a2, {2, 3});
   d.add_array("a4", a4, {1, 1, 1, 2});
-  CHECK(to_hex(d.bytes()) == golden);
+  CHECK(hex_of(d.bytes()) == golden);
   // one key: SETITEM, not MARK ... SETITEMS (as CPython); an empty dict
   PickleDict one;
   one.add_none("k");
-  CHECK(to_hex(one.bytes()) == "80037d58010000006b4e732e");
-  CHECK(to_hex(PickleDict{}.bytes()) == "80037d2e");
+  CHECK(hex_of(one.bytes()) == "80037d58010000006b4e732e");
+  CHECK(hex_of(PickleDict{}.bytes()) == "80037d2e");
   // misuse throws naming what
   CHECK_THROWS_WITH_AS(d.add_none("fps"), doctest::Contains("duplicate key 'fps'"), std::invalid_argument);
   CHECK_THROWS_WITH_AS(d.add_string("bad", "\xff"), doctest::Contains("invalid UTF-8"), std::invalid_argument);
@@ -168,7 +168,7 @@ TEST_CASE("robot layouts: the BeyondMimic CSV is x y z, qx qy qz qw, joints per 
   const std::string path = dir.file("walk.csv");
   write_robot_motion(path, robot, m, RobotLayout::BeyondMimic);
   // the rows, parsed here: no header, nq fields, the quaternion moved to x y z w
-  std::istringstream text(read_text(path));
+  std::istringstream text(file_bytes(path));
   std::string line;
   int t = 0;
   while (std::getline(text, line)) {
@@ -210,7 +210,7 @@ TEST_CASE("robot layouts: GMR .pkl / .npz and BeyondMimic .csv load in Python as
   write_robot_motion(dir.file("g.npz"), robot, m, RobotLayout::Gmr);
   write_robot_motion(dir.file("b.csv"), robot, m, RobotLayout::BeyondMimic);
   write_robot_motion(dir.file("b.npz"), robot, m, RobotLayout::BeyondMimic);
-  CHECK(read_text(dir.file("b.npz")) == read_text(dir.file("m.npz")));  // BeyondMimic's arrays are the moreflow schema's
+  CHECK(file_bytes(dir.file("b.npz")) == file_bytes(dir.file("m.npz")));  // BeyondMimic's arrays are the moreflow schema's
   Motion m2 = m;
   m2.fps = 29.97;  // a rate that is not a whole number stays a float
   write_robot_motion(dir.file("f.pkl"), robot, m2, RobotLayout::Gmr);
@@ -282,7 +282,7 @@ print("ok")
     MESSAGE("skipped: NumPy is missing from /usr/bin/python3");
     return;
   }
-  INFO(read_text(dir.file("out.txt")));
+  INFO(file_bytes(dir.file("out.txt")));
   CHECK(code == 0);
 }
 
@@ -374,7 +374,7 @@ struct Convention {
   Eigen::Quaterniond rest_frame;   // A: every joint's file frame = reference frame * A (LAFAN1: legs along +X)
 };
 
-std::vector<FileJoint> named(const std::vector<std::pair<std::string, std::string>>& name_parent,
+std::vector<FileJoint> file_joints(const std::vector<std::pair<std::string, std::string>>& name_parent,
                              const std::map<std::string, int>& ref) {
   std::vector<FileJoint> out;
   for (const auto& [n, p] : name_parent) {
@@ -387,9 +387,9 @@ std::vector<FileJoint> named(const std::vector<std::pair<std::string, std::strin
   return out;
 }
 
-Convention bandai() {
+Convention bandai_convention() {
   Convention c;
-  c.joints = named({{"Hips", ""}, {"Spine", "Hips"}, {"Chest", "Spine"}, {"Neck", "Chest"}, {"Head", "Neck"},
+  c.joints = file_joints({{"Hips", ""}, {"Spine", "Hips"}, {"Chest", "Spine"}, {"Neck", "Chest"}, {"Head", "Neck"},
                     {"Shoulder_L", "Chest"}, {"UpperArm_L", "Shoulder_L"}, {"LowerArm_L", "UpperArm_L"}, {"Hand_L", "LowerArm_L"},
                     {"Shoulder_R", "Chest"}, {"UpperArm_R", "Shoulder_R"}, {"LowerArm_R", "UpperArm_R"}, {"Hand_R", "LowerArm_R"},
                     {"UpperLeg_L", "Hips"}, {"LowerLeg_L", "UpperLeg_L"}, {"Foot_L", "LowerLeg_L"}, {"Toes_L", "Foot_L"},
@@ -406,9 +406,9 @@ Convention bandai() {
 // LAFAN1 (ubisoft-laforge-animation-dataset): 22 joints, legs first, Spine/Spine1/Spine2, every
 // joint with 6 channels (Zrotation Yrotation Xrotation), centimetres, Y up, 30 fps, and bones
 // along the joints' local X, so that the zero-rotation pose lies on its side.
-Convention lafan1() {
+Convention lafan1_convention() {
   Convention c;
-  c.joints = named({{"Hips", ""}, {"LeftUpLeg", "Hips"}, {"LeftLeg", "LeftUpLeg"}, {"LeftFoot", "LeftLeg"}, {"LeftToe", "LeftFoot"},
+  c.joints = file_joints({{"Hips", ""}, {"LeftUpLeg", "Hips"}, {"LeftLeg", "LeftUpLeg"}, {"LeftFoot", "LeftLeg"}, {"LeftToe", "LeftFoot"},
                     {"RightUpLeg", "Hips"}, {"RightLeg", "RightUpLeg"}, {"RightFoot", "RightLeg"}, {"RightToe", "RightFoot"},
                     {"Spine", "Hips"}, {"Spine1", "Spine"}, {"Spine2", "Spine1"}, {"Neck", "Spine2"}, {"Head", "Neck"},
                     {"LeftShoulder", "Spine2"}, {"LeftArm", "LeftShoulder"}, {"LeftForeArm", "LeftArm"}, {"LeftHand", "LeftForeArm"},
@@ -427,9 +427,9 @@ Convention lafan1() {
 // The CMU conversions (cgspeed): LHipJoint/RHipJoint, LowerBack, Neck1 between the joints that
 // move, CMU ASF units (0.05644 m), Y up, 120 fps, rotations on every joint but positions on the
 // root only.
-Convention cmu() {
+Convention cmu_convention() {
   Convention c;
-  c.joints = named({{"Hips", ""}, {"LHipJoint", "Hips"}, {"LeftUpLeg", "LHipJoint"}, {"LeftLeg", "LeftUpLeg"},
+  c.joints = file_joints({{"Hips", ""}, {"LHipJoint", "Hips"}, {"LeftUpLeg", "LHipJoint"}, {"LeftLeg", "LeftUpLeg"},
                     {"LeftFoot", "LeftLeg"}, {"LeftToeBase", "LeftFoot"}, {"RHipJoint", "Hips"}, {"RightUpLeg", "RHipJoint"},
                     {"RightLeg", "RightUpLeg"}, {"RightFoot", "RightLeg"}, {"RightToeBase", "RightFoot"}, {"LowerBack", "Hips"},
                     {"Spine", "LowerBack"}, {"Spine1", "Spine"}, {"Neck", "Spine1"}, {"Neck1", "Neck"}, {"Head", "Neck1"},
@@ -446,8 +446,8 @@ Convention cmu() {
 }
 
 // A Z-up file in metres (Blender-style exports), Bandai's names, ZXY rotations.
-Convention z_up_metres() {
-  Convention c = bandai();
+Convention z_up_convention() {
+  Convention c = bandai_convention();
   c.metres_per_unit = 1.0, c.up = 'z', c.all_joints_have_positions = false, c.rotation_order = "ZXY";
   return c;
 }
@@ -582,10 +582,10 @@ TEST_CASE("bvh conventions: LAFAN1-, CMU-, Bandai-shaped and Z-up files load to 
     char up;
     const char* units_word;
   };
-  const Case cases[] = {{"bandai", bandai(), 0.01, 'y', "centimetres"},
-                        {"lafan1", lafan1(), 0.01, 'y', "centimetres"},
-                        {"cmu", cmu(), kCmuMetresPerUnit, 'y', "CMU units"},
-                        {"zup", z_up_metres(), 1.0, 'z', "metres"}};
+  const Case cases[] = {{"bandai", bandai_convention(), 0.01, 'y', "centimetres"},
+                        {"lafan1", lafan1_convention(), 0.01, 'y', "centimetres"},
+                        {"cmu", cmu_convention(), kCmuMetresPerUnit, 'y', "CMU units"},
+                        {"zup", z_up_convention(), 1.0, 'z', "metres"}};
   const double seconds = 1.0;
   std::vector<Eigen::Quaterniond> local;
   Eigen::Vector3d root;
@@ -638,7 +638,7 @@ TEST_CASE("bvh conventions: LAFAN1-, CMU-, Bandai-shaped and Z-up files load to 
 }
 
 TEST_CASE("bvh conventions: declared units and up axis override inference (options and spec fields)") {
-  const Convention conv = lafan1();
+  const Convention conv = lafan1_convention();
   const Bvh b = parse_bvh(write_convention(conv, 31), "lafan1.bvh");
   SkeletonOptions opt;
   opt.up_axis = "auto";
@@ -718,7 +718,7 @@ TEST_CASE("bvh conventions: the up-axis rules on the rest pose, the root traject
   CHECK(contains(g.describe(), "ambiguous"));
   // a human in inches (extent about 83) is no longer read as CMU units
   const Convention in = [] {
-    Convention c = bandai();
+    Convention c = bandai_convention();
     c.metres_per_unit = kInchMetres;
     return c;
   }();
