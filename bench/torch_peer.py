@@ -50,11 +50,30 @@ def run_ours(bench, suite, threads, repeats, args):
     return json.loads([l for l in out.splitlines() if l.startswith("{")][-1])
 
 
+# The tuned PyTorch set-up of issue #16, chosen per process: OpenBLAS's OpenMP build (Debian
+# libopenblas0-openmp, one OpenMP pool shared with ATen's instead of a second pthread pool),
+# ATen's AVX-512 kernels, tcmalloc (libtcmalloc-minimal4) preloaded. Each part is used only if
+# its package is installed; tuned_setup() says which were.
+OPENBLAS_OPENMP_DIR = "/usr/lib/x86_64-linux-gnu/openblas-openmp"
+TCMALLOC = "/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4"
+
+
+def tuned_setup():
+    return {"openblas_openmp": os.path.isdir(OPENBLAS_OPENMP_DIR), "tcmalloc": os.path.exists(TCMALLOC),
+            "aten_avx512": True}
+
+
 def run_torch_worker(script, threads, args):
     """`script --worker` with its best set-up: OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE removed from
-    its environment (OpenBLAS picks its native kernel), OMP_NUM_THREADS = threads; its JSON line."""
+    its environment (OpenBLAS picks its native kernel), OMP_NUM_THREADS = threads, and the tuned
+    set-up above; its JSON line."""
     env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")}
     env["OMP_NUM_THREADS"] = str(threads)
+    env["ATEN_CPU_CAPABILITY"] = "avx512"
+    if os.path.isdir(OPENBLAS_OPENMP_DIR):
+        env["LD_LIBRARY_PATH"] = OPENBLAS_OPENMP_DIR + (":" + env["LD_LIBRARY_PATH"] if env.get("LD_LIBRARY_PATH") else "")
+    if os.path.exists(TCMALLOC):
+        env["LD_PRELOAD"] = TCMALLOC + (" " + env["LD_PRELOAD"] if env.get("LD_PRELOAD") else "")
     wcmd = [sys.executable, script, "--worker", "--threads", str(threads)] + args
     return json.loads(subprocess.run(wcmd, check=True, capture_output=True, text=True, env=env).stdout.splitlines()[-1])
 
@@ -82,7 +101,8 @@ def drive(args, script, suite, worker, ours_args, worker_args, summary):
         om, tm = statistics.median(ours), statistics.median(theirs)
         print(json.dumps(summary(threads, o, t, {"ours_ms": round(om, 3), "torch_ms": round(tm, 3),
                                                  "speedup": round(tm / om, 3), "ours_peak_rss_mb": max(ours_rss),
-                                                 "torch_peak_rss_mb": max(their_rss)})), flush=True)
+                                                 "torch_peak_rss_mb": max(their_rss),
+                                                 "torch_setup": tuned_setup(), "load": os.getloadavg()[0]})), flush=True)
 
 
 def time_steps(step, repeats):
