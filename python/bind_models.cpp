@@ -295,6 +295,11 @@ struct RetargetCall {
 // An .mfm retargets the clip's feature frames through the stream; Phi (non-null conditions)
 // is the input term's over the whole clip as one window.
 PyMotion retarget_with_file(const PyRetargeter& r, const kin::Motion& in, const RetargetCall& c) {
+  // the C library samples the most likely tokens and stitches in token space only: refuse what it would ignore
+  if (c.sample || c.candidates > 1 || c.stitch != "tokens")
+    throw std::invalid_argument("Retargeter.retarget: " + r.file->path +
+                                " is an .mfm model file, which retargets with the most likely tokens and token "
+                                "stitching only (sample, candidates and stitch need a train-flow run)");
   const auto& in_lc = r.input(c.reverse);
   const auto& out_lc = r.output(c.reverse);
   const Tensor f = kin::encode_motion(*in_lc->character, in, in_lc->contact);

@@ -356,6 +356,9 @@ class MoreflowTest(unittest.TestCase):
         m = r.retarget(self.f.clip)
         self.assertEqual(m.character.name, "small-humanoid")
         self.assertTrue(np.isfinite(m.qpos).all())
+        for kw in ({"sample": True}, {"candidates": 4, "condition": "root-vel"}, {"stitch": "crossfade"}):
+            with self.assertRaisesRegex(ValueError, "most likely tokens and token stitching only"):
+                r.retarget(self.f.clip, **kw)  # what the C library cannot do is refused, not ignored
         feats = self.human.encode_features(self.human.read_motion(self.f.clip, fps=f.fps))
         out = f.retarget_frames(feats[:f.window])
         self.assertEqual(out.shape, (f.window, 111))
