@@ -9,7 +9,7 @@ find_path(MF_XXHASH_INCLUDE_DIR xxhash.h REQUIRED)
 find_library(MF_XXHASH_LIBRARY NAMES xxhash REQUIRED)
 
 add_library(mf_core STATIC
-  pool.cpp tensor.cpp autograd.cpp parallel.cpp version.cpp binary_io.cpp kernels/isa.cpp
+  pool.cpp tensor.cpp autograd.cpp parallel.cpp version.cpp binary_io.cpp precision.cpp kernels/isa.cpp
   kernels/guided_posterior.cpp kernels/crossfade.cpp
   ${MF_CORE_OPS} ${MF_CORE_KERNEL_DISPATCH})
 if(MF_FUZZ_COVERAGE_FLAGS)  # MF_FUZZ (root CMakeLists.txt): the framed-file parser the binary fuzz targets reach first
@@ -22,4 +22,20 @@ target_compile_definitions(mf_core PRIVATE MF_VERSION="${PROJECT_VERSION}")
 target_link_libraries(mf_core PUBLIC OpenMP::OpenMP_CXX)
 if(MF_CORE_ISA_KERNELS)
   mf_add_multi_isa_sources(mf_core ${MF_CORE_ISA_KERNELS})
+endif()
+
+# The bf16 GEMM kernels (AVX512_BF16, vdpbf16ps): one translation unit with its own -m flags, never
+# in a unity batch; chosen at run time only where cpuid reports AVX512_BF16 (gemm_dispatch.cpp).
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag(-mavx512bf16 MF_COMPILER_HAS_AVX512BF16)
+if(MF_COMPILER_HAS_AVX512BF16)
+  add_library(mf_core_bf16 OBJECT kernels/bf16_gemm.cpp)
+  set_target_properties(mf_core_bf16 PROPERTIES POSITION_INDEPENDENT_CODE ON UNITY_BUILD OFF)
+  target_compile_options(mf_core_bf16 PRIVATE -mavx512f -mavx512vl -mavx512bw -mavx512dq -mavx512bf16 -mavx2
+                         -mfma -fno-semantic-interposition)
+  target_include_directories(mf_core_bf16 PRIVATE ${PROJECT_SOURCE_DIR})
+  target_sources(mf_core PRIVATE $<TARGET_OBJECTS:mf_core_bf16>)
+  target_compile_definitions(mf_core PRIVATE MF_HAVE_BF16_GEMM=1)
+else()
+  target_compile_definitions(mf_core PRIVATE MF_HAVE_BF16_GEMM=0)
 endif()

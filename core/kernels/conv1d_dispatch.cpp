@@ -1,6 +1,8 @@
 // conv1d (im2col + GEMM, chunked over samples) and nearest x2 upsampling kernels; see
 // core/kernels/conv1d.h for the method, the layouts and why. Compiled once: the arithmetic is in
-// mf::gemm, which dispatches on the ISA itself; the loops here are copies, permutes and sums.
+// mf::gemm, which dispatches on the ISA itself; the loops here are copies, permutes and sums. The
+// three GEMMs (forward, input and weight gradients) go through layer_gemm: fp32, or bf16 operands
+// with fp32 accumulation under a bf16 layer precision (core/precision.h).
 #include "core/kernels/conv1d.h"
 
 #include <algorithm>
@@ -147,7 +149,7 @@ void conv1d_forward(T* y, const T* x, const T* w, const T* bias, const Conv1dGeo
     const T* B = im2col_chunk(ws.col, x, g, n0, nb);
     // With one sample per chunk the rows block's layout [C_out, To] is y[n0]'s: write there directly.
     T* Y = nb == 1 ? y + n0 * Co * To : ws.rows;
-    gemm(false, false, Co, cols, CK, T(1), w, CK, B, cols, T(0), Y, cols);
+    layer_gemm(false, false, Co, cols, CK, T(1), w, CK, B, cols, T(0), Y, cols);
     // y[n0 + n, co, :] = Y[co, n*To : (n+1)*To] + bias[co]
     parallel_for(Co, worth_parallel(Co * cols), [&](int64_t co) {
       const T b = bias ? bias[co] : T(0);
@@ -171,11 +173,11 @@ void conv1d_backward_input(T* dx, const T* dy, const T* w, const Conv1dGeometry&
     const T* DY = channel_major_dy(ws.rows, dy, g, n0, nb);
     if (is_pointwise(g) && nb == 1) {
       // dx[n0] [C_in, T] += w^T [C_in, C_out] · dy[n0] [C_out, T]
-      gemm(true, false, g.in_channels, cols, Co, T(1), w, CK, DY, cols, T(1), dx + n0 * g.in_channels * g.in_length,
+      layer_gemm(true, false, g.in_channels, cols, Co, T(1), w, CK, DY, cols, T(1), dx + n0 * g.in_channels * g.in_length,
            cols);
     } else {
       // col [C_in*K, cols] = w^T · dy chunk, then scatter-add into dx
-      gemm(true, false, CK, cols, Co, T(1), w, CK, DY, cols, T(0), ws.col, cols);
+      layer_gemm(true, false, CK, cols, Co, T(1), w, CK, DY, cols, T(0), ws.col, cols);
       conv1d_col2im(dx, ws.col, g, n0, nb);
     }
   });
@@ -202,7 +204,7 @@ void conv1d_backward_weight(T* dw, T* dbias, const T* dy, const T* x, const Conv
     const T* DY = channel_major_dy(ws.rows, dy, g, n0, nb);
     const T* B = im2col_chunk(ws.col, x, g, n0, nb);
     // dw [C_out, C_in*K] += dy chunk [C_out, cols] · col^T; chunks accumulate in sample order.
-    gemm(false, true, Co, CK, cols, T(1), DY, cols, B, cols, T(1), dw, CK);
+    layer_gemm(false, true, Co, CK, cols, T(1), DY, cols, B, cols, T(1), dw, CK);
   });
 }
 

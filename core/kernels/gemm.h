@@ -72,6 +72,73 @@ namespace isa_avx512 { extern const SgemmIsaKernels kSgemmKernels; }
 // OpenMP region: callers with their own threading (vq/fast_infer.cpp, infer/engine.cpp) use it.
 const SgemmIsaKernels& sgemm_isa_kernels();
 
+// ---- bf16 operands, fp32 accumulation (core/kernels/bf16_gemm.cpp, AVX512_BF16 only) ----
+// Precision of a float GEMM: Fp32 (the default, everything above) or Bf16: op(A) and op(B) are
+// rounded to bfloat16 (round to nearest even, denormals to zero) while being packed, products
+// are accumulated in fp32 by vdpbf16ps (two k per instruction), alpha / beta / bias / ReLU are
+// applied in fp32 as for Fp32. Bf16 runs only where bf16_gemm_available(); elsewhere a Bf16 call
+// is the Fp32 call (a machine without AVX512_BF16 keeps fp32). Same blocking over K for any
+// thread count, so results are bit-identical for 1 and 2 threads, as for Fp32.
+enum class Precision : int { Fp32 = 0, Bf16 = 1 };
+const char* precision_name(Precision p);  // "fp32", "bf16"
+// Parses "fp32" / "bf16"; throws std::invalid_argument naming the accepted values.
+Precision parse_precision(const char* name);
+// True when the CPU reports AVX512_BF16 (cpuid 7.1 EAX bit 5), the OS saves the ZMM state and the
+// active kernel set is avx512 (MOREFLOW_ISA=avx2 or scalar turns bf16 off too).
+bool bf16_gemm_available();
+
+void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
+          int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc, Precision precision);
+void gemm_ex(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
+             int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc,
+             Epilogue epilogue, const float* bias, Precision precision);
+
+// The GEMM of the linear and conv1d layers: the float version uses layer_precision()
+// (core/precision.h, fp32 unless a training or inference run asked for bf16); the double
+// version is the double gemm (gradient checks).
+void layer_gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
+                int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc,
+                Epilogue epilogue = Epilogue::None, const float* bias = nullptr);
+void layer_gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, double alpha, const double* A,
+                int64_t lda, const double* B, int64_t ldb, double beta, double* C, int64_t ldc);
+
+// Scalar reference conversion float -> bfloat16 bits: round to nearest even; a denormal input
+// gives a signed zero (DAZ, as vcvtneps2bf16 and vdpbf16ps treat denormals); NaN stays a quiet
+// NaN with its sign; +-Inf stays +-Inf; an overflow rounds to +-Inf.
+uint16_t bf16_from_float(float x);
+float float_from_bf16(uint16_t b);
+// The bf16 kernels' own vector conversion of x[0:n] into y (for the test against bf16_from_float);
+// false (y untouched) when bf16_gemm_available() is false.
+bool bf16_convert_vector(const float* x, int64_t n, uint16_t* y);
+// dot-product-throughput probe of the bf16 kernels (12 independent vdpbf16ps chains): flops done
+// (2 per bf16 pair, 4 per fp32 lane per instruction); 0 when bf16 is unavailable.
+int64_t bf16_dot_peak_probe(int64_t iterations, float* sink);
+
+// Scalar reference of the Bf16 GEMM: operands rounded by bf16_from_float, products summed in fp32
+// with k ascending, C = alpha*sum + beta*C (beta == 0 does not read C). The fast kernel does the
+// same math but sums each k pair inside vdpbf16ps (odd k then even k) and K blocks into C.
+void gemm_bf16_reference(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                         const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
+                         int64_t ldc);
+
+// The bf16 kernel table (core/kernels/bf16_gemm.cpp; null when not built or not available).
+// Packed layouts pair consecutive k: A block -> ceil(mc/mr) panels [ceil(kc/2)][mr][2], B block
+// -> ceil(nc/nr) panels [ceil(kc/2)][nr][2] (bf16 bits; for odd kc the last pair's second
+// element is 0; rows / columns past mc / nc are 0).
+struct Bf16GemmKernels {
+  int64_t mr, nr;      // register tile
+  int64_t mc, kc, nc;  // cache blocks (elements); kc fixes the K-summation order
+  void (*pack_a)(bool trans_a, const float* A, int64_t lda, int64_t mc, int64_t kc, uint16_t* pa);
+  void (*pack_b)(bool trans_b, const float* B, int64_t ldb, int64_t kc, int64_t nc, uint16_t* pb);
+  // C[0:mc, 0:nc] = epi(alpha * pa pb + beta C) as SgemmIsaKernels::macro_kernel
+  void (*macro_kernel)(int64_t mc, int64_t nc, int64_t kc, const uint16_t* pa, const uint16_t* pb,
+                       float* C, int64_t ldc, float alpha, float beta, const float* bias, int relu);
+  void (*convert)(const float* x, int64_t n, uint16_t* y);
+  int64_t (*dot_peak)(int64_t iterations, float* sink);
+};
+namespace isa_avx512bf16 { extern const Bf16GemmKernels kBf16GemmKernels; }
+const Bf16GemmKernels* bf16_gemm_kernels();
+
 // Naive triple loop (the reference the fast kernels are tested against).
 template <class T>
 void gemm_reference(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, T alpha, const T* A,

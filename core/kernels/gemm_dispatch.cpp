@@ -19,18 +19,25 @@
 //
 // Buffers are thread_local, 64-byte aligned and only grow, so steady-state calls do not allocate.
 // The double gemm is a plain row-parallel loop (gradient checks only).
+//
+// Precision::Bf16 (bf16_gemm_available() only) runs the same loop nest over the bf16 kernel
+// table (core/kernels/bf16_gemm.cpp): the packing converts to bf16, panels hold k pairs. It has no
+// direct path: every size is packed (the conversion is the packing), on one thread below the same
+// parallel threshold.
 #include "core/kernels/gemm.h"
 
 #include <omp.h>
 
 #include <algorithm>
 #include <cstdlib>
+#include <cstring>
 #include <new>
 #include <stdexcept>
 #include <string>
 
 #include "core/kernels/isa.h"
 #include "core/parallel.h"
+#include "core/precision.h"
 
 namespace mf {
 
@@ -50,6 +57,21 @@ constexpr int64_t kParallelMinWork = int64_t{96} * 96 * 96;
 
 int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
 int64_t round_up(int64_t a, int64_t b) { return ceil_div(a, b) * b; }
+
+// What the loop nest needs to know of a kernel table: the packed element type and the length of
+// a k panel row count (fp32: kc floats; bf16: kc rounded up to whole k pairs).
+template <class Kern>
+struct PackedTraits;
+template <>
+struct PackedTraits<SgemmIsaKernels> {
+  using Elem = float;
+  static int64_t panel_k(int64_t kc) { return kc; }
+};
+template <>
+struct PackedTraits<Bf16GemmKernels> {
+  using Elem = uint16_t;
+  static int64_t panel_k(int64_t kc) { return round_up(kc, 2); }
+};
 
 
 // A growable 64-byte-aligned float buffer; grows to the largest request seen, never shrinks.
@@ -71,8 +93,15 @@ struct ScratchBuffer {
   }
   ~ScratchBuffer() { std::free(data); }
 };
-thread_local ScratchBuffer t_packed_a;  // [mc/mr][kc][mr], this thread's A block
-thread_local ScratchBuffer t_packed_b;  // [nc/nr][kc][nr], this thread's B block
+thread_local ScratchBuffer t_packed_a;  // [mc/mr][kc][mr], this thread's A block (bf16: [kc/2][mr][2])
+thread_local ScratchBuffer t_packed_b;  // [nc/nr][kc][nr], this thread's B block (bf16: [kc/2][nr][2])
+
+// The buffer as `elems` packed elements (float, or bf16 bits two per float slot).
+template <class E>
+E* reserve_elems(ScratchBuffer& buf, int64_t elems) {
+  const size_t floats = static_cast<size_t>((elems * static_cast<int64_t>(sizeof(E)) + 3) / 4);
+  return reinterpret_cast<E*>(buf.reserve(floats));
+}
 thread_local ScratchBuffer t_direct_b;  // [K][N], op(B) made row-major for the direct kernel
 
 [[noreturn]] void throw_arg(const char* fn, const std::string& what) {
@@ -129,8 +158,10 @@ void sgemm_direct(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int6
   kern.direct(ta, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, bias, relu ? 1 : 0);
 }
 
-// The packed path (loop nest in the file comment) on nt threads.
-void sgemm_packed(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int64_t N, int64_t K, float alpha,
+// The packed path (loop nest in the file comment) on nt threads; Kern is SgemmIsaKernels or
+// Bf16GemmKernels.
+template <class Kern>
+void sgemm_packed(const Kern& kern, bool ta, bool tb, int64_t M, int64_t N, int64_t K, float alpha,
                   const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc,
                   const float* bias, bool relu, int nt) {
   const int64_t MR = kern.mr, NR = kern.nr;
@@ -138,7 +169,8 @@ void sgemm_packed(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int6
   const int64_t k_blocks = ceil_div(K, kern.kc);
   const int64_t kc_max = ceil_div(K, k_blocks);
   const int64_t nc_max = std::min(round_up(N, NR), round_up(kern.nc, NR));
-  const int64_t b_block_floats = kc_max * nc_max;
+  using Elem = typename PackedTraits<Kern>::Elem;
+  const int64_t b_block_elems = PackedTraits<Kern>::panel_k(kc_max) * nc_max;
   // Rows to threads when there are enough row panels to balance, else column panels.
   const int64_t m_panels = ceil_div(M, MR);
   const bool split_rows = nt == 1 || m_panels >= 4 * nt || m_panels >= ceil_div(std::min(N, nc_max), NR);
@@ -155,8 +187,8 @@ void sgemm_packed(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int6
     }
     const int64_t m_blocks = std::max<int64_t>(1, ceil_div(m1 - m0, kern.mc));
     const int64_t mc_max = round_up(std::max<int64_t>(1, ceil_div(m1 - m0, m_blocks)), MR);
-    float* packed_a = t_packed_a.reserve(static_cast<size_t>(mc_max * kc_max));
-    float* pb = t_packed_b.reserve(static_cast<size_t>(b_block_floats));
+    Elem* packed_a = reserve_elems<Elem>(t_packed_a, mc_max * PackedTraits<Kern>::panel_k(kc_max));
+    Elem* pb = reserve_elems<Elem>(t_packed_b, b_block_elems);
     for (int64_t jc = 0; jc < N; jc += nc_max) {
       const int64_t nc = std::min(nc_max, N - jc);
       const int64_t n_panels = ceil_div(nc, NR);
@@ -169,12 +201,13 @@ void sgemm_packed(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int6
       for (int64_t kb = 0; kb < k_blocks; ++kb) {
         const int64_t pc = kb * kc_max;
         const int64_t kc = std::min(kc_max, K - pc);
+        const int64_t kp = PackedTraits<Kern>::panel_k(kc);  // k length of a packed panel
         // Pack the B panels this thread multiplies: the whole block (row split) or its own
         // panels (column split), into its own buffer.
         if (q1 > q0) {
           const int64_t j = jc + q0 * NR;
           const float* b_origin = tb ? B + j * ldb + pc : B + pc * ldb + j;
-          kern.pack_b(tb, b_origin, ldb, kc, std::min(nc, q1 * NR) - q0 * NR, pb + q0 * kc * NR);
+          kern.pack_b(tb, b_origin, ldb, kc, std::min(nc, q1 * NR) - q0 * NR, pb + q0 * kp * NR);
         }
         const float beta_k = kb == 0 ? beta : 1.0f;
         const bool last_k = kb + 1 == k_blocks;
@@ -185,7 +218,7 @@ void sgemm_packed(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int6
           const int64_t mc = std::min(mc_max, m1 - ic);
           const float* a_origin = ta ? A + pc * lda + ic : A + ic * lda + pc;
           kern.pack_a(ta, a_origin, lda, mc, kc, packed_a);
-          kern.macro_kernel(mc, cols, kc, packed_a, pb + q0 * kc * NR, C + ic * ldc + jc + col0, ldc, alpha, beta_k,
+          kern.macro_kernel(mc, cols, kc, packed_a, pb + q0 * kp * NR, C + ic * ldc + jc + col0, ldc, alpha, beta_k,
                             bias_k, last_k && relu ? 1 : 0);
         }
       }
@@ -201,15 +234,22 @@ void sgemm_packed(const SgemmIsaKernels& kern, bool ta, bool tb, int64_t M, int6
 
 void sgemm(const char* fn, bool ta, bool tb, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
            int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc, const float* bias,
-           bool relu) {
+           bool relu, Precision precision = Precision::Fp32) {
   check_gemm_args(fn, ta, tb, M, N, K, A, lda, B, ldb, C, ldc);
   if (M == 0 || N == 0) return;
   if (K == 0 || alpha == 0.0f) {
     scale_c_epilogue(M, N, beta, C, ldc, bias, relu);
     return;
   }
-  const SgemmIsaKernels& kern = sgemm_isa_kernels();
   const int64_t work = M * N * K;
+  if (precision == Precision::Bf16) {
+    if (const Bf16GemmKernels* bk = bf16_gemm_kernels()) {
+      const int nt = (work < kParallelMinWork || omp_in_parallel()) ? 1 : num_threads();
+      sgemm_packed(*bk, ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, bias, relu, nt);
+      return;
+    }
+  }
+  const SgemmIsaKernels& kern = sgemm_isa_kernels();
   if (work <= kDirectMaxWork) {
     sgemm_direct(kern, ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, bias, relu);
     return;
@@ -261,6 +301,99 @@ void gemm_ex(bool ta, bool tb, int64_t M, int64_t N, int64_t K, float alpha, con
     throw_arg("gemm_ex", "epilogue Bias/BiasRelu needs a bias [N] (got null)");
   sgemm("gemm_ex", ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, ep == Epilogue::None ? nullptr : bias,
         ep == Epilogue::BiasRelu);
+}
+
+void gemm(bool ta, bool tb, int64_t M, int64_t N, int64_t K, float alpha, const float* A, int64_t lda,
+          const float* B, int64_t ldb, float beta, float* C, int64_t ldc, Precision precision) {
+  sgemm("gemm", ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, nullptr, false, precision);
+}
+
+void gemm_ex(bool ta, bool tb, int64_t M, int64_t N, int64_t K, float alpha, const float* A, int64_t lda,
+             const float* B, int64_t ldb, float beta, float* C, int64_t ldc, Epilogue ep, const float* bias,
+             Precision precision) {
+  if (ep != Epilogue::None && ep != Epilogue::Bias && ep != Epilogue::BiasRelu)
+    throw_arg("gemm_ex", "unknown epilogue " + std::to_string(static_cast<int>(ep)));
+  if (ep != Epilogue::None && bias == nullptr && N > 0)
+    throw_arg("gemm_ex", "epilogue Bias/BiasRelu needs a bias [N] (got null)");
+  sgemm("gemm_ex", ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, ep == Epilogue::None ? nullptr : bias,
+        ep == Epilogue::BiasRelu, precision);
+}
+
+void layer_gemm(bool ta, bool tb, int64_t M, int64_t N, int64_t K, float alpha, const float* A, int64_t lda,
+                const float* B, int64_t ldb, float beta, float* C, int64_t ldc, Epilogue ep, const float* bias) {
+  const Precision p = layer_precision();
+  if (p == Precision::Fp32 && ep == Epilogue::None) {
+    gemm(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);  // exactly the fp32 call as before
+    return;
+  }
+  gemm_ex(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc, ep, bias, p);
+}
+
+void layer_gemm(bool ta, bool tb, int64_t M, int64_t N, int64_t K, double alpha, const double* A, int64_t lda,
+                const double* B, int64_t ldb, double beta, double* C, int64_t ldc) {
+  gemm(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+}
+
+const char* precision_name(Precision p) { return p == Precision::Bf16 ? "bf16" : "fp32"; }
+
+Precision parse_precision(const char* name) {
+  const std::string n = name ? name : "";
+  if (n == "fp32") return Precision::Fp32;
+  if (n == "bf16") return Precision::Bf16;
+  throw std::invalid_argument("unknown precision '" + n + "' (expected fp32 or bf16)");
+}
+
+const Bf16GemmKernels* bf16_gemm_kernels() {
+#if MF_HAVE_BF16_GEMM
+  if (active_isa() == Isa::Avx512 && cpu_has_avx512_bf16()) return &isa_avx512bf16::kBf16GemmKernels;
+#endif
+  return nullptr;
+}
+
+bool bf16_gemm_available() { return bf16_gemm_kernels() != nullptr; }
+
+uint16_t bf16_from_float(float x) {
+  uint32_t u;
+  std::memcpy(&u, &x, sizeof(u));
+  const uint32_t exponent = u & 0x7F800000u, mantissa = u & 0x007FFFFFu;
+  if (exponent == 0x7F800000u && mantissa != 0) return static_cast<uint16_t>((u >> 16) | 0x0040u);  // quiet NaN
+  if (exponent == 0) return static_cast<uint16_t>((u >> 16) & 0x8000u);  // zero or denormal: signed zero
+  u += 0x7FFFu + ((u >> 16) & 1u);  // round to nearest even (an overflow carries into Inf)
+  return static_cast<uint16_t>(u >> 16);
+}
+
+float float_from_bf16(uint16_t b) {
+  const uint32_t u = static_cast<uint32_t>(b) << 16;
+  float x;
+  std::memcpy(&x, &u, sizeof(x));
+  return x;
+}
+
+bool bf16_convert_vector(const float* x, int64_t n, uint16_t* y) {
+  const Bf16GemmKernels* k = bf16_gemm_kernels();
+  if (!k) return false;
+  k->convert(x, n, y);
+  return true;
+}
+
+int64_t bf16_dot_peak_probe(int64_t iterations, float* sink) {
+  const Bf16GemmKernels* k = bf16_gemm_kernels();
+  return k ? k->dot_peak(iterations, sink) : 0;
+}
+
+void gemm_bf16_reference(bool ta, bool tb, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
+                         int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
+  auto round = [](float v) { return float_from_bf16(bf16_from_float(v)); };
+  for (int64_t i = 0; i < M; ++i)
+    for (int64_t j = 0; j < N; ++j) {
+      float acc = 0.0f;
+      for (int64_t k = 0; k < K; ++k) {
+        const float a = round(ta ? A[k * lda + i] : A[i * lda + k]);
+        const float b = round(tb ? B[j * ldb + k] : B[k * ldb + j]);
+        acc += a * b;  // exact product (8 x 8 significant bits), one rounding in the add
+      }
+      C[i * ldc + j] = (beta == 0.0f ? 0.0f : beta * C[i * ldc + j]) + alpha * acc;
+    }
 }
 
 GemmBlocking gemm_blocking() {

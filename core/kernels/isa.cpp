@@ -70,6 +70,17 @@ Isa cpu_max_isa() {
 
 Isa active_isa() { return active_isa_ref(); }
 
+bool cpu_has_avx512_bf16() {
+  static const bool has = [] {
+    if (cpu_max_isa() != Isa::Avx512) return false;  // ZMM state and AVX-512 F/DQ/BW/VL checked there
+    unsigned int eax, ebx, ecx, edx;
+    if (!__get_cpuid_count(7, 0, &eax, &ebx, &ecx, &edx) || eax < 1) return false;  // max subleaf
+    if (!__get_cpuid_count(7, 1, &eax, &ebx, &ecx, &edx)) return false;
+    return (eax & (1u << 5)) != 0;
+  }();
+  return has;
+}
+
 const char* isa_name(Isa isa) {
   switch (isa) {
     case Isa::Scalar: return "scalar";

@@ -16,6 +16,9 @@ enum class Isa : int { Scalar = 0, Avx2 = 1, Avx512 = 2 };
 Isa active_isa();
 // The best level this CPU supports (cpuid + OS xsave state).
 Isa cpu_max_isa();
+// True when the CPU reports AVX512_BF16 (cpuid leaf 7 subleaf 1, EAX bit 5) and the OS saves the
+// ZMM state with AVX-512 F/DQ/BW/VL present (the bf16 GEMM kernels, core/kernels/bf16_gemm.cpp).
+bool cpu_has_avx512_bf16();
 // "scalar", "avx2", "avx512".
 const char* isa_name(Isa isa);
 // Parses a name as above; throws std::invalid_argument naming the accepted values.

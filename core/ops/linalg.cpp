@@ -101,10 +101,11 @@ void for_each_batch(int64_t batch, int64_t macs_per_item, const F& f) {
   }
 }
 
-// C[M, N] = op(A) op(B) + bias[n] (bias may be null). float: gemm_ex's bias epilogue.
+// C[M, N] = op(A) op(B) + bias[n] (bias may be null). float: gemm_ex's bias epilogue, in the layer
+// precision (core/precision.h; linear is a layer, matmul / bmm are not and stay fp32).
 void gemm_plus_bias(bool ta, bool tb, int64_t M, int64_t N, int64_t K, const float* A, int64_t lda, const float* B,
                     int64_t ldb, float* C, int64_t ldc, const float* bias) {
-  gemm_ex(ta, tb, M, N, K, 1.0f, A, lda, B, ldb, 0.0f, C, ldc, bias ? Epilogue::Bias : Epilogue::None, bias);
+  layer_gemm(ta, tb, M, N, K, 1.0f, A, lda, B, ldb, 0.0f, C, ldc, bias ? Epilogue::Bias : Epilogue::None, bias);
 }
 // double (gradient checks): gemm_ex is float-only, the bias is added after.
 void gemm_plus_bias(bool ta, bool tb, int64_t M, int64_t N, int64_t K, const double* A, int64_t lda,
@@ -289,9 +290,10 @@ BasicTensor<T> linear(const BasicTensor<T>& x_in, const BasicTensor<T>& w_in, co
       if (R == 0 || out == 0) return;
       if (in > 0) {
         // dx [R, in] += g [R, out] · W [out, in]
-        if (T* dx = grad_buffer(x)) gemm(false, vw.trans, R, in, out, T(1), gp, out, vw.data, vw.ld, T(1), dx, in);
+        // (both in the layer precision: bf16 operands, fp32 accumulation into the fp32 gradients)
+        if (T* dx = grad_buffer(x)) layer_gemm(false, vw.trans, R, in, out, T(1), gp, out, vw.data, vw.ld, T(1), dx, in);
         // dW [out, in] += g^T [out, R] · x [R, in]
-        if (T* dw = grad_buffer(w)) gemm(true, vx.trans, out, in, R, T(1), gp, out, vx.data, vx.ld, T(1), dw, in);
+        if (T* dw = grad_buffer(w)) layer_gemm(true, vx.trans, out, in, R, T(1), gp, out, vx.data, vx.ld, T(1), dw, in);
       }
       if (T* dbias = grad_buffer(bias)) add_column_sums(dbias, gp, R, out);
     });
