@@ -1,17 +1,16 @@
-// The process-wide layer precision (core/precision.h).
+// The per-thread layer precision (core/precision.h).
 #include "core/precision.h"
 
-#include <atomic>
 #include <stdexcept>
 
 namespace mf {
 namespace {
-std::atomic<int> g_layer_precision{static_cast<int>(Precision::Fp32)};
+thread_local Precision t_layer_precision = Precision::Fp32;
 }  // namespace
 
-Precision layer_precision() { return static_cast<Precision>(g_layer_precision.load(std::memory_order_relaxed)); }
+Precision layer_precision() { return t_layer_precision; }
 
-void set_layer_precision(Precision p) { g_layer_precision.store(static_cast<int>(p), std::memory_order_relaxed); }
+void set_layer_precision(Precision p) { t_layer_precision = p; }
 
 Precision effective_precision(Precision requested) {
   return requested == Precision::Bf16 && bf16_gemm_available() ? Precision::Bf16 : Precision::Fp32;

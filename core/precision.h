@@ -4,10 +4,12 @@
 // accumulates in fp32. Weights, gradients, optimizer state, reductions, attention matmuls, the
 // VQ nearest-code distances and every other op stay fp32 either way.
 //
-// One process-wide setting (not thread-local: a layer may run on any thread of a caller's pool,
-// and every thread must see the same mode, or results would depend on the thread count). Set it
-// through PrecisionScope around a training or inference run; not meant to change while another
-// thread is inside a layer.
+// A per-thread setting, read by the layer op on the thread that calls it (forward) or that runs
+// backward(): the GEMM then splits its work over the OpenMP pool itself, so the pool's threads
+// never read it and the result does not depend on the thread count. (No layer op runs inside an
+// OpenMP region today; one that did would see its worker thread's own setting, fp32.) Per thread
+// so that ranks run as threads of one process (nn/distributed.h ThreadCommunicator) each keep
+// their own scope. Set it through PrecisionScope around a training or inference run.
 #pragma once
 #include <string>
 
@@ -15,9 +17,9 @@
 
 namespace mf {
 
-// The precision layer_gemm uses now.
+// The precision layer_gemm uses now on this thread.
 Precision layer_precision();
-// Sets it. Bf16 on a machine without bf16_gemm_available() is stored as asked, and layer_gemm
+// Sets it for this thread. Bf16 on a machine without bf16_gemm_available() is stored as asked, and layer_gemm
 // then runs fp32 (see effective_precision).
 void set_layer_precision(Precision p);
 // What a request gives on this machine: Bf16 only where bf16_gemm_available(), else Fp32.

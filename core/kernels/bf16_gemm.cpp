@@ -219,25 +219,37 @@ void convert(const float* x, int64_t n, uint16_t* y) {
 }
 
 // iterations x 12 independent vdpbf16ps chains; flops = 2 per bf16 pair product-add, i.e. 4 per
-// fp32 lane per instruction. Inputs 1.0 and 0 keep the accumulators constant.
+// fp32 lane per instruction. Inputs (1, 1) and (0, 0) keep the accumulators constant. Named
+// variables, as fma_peak in isa_gemm.cpp: an array of accumulators was kept on the stack by GCC 12
+// (a third of the rate).
 int64_t dot_peak(int64_t iterations, float* sink) {
   const __m512bh x = (__m512bh)_mm512_set1_epi32(0x3F803F80);  // (1.0, 1.0)
   const __m512bh y = (__m512bh)_mm512_setzero_si512();         // (0, 0): a stays a
-  __m512 a[12];
-  for (int i = 0; i < 12; ++i) a[i] = _mm512_set1_ps(0.1f * static_cast<float>(i + 1));
+  __m512 a0 = _mm512_set1_ps(0.1f), a1 = _mm512_set1_ps(0.2f), a2 = _mm512_set1_ps(0.3f),
+         a3 = _mm512_set1_ps(0.4f), a4 = _mm512_set1_ps(0.5f), a5 = _mm512_set1_ps(0.6f),
+         a6 = _mm512_set1_ps(0.7f), a7 = _mm512_set1_ps(0.8f), a8 = _mm512_set1_ps(0.9f),
+         a9 = _mm512_set1_ps(1.0f), a10 = _mm512_set1_ps(1.1f), a11 = _mm512_set1_ps(1.2f);
   for (int64_t it = 0; it < iterations; ++it) {
-#pragma GCC unroll 12
-    for (int i = 0; i < 12; ++i) a[i] = _mm512_dpbf16_ps(a[i], x, y);
-    __asm__ volatile("" : "+v"(a[0]), "+v"(a[1]), "+v"(a[2]), "+v"(a[3]), "+v"(a[4]), "+v"(a[5]));
-    __asm__ volatile("" : "+v"(a[6]), "+v"(a[7]), "+v"(a[8]), "+v"(a[9]), "+v"(a[10]), "+v"(a[11]));
+    a0 = _mm512_dpbf16_ps(a0, x, y);
+    a1 = _mm512_dpbf16_ps(a1, x, y);
+    a2 = _mm512_dpbf16_ps(a2, x, y);
+    a3 = _mm512_dpbf16_ps(a3, x, y);
+    a4 = _mm512_dpbf16_ps(a4, x, y);
+    a5 = _mm512_dpbf16_ps(a5, x, y);
+    a6 = _mm512_dpbf16_ps(a6, x, y);
+    a7 = _mm512_dpbf16_ps(a7, x, y);
+    a8 = _mm512_dpbf16_ps(a8, x, y);
+    a9 = _mm512_dpbf16_ps(a9, x, y);
+    a10 = _mm512_dpbf16_ps(a10, x, y);
+    a11 = _mm512_dpbf16_ps(a11, x, y);
+    __asm__ volatile("" : "+v"(a0), "+v"(a1), "+v"(a2), "+v"(a3), "+v"(a4), "+v"(a5));
+    __asm__ volatile("" : "+v"(a6), "+v"(a7), "+v"(a8), "+v"(a9), "+v"(a10), "+v"(a11));
   }
-  __m512 s = _mm512_setzero_ps();
-  for (int i = 0; i < 12; ++i) s = _mm512_add_ps(s, a[i]);
-  alignas(64) float lanes_out[16];
-  _mm512_store_ps(lanes_out, s);
-  float t = 0.0f;
-  for (float v : lanes_out) t += v;
-  *sink += t;
+  const __m512 s = _mm512_add_ps(
+      _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(a0, a1), _mm512_add_ps(a2, a3)),
+                    _mm512_add_ps(_mm512_add_ps(a4, a5), _mm512_add_ps(a6, a7))),
+      _mm512_add_ps(_mm512_add_ps(a8, a9), _mm512_add_ps(a10, a11)));
+  *sink += _mm512_reduce_add_ps(s);
   return iterations * 12 * 4 * W;
 }
 

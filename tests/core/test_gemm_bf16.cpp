@@ -19,6 +19,7 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "core/kernels/conv1d.h"
@@ -383,6 +384,9 @@ TEST_CASE("precision: layer_gemm follows the layer precision; linear and conv1d 
   {
     PrecisionScope scope(Precision::Bf16);
     CHECK(layer_precision() == Precision::Bf16);
+    Precision other_thread = Precision::Bf16;
+    std::thread([&] { other_thread = layer_precision(); }).join();
+    CHECK(other_thread == Precision::Fp32);  // per thread: another thread keeps its own (the default)
     const Tensor y16 = linear(x, w, b);
     gemm_ex(false, true, 120, 50, 70, 1.0f, x.data(), 70, w.data(), 70, 0.0f, want.data(), 50, Epilogue::Bias,
             b.data(), Precision::Bf16);
