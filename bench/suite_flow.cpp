@@ -20,9 +20,11 @@
 #include <stdexcept>
 #include <string>
 
+#include "bench/precision_option.h"
 #include "bench/suite_registry.h"
 #include "bench/timing.h"
 #include "core/parallel.h"
+#include "core/precision.h"
 #include "flow/config.h"
 #include "flow/retarget.h"
 #include "flow/trainer.h"
@@ -78,7 +80,10 @@ int run_flow_train(const bench::Args& a) {
   const int64_t b = std::stoll(a.get("--batch", "0"));
   if (b > 0) cfg.train.batch = cfg.train.coupling_k = b;
   const FlowTrainData data = synthetic_data(4096, 512, 8, 6, 1, cfg.train.coupling_segments);
-  for (int threads : a.threads) {
+  const std::vector<Precision> precisions = bench::precisions_option(a, "flow-train");
+  for (int threads : a.threads)
+  for (Precision prec : precisions) {
+    const PrecisionScope precision_scope(prec);
     set_num_threads(threads);
     FlowTrainer tr(cfg, data);
     // validate: finite losses, and the loss goes down on a fixed repeated step
@@ -99,13 +104,14 @@ int run_flow_train(const bench::Args& a) {
     const double nn512 = coupling_ms(CouplingMethod::NearestNeighbour, 512, a.repeats);
     const double ot256 = coupling_ms(CouplingMethod::OptimalTransport, 256, a.repeats);
     if (a.json)
-      std::printf("{\"suite\":\"flow-train\",\"config\":\"%s\",\"threads\":%d,\"batch\":%lld,\"ours_ms\":%.3f,"
-                  "\"min_ms\":%.3f,\"peak_rss_mb\":%.1f,\"coupling_nn512_ms\":%.3f,\"coupling_ot256_ms\":%.3f}\n",
-                  config.c_str(), threads, (long long)cfg.train.batch, t.median_ms, t.min_ms, bench::peak_rss_mb(), nn512, ot256);
-    else
-      std::printf("flow-train %-6s threads %d batch %lld: %.2f ms/step (min %.2f), peak RSS %.0f MB; coupling nn k=512 "
-                  "%.3f ms, ot k=256 %.3f ms\n", config.c_str(), threads, (long long)cfg.train.batch, t.median_ms, t.min_ms,
+      std::printf("{\"suite\":\"flow-train\",\"config\":\"%s\",\"threads\":%d,\"precision\":\"%s\",\"batch\":%lld,"
+                  "\"ours_ms\":%.3f,\"min_ms\":%.3f,\"peak_rss_mb\":%.1f,\"coupling_nn512_ms\":%.3f,\"coupling_ot256_ms\":%.3f}\n",
+                  config.c_str(), threads, precision_name(prec), (long long)cfg.train.batch, t.median_ms, t.min_ms,
                   bench::peak_rss_mb(), nn512, ot256);
+    else
+      std::printf("flow-train %-6s threads %d %s batch %lld: %.2f ms/step (min %.2f), peak RSS %.0f MB; coupling nn k=512 "
+                  "%.3f ms, ot k=256 %.3f ms\n", config.c_str(), threads, precision_name(prec), (long long)cfg.train.batch,
+                  t.median_ms, t.min_ms, bench::peak_rss_mb(), nn512, ot256);
   }
   return 0;
 }

@@ -27,6 +27,12 @@
 //             openblas_set_num_threads. Keeping OpenBLAS's pthread pool out of this process
 //             also keeps it from spinning while our OpenMP pool is timed. Skipped (with a
 //             message) when moreflow-bench was built without MF_HAVE_OPENBLAS.
+// bf16 (Precision::Bf16: bf16 operands, fp32 accumulation, core/kernels/bf16_gemm.cpp) is timed in
+// the same rounds as a fourth implementation "moreflow-bf16" where bf16_gemm_available(): validated
+// first against the fp32 result within bf16's rounding bound ((2^-7 + 2^-16) sum_k |a b| per
+// element) and at every thread count bit for bit against its own 1-thread result; its peak_pct
+// relates to the bf16 dot-product peak (bf16_dot_peak_probe: vdpbf16ps, 4 flops per fp32 lane).
+// A "bf16_speedup" meta line gives its median GFLOP/s over fp32's, same run.
 // With --json every line is one JSON object: result lines
 //   {"suite":"gemm","case":"512x512x512","impl":"moreflow","threads":2,"median_ms":..,"min_ms":..,
 //    "max_ms":..,"gflops":..,"peak_pct":..,"cpu_ms":..}
@@ -151,6 +157,31 @@ void our_gemm(const GemmCase& c, const Operands& o, float* C) {
   mf::gemm(false, false, c.M, c.N, c.K, 1.0f, o.A.data(), c.K, o.B.data(), c.N, 0.0f, C, c.N);
 }
 
+void our_gemm_bf16(const GemmCase& c, const Operands& o, float* C) {
+  mf::gemm(false, false, c.M, c.N, c.K, 1.0f, o.A.data(), c.K, o.B.data(), c.N, 0.0f, C, c.N, mf::Precision::Bf16);
+}
+
+// The bf16 result against the fp32 one: |bf16 - fp32| <= (2^-7 + 2^-16) S + 1e-5 K with
+// S = |A| |B| (bf16 keeps 8 significant bits: 2^-8 per operand, 2^-7 + 2^-16 per product; the
+// last term covers both results' fp32 summation). "" when within, else what differs.
+std::string compare_bf16(const GemmCase& c, const Operands& o, const std::vector<float>& bf16,
+                         const std::vector<float>& fp32) {
+  std::vector<float> absA(o.A.size()), absB(o.B.size()), S(fp32.size());
+  for (size_t i = 0; i < absA.size(); ++i) absA[i] = std::fabs(o.A[i]);
+  for (size_t i = 0; i < absB.size(); ++i) absB[i] = std::fabs(o.B[i]);
+  mf::gemm(false, false, c.M, c.N, c.K, 1.0f, absA.data(), c.K, absB.data(), c.N, 0.0f, S.data(), c.N);
+  for (size_t i = 0; i < fp32.size(); ++i) {
+    const double d = std::fabs(static_cast<double>(bf16[i]) - fp32[i]);
+    if (!(d <= (1.0 / 128 + 1.0 / 65536) * S[i] + 1e-5 * static_cast<double>(c.K))) {
+      char buf[256];
+      std::snprintf(buf, sizeof buf, "bf16 result on %s at %zu: %g vs fp32 %g (S %g)", c.name().c_str(), i, bf16[i],
+                    fp32[i], S[i]);
+      return buf;
+    }
+  }
+  return "";
+}
+
 struct Sample {
   double wall_ms, cpu_ms;  // per call
 };
@@ -185,7 +216,7 @@ double thread_cpu_seconds() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
-double measure_fma_peak(int threads) {
+double measure_fma_peak(int threads, int64_t (*probe)(int64_t, float*) = mf::fma_peak_probe) {
   const int64_t iterations = int64_t{1} << 23;
   std::vector<double> rates;
   float sink = 0.0f;
@@ -195,7 +226,7 @@ double measure_fma_peak(int threads) {
     {
       float s = 0.0f;
       const double c0 = thread_cpu_seconds();
-      const int64_t flops = mf::fma_peak_probe(iterations, &s);
+      const int64_t flops = probe(iterations, &s);
       rate += static_cast<double>(flops) / (thread_cpu_seconds() - c0) * 1e-9;
 #pragma omp atomic
       sink += s;
@@ -425,7 +456,8 @@ int run_gemm_suite(const mf::bench::Args& a) {
     else std::printf("# openblas peer skipped\n");
   }
 
-  std::vector<double> peaks;
+  std::vector<double> peaks, bf16_peaks;
+  const bool have_bf16 = mf::bf16_gemm_available();
   for (int nt : a.threads) {
     peaks.push_back(measure_fma_peak(nt));
     if (a.json)
@@ -433,6 +465,17 @@ int run_gemm_suite(const mf::bench::Args& a) {
                   peaks.back());
     else
       std::printf("# FP32 FMA peak (%s, %d threads): %.1f GFLOP/s\n", isa, nt, peaks.back());
+    bf16_peaks.push_back(have_bf16 ? measure_fma_peak(nt, mf::bf16_dot_peak_probe) : 0.0);
+    if (!have_bf16) continue;
+    if (a.json)
+      std::printf("{\"suite\":\"gemm\",\"meta\":\"bf16_dot_peak\",\"threads\":%d,\"gflops\":%.1f}\n", nt,
+                  bf16_peaks.back());
+    else
+      std::printf("# bf16 vdpbf16ps peak (%d threads): %.1f GFLOP/s\n", nt, bf16_peaks.back());
+  }
+  if (!have_bf16) {
+    if (a.json) std::printf("{\"suite\":\"gemm\",\"meta\":\"bf16\",\"skipped\":\"no AVX512_BF16 (or kernel set below avx512)\"}\n");
+    else std::printf("# bf16 skipped: no AVX512_BF16 (or kernel set below avx512)\n");
   }
   if (!a.json)
     std::printf("%-16s %-9s %7s %10s %10s %10s %9s %7s %10s\n", "case", "impl", "threads", "median_ms", "min_ms",
@@ -444,8 +487,21 @@ int run_gemm_suite(const mf::bench::Args& a) {
   for (const GemmCase& c : cases) {
     const Operands o(c);
     std::vector<float> ours(static_cast<size_t>(c.M * c.N)), mine(ours.size()), theirs(ours.size());
+    std::vector<float> ours_bf16, mine_bf16;
     mf::set_num_threads(1);
     our_gemm(c, o, ours.data());
+    bool bf16_ok = have_bf16;
+    if (have_bf16) {
+      ours_bf16.resize(ours.size());
+      mine_bf16.resize(ours.size());
+      our_gemm_bf16(c, o, ours_bf16.data());
+      const std::string err = compare_bf16(c, o, ours_bf16, ours);
+      if (!err.empty()) {
+        std::fprintf(stderr, "moreflow-bench gemm: %s\n", err.c_str());
+        bf16_ok = false;
+        rc = 1;
+      }
+    }
     using RowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
     Eigen::Map<const RowMajor> A(o.A.data(), c.M, c.K), B(o.B.data(), c.K, c.N);
     Eigen::Map<RowMajor> C(theirs.data(), c.M, c.N);
@@ -470,6 +526,14 @@ int run_gemm_suite(const mf::bench::Args& a) {
                      c.name().c_str());
         rc = 1;
       }
+      if (bf16_ok) {
+        our_gemm_bf16(c, o, mine_bf16.data());
+        if (std::memcmp(mine_bf16.data(), ours_bf16.data(), ours.size() * sizeof(float)) != 0) {
+          std::fprintf(stderr, "moreflow-bench gemm: bf16 gemm at %d threads differs from 1 thread on %s\n", nt,
+                       c.name().c_str());
+          rc = 1;
+        }
+      }
       std::fill(theirs.begin(), theirs.end(), 0.0f);
       C.noalias() = A * B;
       const std::string eigen_err = compare("eigen", c, theirs, ours);
@@ -480,6 +544,10 @@ int run_gemm_suite(const mf::bench::Args& a) {
       std::vector<Impl> impls;
       impls.emplace_back("moreflow", [&] { return sample_batch(1, [&] { our_gemm(c, o, mine.data()); }).wall_ms; },
                        [&](int b) { return sample_batch(b, [&] { our_gemm(c, o, mine.data()); }); });
+      if (bf16_ok)
+        impls.emplace_back("moreflow-bf16",
+                           [&] { return sample_batch(1, [&] { our_gemm_bf16(c, o, mine_bf16.data()); }).wall_ms; },
+                           [&](int b) { return sample_batch(b, [&] { our_gemm_bf16(c, o, mine_bf16.data()); }); });
       if (eigen_err.empty())
         impls.emplace_back("eigen", [&] { return sample_batch(1, [&] { C.noalias() = A * B; }).wall_ms; },
                          [&](int b) { return sample_batch(b, [&] { C.noalias() = A * B; }); });
@@ -508,11 +576,21 @@ int run_gemm_suite(const mf::bench::Args& a) {
           rc = 1;
           continue;
         }
-        print_result(a.json, c, im, nt, peaks[ti]);
+        const bool is_bf16 = im.name == std::string("moreflow-bf16");
+        print_result(a.json, c, im, nt, is_bf16 ? bf16_peaks[ti] : peaks[ti]);
         if (im.name == std::string("moreflow")) ours_gflops = c.flops() / (median_of(im.wall) * 1e6);
       }
       for (const Impl& im : impls) {
-        if (!im.ok || im.name == std::string("moreflow")) continue;
+        if (!im.ok || im.name != std::string("moreflow-bf16")) continue;
+        const double speedup = c.flops() / (median_of(im.wall) * 1e6) / ours_gflops;
+        if (a.json)
+          std::printf("{\"suite\":\"gemm\",\"meta\":\"bf16_speedup\",\"case\":\"%s\",\"threads\":%d,\"ratio\":%.3f}\n",
+                      c.name().c_str(), nt, speedup);
+        else
+          std::printf("%-16s bf16 / fp32 (same rounds), %d threads: %.2fx\n", c.name().c_str(), nt, speedup);
+      }
+      for (const Impl& im : impls) {
+        if (!im.ok || im.name == std::string("moreflow") || im.name == std::string("moreflow-bf16")) continue;
         const double ratio = ours_gflops / (c.flops() / (median_of(im.wall) * 1e6));
         if (a.json)
           std::printf("{\"suite\":\"gemm\",\"meta\":\"ratio\",\"case\":\"%s\",\"threads\":%d,\"moreflow_over\":\"%s\","

@@ -1,7 +1,8 @@
 // Tokenizer benchmarks.
-//   vq-train [--config cpu|paper] [--character human] [--batch B]: one training step (forward,
-//     backward, AdamW) of the VQ-VAE at the config's batch on random windows of the character's
-//     feature width, per thread count; and the process's peak resident memory.
+//   vq-train [--config cpu|paper] [--character human] [--batch B] [--precision fp32,bf16]: one
+//     training step (forward, backward, AdamW) of the VQ-VAE at the config's batch on random
+//     windows of the character's feature width, per thread count and layer precision (default
+//     fp32; bf16 only where bf16_gemm_available()); and the process's peak resident memory.
 //   vq-infer [--config cpu|paper] [--character human]: encode + quantize + decode of one 32-frame
 //     window, batch 1, per thread count (the target is quoted at 1 thread): the graph-free path
 //     (vq/fast_infer.h, "ours_ms") and the model's autograd-op path ("graph_ms").
@@ -14,10 +15,12 @@
 #include <stdexcept>
 #include <string>
 
+#include "bench/precision_option.h"
 #include "bench/suite_registry.h"
 #include "bench/timing.h"
 #include "core/autograd.h"
 #include "core/parallel.h"
+#include "core/precision.h"
 #include "kinematics/character/motion_features.h"
 #include "kinematics/character/spec.h"
 #include "nn/optim.h"
@@ -58,7 +61,10 @@ int run_vq_train(const bench::Args& a) {
   const VqConfig cfg = bench_config(a, &D);
   const int64_t B = cfg.train.batch, W = cfg.train.window;
   const Tensor x = random_windows(B, D, W, 1);
-  for (int threads : a.threads) {
+  const std::vector<Precision> precisions = bench::precisions_option(a, "vq-train");
+  for (int threads : a.threads)
+  for (Precision prec : precisions) {
+    const PrecisionScope precision_scope(prec);
     set_num_threads(threads);
     VqVae model(cfg.arch, cfg.train.seed);
     model.train();
@@ -88,14 +94,14 @@ int run_vq_train(const bench::Args& a) {
     }
     const bench::Timing t = bench::time_repeats(a.repeats, step, 1);
     if (a.json)
-      std::printf("{\"suite\": \"vq-train\", \"config\": \"%s\", \"threads\": %d, \"batch\": %lld, \"input_dim\": %lld, "
-                  "\"width\": %lld, \"ours_ms\": %.3f, \"ours_min_ms\": %.3f, \"peak_rss_mb\": %.1f}\n",
-                  cfg.name.c_str(), threads, (long long)B, (long long)D, (long long)cfg.arch.width, t.median_ms, t.min_ms,
-                  bench::peak_rss_mb());
+      std::printf("{\"suite\": \"vq-train\", \"config\": \"%s\", \"threads\": %d, \"precision\": \"%s\", \"batch\": %lld, "
+                  "\"input_dim\": %lld, \"width\": %lld, \"ours_ms\": %.3f, \"ours_min_ms\": %.3f, \"peak_rss_mb\": %.1f}\n",
+                  cfg.name.c_str(), threads, precision_name(prec), (long long)B, (long long)D, (long long)cfg.arch.width,
+                  t.median_ms, t.min_ms, bench::peak_rss_mb());
     else
-      std::printf("vq-train %-6s threads %d batch %lld D %lld width %lld: %.2f ms/step (min %.2f), peak RSS %.1f MB\n",
-                  cfg.name.c_str(), threads, (long long)B, (long long)D, (long long)cfg.arch.width, t.median_ms, t.min_ms,
-                  bench::peak_rss_mb());
+      std::printf("vq-train %-6s threads %d %s batch %lld D %lld width %lld: %.2f ms/step (min %.2f), peak RSS %.1f MB\n",
+                  cfg.name.c_str(), threads, precision_name(prec), (long long)B, (long long)D, (long long)cfg.arch.width,
+                  t.median_ms, t.min_ms, bench::peak_rss_mb());
     std::fflush(stdout);
   }
   return 0;

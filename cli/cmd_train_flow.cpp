@@ -46,6 +46,7 @@ void run_train_flow(const TrainFlowArgs& a) {
   const std::map<std::string, double> weights = parse_condition_weights(a.condition_weights);
   FlowConfig cfg = flow_training_config(a.run.config, a.run.iterations, split_condition_list(a.conditions),
                                         a.condition_weights.empty() ? nullptr : &weights);
+  cli::apply_precision_override(cfg, a.run);
   check_continuous_single_process(cfg, comm.size(), a.run.parallel.accumulate);  // before the data is read
   const FlowDatasetTraining t = flow_training_from_datasets(cfg, a.src_tok, a.tgt_tok, a.src_data, a.tgt_data);
   const FlowTrainData& data = t.data;

@@ -38,17 +38,18 @@ void run_train_vq(const TrainVqArgs& a) {
   Communicator& comm = world.get();
   const bool root = comm.is_root();
   const kin::Dataset ds = kin::Dataset::load(a.dataset_path);
-  const VqDatasetTraining t = vq_training_from_dataset(ds, a.dataset_path, a.run.config, a.run.iterations, a.window_stride);
+  VqDatasetTraining t = vq_training_from_dataset(ds, a.dataset_path, a.run.config, a.run.iterations, a.window_stride);
+  cli::apply_precision_override(t.cfg, a.run);
   const VqConfig& cfg = t.cfg;
   const VqTrainData& data = t.data;
   VqRunOptions o;
   cli::set_training_run(o, a.run, comm);
   cli::report_data_parallel("train-vq", comm, a.run.parallel.accumulate, cfg.train.batch);
   o.identity = t.identity;
-  if (root) std::fprintf(stderr, "train-vq: %s, config %s (width %lld, codes %lld x %lld), %lld training windows, %lld held out, %d threads\n",
+  if (root) std::fprintf(stderr, "train-vq: %s, config %s (width %lld, codes %lld x %lld), %lld training windows, %lld held out, %d threads, %s\n",
                ds.character().c_str(), cfg.name.c_str(), (long long)cfg.arch.width, (long long)cfg.arch.nb_code,
                (long long)cfg.arch.code_dim, (long long)data.train.size(0),
-               (long long)(data.eval.defined() ? data.eval.size(0) : 0), num_threads());
+               (long long)(data.eval.defined() ? data.eval.size(0) : 0), num_threads(), cfg.train.precision.c_str());
   VqTrainResult r = train_vq(cfg, data, o);
   if (!root) return;  // rank 0 reports
   std::printf("steps %lld in %.1f s\n", (long long)r.steps, r.seconds);

@@ -4,6 +4,7 @@
 #include <string>
 
 #include "cli/command_registry.h"
+#include "core/kernels/gemm.h"
 #include "core/kernels/isa.h"
 #include "core/parallel.h"
 #include "core/version.h"
@@ -20,6 +21,8 @@ static void print_version() {
   for (mf::Isa i : mf::available_isas()) avail += std::string(avail.empty() ? "" : " ") + mf::isa_name(i);
   std::printf("moreflow %s\nkernels: %s (cpu supports: %s; override with MOREFLOW_ISA)\nthreads: %d\n",
               mf::version_string(), mf::isa_name(mf::active_isa()), avail.c_str(), mf::num_threads());
+  std::printf("bf16 GEMM (train.precision / --precision bf16): %s\n",
+              mf::bf16_gemm_available() ? "available (AVX512_BF16)" : "not available (fp32 only)");
 }
 
 int main(int argc, char** argv) {

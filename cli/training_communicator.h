@@ -67,6 +67,7 @@ struct TrainingRunArgs {
   bool resume = false;           // --resume
   int threads = 0;               // --threads (0: the default)
   int64_t iterations = 0;        // --iterations: overrides the config's (0: keep)
+  std::string precision;         // --precision fp32|bf16: overrides train.precision ("": keep)
   DataParallelOptions parallel;  // --accumulate, --comm-timeout, --stop-after
 };
 
@@ -75,6 +76,19 @@ inline void add_training_run_options(CLI::App* cmd, TrainingRunArgs& o, const st
   cmd->add_option("--out", o.out, "run directory (config.json, log.csv, checkpoints/)")->required();
   cmd->add_flag("--resume", o.resume, "continue from the run's latest checkpoint (bit-identical to an uninterrupted run)");
   cmd->add_option("--threads", o.threads, "OpenMP threads (0: the default)")->default_val(0);
+  cmd->add_option("--precision", o.precision,
+                  "GEMM precision of the layers: fp32 or bf16 (bf16 operands, fp32 accumulation; needs "
+                  "AVX512_BF16, else fp32); overrides the config's train.precision")
+      ->check(CLI::IsMember({"fp32", "bf16"}));
+}
+
+// --precision, when given: the config's train.precision, and the same field of the config document
+// the run directory's config.json is written from.
+template <class Config>
+void apply_precision_override(Config& cfg, const TrainingRunArgs& run) {
+  if (run.precision.empty()) return;
+  cfg.train.precision = run.precision;
+  if (cfg.document.is_object()) cfg.document["train"]["precision"] = run.precision;
 }
 
 // A training command's start: --threads applied when given, then the communicator it trains on.

@@ -96,6 +96,7 @@ nlohmann::json FlowTrainOptions::to_json() const {
     j["coupling_base_weight"] = coupling_base_weight;
   }
   if (!condition_weights.empty()) j["condition_weights"] = condition_weights;  // and uniformly drawn ones
+  if (precision != "fp32") j["precision"] = precision;                         // and fp32 runs
   return j;
 }
 
@@ -143,6 +144,7 @@ void FlowTrainOptions::validate(const std::string& origin) const {
   if (checkpoint_every < 1) bad("checkpoint_every", "must be >= 1");
   if (latent != "discrete" && latent != "continuous")
     bad("latent", "must be \"discrete\" or \"continuous\" (got \"" + latent + "\")");
+  if (precision != "fp32" && precision != "bf16") bad("precision", "must be \"fp32\" or \"bf16\" (got \"" + precision + "\")");
 }
 
 FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin) {
@@ -165,7 +167,7 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
     check_keys(t, {"iterations", "batch", "coupling", "coupling_metric", "coupling_k", "lr", "min_lr", "warmup", "beta1", "beta2",
                    "weight_decay", "grad_clip", "alpha", "p_mask", "kappa_exponent", "reverse", "window_stride",
                    "conditions", "seed", "log_every", "checkpoint_every", "latent", "coupling_segments",
-                   "segment_condition", "coupling_base", "coupling_base_weight", "condition_weights"}, where);
+                   "segment_condition", "coupling_base", "coupling_base_weight", "condition_weights", "precision"}, where);
     FlowTrainOptions& o = c.train;
     read(t, "iterations", o.iterations, where);
     read(t, "batch", o.batch, where);
@@ -194,6 +196,7 @@ FlowConfig parse_flow_config(const nlohmann::json& j, const std::string& origin)
     read(t, "coupling_base", o.coupling_base, where);
     read(t, "coupling_base_weight", o.coupling_base_weight, where);
     read(t, "condition_weights", o.condition_weights, where);
+    read(t, "precision", o.precision, where);
   }
   c.train.validate(origin);
   return c;

@@ -85,6 +85,10 @@ struct FlowTrainOptions {
   // not named has weight 1). Empty: uniform (the paper). Names must be in the run's condition set.
   std::map<std::string, double> condition_weights;
   uint64_t seed = 1234;
+  // "fp32" or "bf16": the arithmetic of the linear / conv1d GEMMs (core/precision.h; bf16
+  // operands, fp32 accumulation; weights, optimizer state, reductions and attention stay fp32).
+  // Written to JSON only when bf16.
+  std::string precision = "fp32";
   std::string latent = "discrete";  // "discrete" | "continuous" (the no-quantisation ablation)
   bool continuous() const { return latent == "continuous"; }
   int64_t log_every = 100;

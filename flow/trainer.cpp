@@ -13,6 +13,7 @@
 #include "core/ops/linalg.h"
 #include "core/ops/nn.h"
 #include "core/ops/reduce.h"
+#include "core/precision.h"
 #include "flow/train_step.h"
 #include "nn/checkpoint.h"
 #include "nn/training_utils.h"
@@ -471,6 +472,13 @@ FlowTrainResult run_flow_loop(const FlowConfig& cfg, const nlohmann::json& ckpt_
                               Communicator& comm, const FlowLoop& lp) {
   const bool root = comm.is_root();
   std::FILE* progress_out = root ? opt.progress_out : nullptr;
+  // train.precision: the linear / conv1d GEMMs (the flow, and the frozen decoder of the feature
+  // loss) in bf16 for the whole loop; fp32 where the CPU has no AVX512_BF16. Restored on return.
+  const Precision precision = effective_precision(parse_precision(cfg.train.precision.c_str()));
+  const PrecisionScope precision_scope(precision);
+  if (progress_out && cfg.train.precision != precision_name(precision))
+    std::fprintf(progress_out, "train-flow: train.precision %s asked for, but this CPU or kernel set has no "
+                               "AVX512_BF16: running fp32\n", cfg.train.precision.c_str());
   RunDir run(opt.run_dir, root);
   const bool sharded = lp.sharded;
   Module& model = *lp.model;

@@ -4,6 +4,7 @@
 #include <set>
 #include <stdexcept>
 
+#include "core/precision.h"
 #include "kinematics/formats/json_file.h"
 #include "nn/json_integer.h"
 
@@ -79,6 +80,7 @@ nlohmann::json VqTrainOptions::to_json() const {
           {"ema_mu", ema_mu}, {"position_loss_weight", position_loss_weight}, {"seed", seed},
           {"log_every", log_every}, {"checkpoint_every", checkpoint_every}, {"eval_stride", eval_stride}};
   if (acceleration_loss_weight != 0) j["acceleration_loss_weight"] = acceleration_loss_weight;  // older runs stay byte-identical
+  if (precision != "fp32") j["precision"] = precision;  // likewise
   return j;
 }
 
@@ -95,6 +97,7 @@ void VqTrainOptions::validate(const std::string& origin) const {
     fail(origin, "train.commit_beta, position_loss_weight and acceleration_loss_weight must be >= 0");
   if (log_every < 1 || checkpoint_every < 1 || eval_stride < 1)
     fail(origin, "train.log_every, checkpoint_every and eval_stride must be >= 1");
+  parse_precision_setting(precision, origin + ": train.precision");
 }
 
 VqConfig parse_vq_config(const nlohmann::json& j, const std::string& character, const std::string& origin) {
@@ -119,7 +122,7 @@ VqConfig parse_vq_config(const nlohmann::json& j, const std::string& character, 
     const auto& t = j["train"];
     check_keys(t, {"batch", "iterations", "window", "lr", "warmup", "milestones", "gamma", "beta1", "beta2",
                    "weight_decay", "grad_clip", "commit_beta", "ema_mu", "position_loss_weight",
-                   "acceleration_loss_weight", "seed", "log_every", "checkpoint_every", "eval_stride"},
+                   "acceleration_loss_weight", "seed", "precision", "log_every", "checkpoint_every", "eval_stride"},
                origin, "train");
     auto& o = c.train;
     read_field(t, "batch", o.batch, origin, "train");
@@ -138,6 +141,7 @@ VqConfig parse_vq_config(const nlohmann::json& j, const std::string& character, 
     read_field(t, "position_loss_weight", o.position_loss_weight, origin, "train");
     read_field(t, "acceleration_loss_weight", o.acceleration_loss_weight, origin, "train");
     read_field(t, "seed", o.seed, origin, "train");
+    read_field(t, "precision", o.precision, origin, "train");
     read_field(t, "log_every", o.log_every, origin, "train");
     read_field(t, "checkpoint_every", o.checkpoint_every, origin, "train");
     read_field(t, "eval_stride", o.eval_stride, origin, "train");

@@ -49,6 +49,9 @@ struct VqTrainOptions {
   // paper's loss); written to JSON only when set.
   double acceleration_loss_weight = 0.0;
   uint64_t seed = 123;
+  // "fp32" or "bf16": the arithmetic of the conv1d GEMMs (core/precision.h; bf16 operands, fp32
+  // accumulation, weights / optimizer state / reductions fp32). Written to JSON only when bf16.
+  std::string precision = "fp32";
   int64_t log_every = 100;
   int64_t checkpoint_every = 5000;
   int64_t eval_stride = 32;          // window stride of the held-out evaluation

@@ -11,6 +11,7 @@
 #include "core/ops/elementwise.h"
 #include "core/ops/loss.h"
 #include "core/ops/nn.h"
+#include "core/precision.h"
 #include "nn/checkpoint.h"
 #include "nn/optim.h"
 #include "nn/schedule.h"
@@ -173,6 +174,13 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
   const int64_t S = plan.shards();
   const bool root = comm.is_root();
   std::FILE* progress_out = root ? opt.progress_out : nullptr;
+  // train.precision: the conv1d GEMMs in bf16 for the whole run (training steps and the held-out
+  // evaluation); fp32 where the CPU has no AVX512_BF16. Restored when the run returns.
+  const Precision precision = effective_precision(parse_precision(o.precision.c_str()));
+  const PrecisionScope precision_scope(precision);
+  if (progress_out && o.precision != precision_name(precision))
+    std::fprintf(progress_out, "train-vq: train.precision %s asked for, but this CPU or kernel set has no AVX512_BF16: "
+                               "running fp32\n", o.precision.c_str());
   RunDir run(opt.run_dir, root);
   const nlohmann::json ckpt_config = vq_checkpoint_config(cfg, opt.identity);
 
