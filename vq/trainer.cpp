@@ -21,6 +21,20 @@ namespace mf::vq {
 
 namespace {
 
+// train.precision is part of a run: check_config compares the fields the resuming config has,
+// and an fp32 config omits the field, so a bf16 checkpoint resumed as fp32 is refused here.
+void check_saved_precision(const nlohmann::json& saved, const std::string& precision, const std::string& path) {
+  std::string found = "fp32";
+  if (saved.contains("train") && saved["train"].is_object() && saved["train"].contains("precision") &&
+      saved["train"]["precision"].is_string())
+    found = saved["train"]["precision"].get<std::string>();
+  if (found != precision)
+    throw CheckpointError(CheckpointError::Kind::ConfigMismatch,
+                          path + ": made for a different configuration: field 'train.precision' is \"" + found +
+                              "\" in the file, expected \"" + precision + "\"");
+}
+
+
 // The channels [offset, offset + count) of x [N, D, T] as a tensor with its grad path.
 Tensor channel_slice(const Tensor& x, int64_t offset, int64_t count) {
   const int64_t D = x.size(1);
@@ -210,6 +224,7 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
     if (auto path = run.find_resume_checkpoint()) {
       Checkpoint ck = load_checkpoint(*path);
       check_config(ck.config, ckpt_config, *path);
+      check_saved_precision(ck.config, o.precision, *path);
       load_module_state(ck, *model);
       load_optimizer_state(ck, optimizer);
       data_rng = ck.rng("data");

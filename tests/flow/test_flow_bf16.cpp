@@ -1,6 +1,6 @@
 // train.precision for the flow (core/precision.h): the config field, and a bf16 run of the toy
 // flow (OT coupling, dropout, the feature loss): bit-identical at 1 and 2 threads, different from
-// the fp32 run, recorded in the checkpoint. The run skips with a message without AVX512_BF16.
+// the fp32 run, recorded in the checkpoint, and a resume in the other precision refused. The run skips with a message without AVX512_BF16.
 #include <doctest/doctest.h>
 
 #include <filesystem>
@@ -30,12 +30,13 @@ std::vector<float> params_of(const FlowModel& m) {
   return v;
 }
 
-FlowTrainResult run(const std::string& precision, const std::string& dir) {
+FlowTrainResult run(const std::string& precision, const std::string& dir, bool resume = false) {
   FlowConfig cfg = test::toy_flow_config(6);
   cfg.train.precision = precision;
   FlowRunOptions o;
   o.progress_out = nullptr;
   o.run_dir = dir;
+  o.resume = resume;
   return train_flow(cfg, test::toy_flow_data(), o);
 }
 
@@ -52,7 +53,7 @@ TEST_CASE("flow config: train.precision is fp32 by default, bf16 when asked, any
                        std::invalid_argument);
 }
 
-TEST_CASE("train_flow in bf16: same bits at 1 and 2 threads, not the fp32 run, recorded in the checkpoint") {
+TEST_CASE("train_flow in bf16: same bits at 1 and 2 threads, not the fp32 run, recorded, not resumable in fp32") {
   if (!bf16_gemm_available()) {
     MESSAGE("skipped: no AVX512_BF16 on this CPU (or kernel set below avx512)");
     return;
@@ -71,5 +72,7 @@ TEST_CASE("train_flow in bf16: same bits at 1 and 2 threads, not the fp32 run, r
   CHECK_FALSE(test::same_bits(params_of(*one.model), params_of(*fp32.model)));
   const Checkpoint ck = load_checkpoint((fs::path(d1) / "checkpoints" / "latest.mfckpt").string());
   CHECK(ck.config.at("train").at("precision") == "bf16");
+  CHECK_THROWS_WITH_AS(run("fp32", d1, true), doctest::Contains("field 'train.precision' is \"bf16\""), CheckpointError);
+  CHECK_THROWS_WITH_AS(run("bf16", d32, true), doctest::Contains("precision"), CheckpointError);
   for (const auto& d : {d32, d1, d2}) fs::remove_all(d);
 }

@@ -84,6 +84,8 @@ TEST_CASE("train_vq in bf16: same bits at 1 and 2 threads, not the fp32 run, rec
   // The checkpoint's config records the precision; resuming it as an fp32 run is refused.
   const Checkpoint ck = load_checkpoint((fs::path(d1) / "checkpoints" / "latest.mfckpt").string());
   CHECK(ck.config.at("train").at("precision") == "bf16");
-  CHECK_THROWS_WITH_AS(run(tiny_with_precision("fp32"), d1, true), doctest::Contains("precision"), CheckpointError);
+  CHECK_THROWS_WITH_AS(run(tiny_with_precision("fp32"), d1, true), doctest::Contains("field 'train.precision' is \"bf16\""),
+                       CheckpointError);
+  CHECK_THROWS_WITH_AS(run(tiny_with_precision("bf16"), d32, true), doctest::Contains("precision"), CheckpointError);
   for (const auto& d : {d32, d1, d2}) fs::remove_all(d);
 }
