@@ -27,7 +27,8 @@ function(mf_add_test_suite module)
   # another file of their suite (e.g. a toy config or a scratch folder tuned to that file), which
   # would clash in one translation unit; they compile on their own.
   set(alone core/test_determinism coupling/test_couple flow/test_flow_accumulate flow/test_pair_draw
-      flow/test_continuous nn/test_resume vq/test_vq_accumulate vq/test_vq_run kinematics/test_ik kinematics/test_synth)
+      flow/test_continuous nn/test_resume vq/test_vq_accumulate vq/test_vq_run kinematics/test_ik kinematics/test_synth
+      core/test_gemm_bf16 vq/test_vq_bf16 flow/test_flow_bf16)
   foreach(f ${alone})
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${f}.cpp)
       set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/${f}.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)

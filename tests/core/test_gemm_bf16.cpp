@@ -169,7 +169,7 @@ double check_bound(const Problem& p, const Operands& o, const std::vector<float>
 
 bool need_bf16() {
   if (bf16_gemm_available()) return true;
-  MESSAGE("skipped: this CPU (or the active kernel set " << isa_name(active_isa()) << ") has no AVX512_BF16");
+  MESSAGE("skipped: this CPU (or the active kernel set " << std::string(isa_name(active_isa())) << ") has no AVX512_BF16");
   return false;
 }
 
