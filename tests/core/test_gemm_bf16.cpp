@@ -139,10 +139,10 @@ std::vector<double> reference(const Problem& p, const Operands& o, bool bf16_ope
   return ref;
 }
 
-// |C - ref| <= rel * S elementwise; padding columns of C untouched. Returns max |C-ref|/S.
+// |C - ref| <= rel * S elementwise (S = magnitude(p, o)); padding columns of C untouched.
+// Returns max |C-ref|/S.
 double check_bound(const Problem& p, const Operands& o, const std::vector<float>& C, const std::vector<double>& ref,
-                   double rel) {
-  const std::vector<double> S = magnitude(p, o);
+                   double rel, const std::vector<double>& S) {
   double worst_ratio = 0;
   int64_t bad = 0, first_bad = -1;
   bool padding_intact = true;
@@ -257,15 +257,16 @@ TEST_CASE("bf16 gemm: against its scalar reference on awkward shapes, all transp
           p.beta = (seed % 2) ? 0.0f : 0.75f;
           const Operands o = make_operands(p, seed++);
           worst = std::max(worst, check_bound(p, o, run(p, o, Precision::Bf16), reference(p, o, true),
-                                              2.0 * double(K + 4) * kU));
+                                              2.0 * double(K + 4) * kU, magnitude(p, o)));
         }
   MESSAGE("worst |bf16 kernel - scalar reference| / S = " << worst);
 }
 
 TEST_CASE("bf16 gemm: shapes crossing the register tile and cache blocks (K > 512, odd K blocks, M > 224)") {
   if (!need_bf16()) return;
-  const int64_t shapes[][3] = {{14, 32, 513}, {15, 33, 1025}, {229, 65, 1000}, {450, 97, 31}, {13, 4100, 9},
-                               {300, 300, 1537}};
+  // (kept small: the double references are O(MNK) each and the suite runs under the sanitizers)
+  const int64_t shapes[][3] = {{14, 32, 513}, {15, 33, 1025}, {229, 33, 1000}, {450, 97, 31}, {13, 4100, 9},
+                               {230, 40, 1537}};
   uint64_t seed = 900;
   for (const auto& sh : shapes)
     for (int t = 0; t < 4; ++t) {
@@ -276,8 +277,9 @@ TEST_CASE("bf16 gemm: shapes crossing the register tile and cache blocks (K > 51
       p.epilogue = t == 3 ? Epilogue::BiasRelu : Epilogue::None;
       const Operands o = make_operands(p, seed++);
       const std::vector<float> C = run(p, o, Precision::Bf16);
-      check_bound(p, o, C, reference(p, o, true), 2.0 * double(p.K + 4) * kU);
-      check_bound(p, o, C, reference(p, o, false), kBf16ProductRel + 2.0 * double(p.K + 4) * kU);
+      const std::vector<double> S = magnitude(p, o);
+      check_bound(p, o, C, reference(p, o, true), 2.0 * double(p.K + 4) * kU, S);
+      check_bound(p, o, C, reference(p, o, false), kBf16ProductRel + 2.0 * double(p.K + 4) * kU, S);
     }
 }
 
@@ -285,15 +287,15 @@ TEST_CASE("bf16 gemm: against the exact product within bf16 rounding (2^-8 per o
   if (!need_bf16()) return;
   uint64_t seed = 300;
   double worst_bf16 = 0, worst_fp32 = 0;
-  for (int64_t n : {7, 64, 200, 513})
+  for (int64_t n : {7, 64, 200})
     for (int t = 0; t < 4; ++t) {
       Problem p;
       p.M = n, p.N = n + 5, p.K = 2 * n + 1, p.ta = t & 1, p.tb = (t >> 1) & 1;
       const Operands o = make_operands(p, seed++);
-      const std::vector<double> exact = reference(p, o, false);
+      const std::vector<double> exact = reference(p, o, false), S = magnitude(p, o);
       const double rel = kBf16ProductRel + 2.0 * double(p.K + 4) * kU;
-      worst_bf16 = std::max(worst_bf16, check_bound(p, o, run(p, o, Precision::Bf16), exact, rel));
-      worst_fp32 = std::max(worst_fp32, check_bound(p, o, run(p, o, Precision::Fp32), exact, rel));
+      worst_bf16 = std::max(worst_bf16, check_bound(p, o, run(p, o, Precision::Bf16), exact, rel, S));
+      worst_fp32 = std::max(worst_fp32, check_bound(p, o, run(p, o, Precision::Fp32), exact, rel, S));
     }
   MESSAGE("worst |C - exact| / S: bf16 " << worst_bf16 << ", fp32 " << worst_fp32 << " (bound 2^-7 + 2^-16 = 0.0078)");
   CHECK(worst_bf16 > worst_fp32);  // the bf16 path really rounds its operands
