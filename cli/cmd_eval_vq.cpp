@@ -1,4 +1,5 @@
-// `moreflow eval-vq --tokenizer RUN --dataset D.mfd [--part eval|train|target|source|all] [--stride N] [--json]`:
+// `moreflow eval-vq --tokenizer RUN --dataset D.mfd [--part eval|train|target|source|all] [--stride N] [--json]
+//  [--precision fp32|bf16]`:
 // measures a trained tokenizer (its latest checkpoint) on a dataset's windows with
 // vq::evaluate_vq: MPJPE in mm after de-normalisation, codes used, perplexity. The same
 // measurement train-vq prints at its end, but on any part of any dataset of the character, so
@@ -19,6 +20,7 @@
 
 #include "cli/command_registry.h"
 #include "core/parallel.h"
+#include "core/precision.h"
 #include "kinematics/dataset/dataset.h"
 #include "kinematics/dataset/splits.h"
 #include "vq/motion_io.h"
@@ -63,6 +65,7 @@ struct EvalVqArgs {
   std::string part_name = "eval";
   int stride = 0;
   int threads = 0;
+  std::string precision = "fp32";  // --precision: the conv1d GEMMs' arithmetic (core/precision.h)
   bool json = false;
 };
 
@@ -107,12 +110,20 @@ void run_eval_vq(const EvalVqArgs& a) {
   measure.position_count = 3 * (layout.num_bodies - 1);
   for (int64_t c = 0; c < measure.position_count; ++c)
     measure.position_std.push_back(tok_stats.std[measure.position_offset + c]);
-  const vq::VqEvalResult r = vq::evaluate_vq(*tok.model, w.data, measure);
+  const Precision precision = effective_precision(parse_precision(a.precision.c_str()));
+  if (precision_name(precision) != a.precision)
+    std::fprintf(stderr, "eval-vq: --precision %s asked for, but this CPU or kernel set has no AVX512_BF16: running fp32\n",
+                 a.precision.c_str());
+  vq::VqEvalResult r;
+  {
+    const PrecisionScope precision_scope(precision);
+    r = vq::evaluate_vq(*tok.model, w.data, measure);
+  }
   const int64_t nb_code = tok.model->arch.nb_code;
   const size_t clips = ds.clip_indices(part).size();
 
   if (a.json) {
-    const nlohmann::json out = {{"tokenizer", tok.path},
+    nlohmann::json out = {{"tokenizer", tok.path},
                                 {"step", tok.step},
                                 {"dataset", a.dataset_path},
                                 {"character", ds.character()},
@@ -129,6 +140,7 @@ void run_eval_vq(const EvalVqArgs& a) {
                                 {"nb_code", nb_code},
                                 {"usage", r.usage},
                                 {"perplexity", r.perplexity}};
+    if (precision != Precision::Fp32) out["precision"] = precision_name(precision);  // fp32 output as before
     std::printf("%s\n", out.dump(2).c_str());
     return;
   }
@@ -140,7 +152,8 @@ void run_eval_vq(const EvalVqArgs& a) {
                 "windows re-normalised with the tokenizer's\n", stats_diff);
   else
     std::printf("normalisation: the dataset's statistics are the tokenizer's\n");
-  std::printf("reconstruction: MPJPE %.2f mm, smooth-L1 %.5f\n", r.mpjpe_mm, r.recon_loss);
+  std::printf("reconstruction%s: MPJPE %.2f mm, smooth-L1 %.5f\n", precision == Precision::Bf16 ? " (bf16 GEMMs)" : "",
+              r.mpjpe_mm, r.recon_loss);
   std::printf("codebook usage: %lld / %lld codes (%.1f %%), perplexity %.1f\n", (long long)r.codes_used,
               (long long)nb_code, 100.0 * r.usage, r.perplexity);
 }
@@ -155,6 +168,11 @@ void add_eval_vq(CLI::App& app) {
   cmd->add_option("--stride", a->stride, "frames between window starts (0: the config's eval_stride, as train-vq)")
       ->default_val(0);
   cmd->add_option("--threads", a->threads, "OpenMP threads (0: the default)")->default_val(0);
+  cmd->add_option("--precision", a->precision,
+                  "conv1d GEMM precision of the measurement: fp32 or bf16 (bf16 operands, fp32 accumulation; "
+                  "needs AVX512_BF16, else fp32)")
+      ->default_val("fp32")
+      ->check(CLI::IsMember({"fp32", "bf16"}));
   cmd->add_flag("--json", a->json, "print one JSON object instead of text");
 }
 
