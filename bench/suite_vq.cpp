@@ -1,6 +1,6 @@
 // Tokenizer benchmarks.
-//   vq-train [--config cpu|paper] [--character human] [--batch B] [--precision fp32,bf16]: one
-//     training step (forward, backward, AdamW) of the VQ-VAE at the config's batch on random
+//   vq-train [--config cpu|paper] [--character human] [--batch B] [--phases] [--precision fp32,bf16]:
+//     one training step (forward, backward, AdamW) of the VQ-VAE at the config's batch on random
 //     windows of the character's feature width, per thread count and layer precision (default
 //     fp32; bf16 only where bf16_gemm_available()); and the process's peak resident memory.
 //   vq-infer [--config cpu|paper] [--character human]: encode + quantize + decode of one 32-frame
@@ -15,6 +15,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "bench/phases.h"
 #include "bench/precision_option.h"
 #include "bench/suite_registry.h"
 #include "bench/timing.h"
@@ -76,11 +77,32 @@ int run_vq_train(const bench::Args& a) {
     const auto params = model.named_parameters();
     AdamW opt(params, ao);
     double loss_value = 0;
+    // vq/trainer.cpp's plain step, with core/profile.h scopes (nothing unless --phases)
     auto step = [&] {
-      VqForward fwd = model.forward_vq(x);
-      VqLoss loss = vq_loss(fwd, x, cfg.train, 0, 0);
-      opt.zero_grad();
-      backward(loss.total);
+      VqForward fwd;
+      {
+        const prof::Scope timed("encoder forward");
+        prof::forward_start();
+        fwd.latent = model.encoder->forward(x);
+      }
+      {
+        const prof::Scope timed("quantizer (nearest code, EMA)");
+        fwd.q = model.quantizer->quantize(fwd.latent);
+      }
+      {
+        const prof::Scope timed("decoder forward");
+        fwd.reconstruction = model.decoder->forward(fwd.q.quantized);
+      }
+      VqLoss loss = [&] {
+        const prof::Scope timed("loss");
+        return vq_loss(fwd, x, cfg.train, 0, 0);
+      }();
+      {
+        const prof::Scope timed("backward");
+        opt.zero_grad();
+        backward(loss.total);
+      }
+      const prof::Scope timed("optimizer (AdamW)");
       opt.step();
       loss_value = loss.total.item();
     };
@@ -103,6 +125,7 @@ int run_vq_train(const bench::Args& a) {
                   cfg.name.c_str(), threads, precision_name(prec), (long long)B, (long long)D, (long long)cfg.arch.width,
                   t.median_ms, t.min_ms, bench::peak_rss_mb());
     std::fflush(stdout);
+    if (bench::wants_phases(a)) bench::profile_steps(a, "vq-train " + cfg.name + " " + precision_name(prec), threads, std::max(3, a.repeats), step);
   }
   return 0;
 }

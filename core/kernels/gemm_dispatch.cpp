@@ -38,6 +38,7 @@
 #include "core/kernels/isa.h"
 #include "core/parallel.h"
 #include "core/precision.h"
+#include "core/profile.h"
 
 namespace mf {
 
@@ -242,6 +243,7 @@ void sgemm(const char* fn, bool ta, bool tb, int64_t M, int64_t N, int64_t K, fl
     return;
   }
   const int64_t work = M * N * K;
+  if (prof::enabled()) prof::add_gemm_flops(2 * work);
   if (precision == Precision::Bf16) {
     if (const Bf16GemmKernels* bk = bf16_gemm_kernels()) {
       const int nt = (work < kParallelMinWork || omp_in_parallel()) ? 1 : num_threads();
