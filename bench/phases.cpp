@@ -31,7 +31,8 @@ double median_of(std::vector<double> v) {
   return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
 }
 
-double measure_fma_peak(int threads) {
+double measure_fma_peak(int threads, int64_t (*probe)(int64_t, float*)) {
+  if (!probe) probe = mf::fma_peak_probe;
   const int64_t iterations = int64_t{1} << 23;
   std::vector<double> rates;
   float sink = 0.0f;
@@ -41,7 +42,7 @@ double measure_fma_peak(int threads) {
     {
       float s = 0.0f;
       const double c0 = thread_cpu_seconds();
-      const int64_t flops = mf::fma_peak_probe(iterations, &s);
+      const int64_t flops = probe(iterations, &s);
       rate += static_cast<double>(flops) / (thread_cpu_seconds() - c0) * 1e-9;
 #pragma omp atomic
       sink += s;

@@ -1,6 +1,7 @@
 // Shared by the training suites' --phases tables and the gemm suite: the FP32 FMA peak and the
 // per-phase / per-op breakdown of a training step from core/profile.h.
 #pragma once
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -14,7 +15,9 @@ double median_of(std::vector<double> v);
 // its rate is its flops over its own thread CPU time, summed over the threads; median of 5.
 // CPU time, not wall time, because this is the hardware ceiling: on a loaded machine the wall
 // clock would charge other processes' time slices to the probe (the timings do see them).
-double measure_fma_peak(int threads);
+// `probe` (default: mf::fma_peak_probe, the fp32 FMA probe) may be another register-only probe
+// with the same contract, e.g. mf::bf16_dot_peak_probe.
+double measure_fma_peak(int threads, int64_t (*probe)(int64_t iterations, float* sink) = nullptr);
 
 // Whether `--phases` is among the suite's arguments.
 bool wants_phases(const Args& a);

@@ -11,6 +11,7 @@
 #include "core/ops/elementwise.h"
 #include "core/ops/loss.h"
 #include "core/ops/nn.h"
+#include "core/precision.h"
 #include "nn/checkpoint.h"
 #include "nn/optim.h"
 #include "nn/schedule.h"
@@ -19,6 +20,20 @@
 namespace mf::vq {
 
 namespace {
+
+// train.precision is part of a run: check_config compares the fields the resuming config has,
+// and an fp32 config omits the field, so a bf16 checkpoint resumed as fp32 is refused here.
+void check_saved_precision(const nlohmann::json& saved, const std::string& precision, const std::string& path) {
+  std::string found = "fp32";
+  if (saved.contains("train") && saved["train"].is_object() && saved["train"].contains("precision") &&
+      saved["train"]["precision"].is_string())
+    found = saved["train"]["precision"].get<std::string>();
+  if (found != precision)
+    throw CheckpointError(CheckpointError::Kind::ConfigMismatch,
+                          path + ": made for a different configuration: field 'train.precision' is \"" + found +
+                              "\" in the file, expected \"" + precision + "\"");
+}
+
 
 // The channels [offset, offset + count) of x [N, D, T] as a tensor with its grad path.
 Tensor channel_slice(const Tensor& x, int64_t offset, int64_t count) {
@@ -173,6 +188,13 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
   const int64_t S = plan.shards();
   const bool root = comm.is_root();
   std::FILE* progress_out = root ? opt.progress_out : nullptr;
+  // train.precision: the conv1d GEMMs in bf16 for the whole run (training steps and the held-out
+  // evaluation); fp32 where the CPU has no AVX512_BF16. Restored when the run returns.
+  const Precision precision = effective_precision(parse_precision(o.precision.c_str()));
+  const PrecisionScope precision_scope(precision);
+  if (progress_out && o.precision != precision_name(precision))
+    std::fprintf(progress_out, "train-vq: train.precision %s asked for, but this CPU or kernel set has no AVX512_BF16: "
+                               "running fp32\n", o.precision.c_str());
   RunDir run(opt.run_dir, root);
   const nlohmann::json ckpt_config = vq_checkpoint_config(cfg, opt.identity);
 
@@ -202,6 +224,7 @@ VqTrainResult train_vq(const VqConfig& cfg, const VqTrainData& data, const VqRun
     if (auto path = run.find_resume_checkpoint()) {
       Checkpoint ck = load_checkpoint(*path);
       check_config(ck.config, ckpt_config, *path);
+      check_saved_precision(ck.config, o.precision, *path);
       load_module_state(ck, *model);
       load_optimizer_state(ck, optimizer);
       data_rng = ck.rng("data");
