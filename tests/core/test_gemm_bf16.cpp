@@ -365,7 +365,7 @@ TEST_CASE("bf16: dot-product probe counts 4 flops per fp32 lane per vdpbf16ps") 
   CHECK(std::isfinite(sink));
 }
 
-TEST_CASE("precision: layer_gemm follows the layer precision; linear and conv1d under PrecisionScope") {
+TEST_CASE("precision: layer_gemm follows the layer precision, linear and conv1d under PrecisionScope") {
   CHECK(layer_precision() == Precision::Fp32);  // the default
   CHECK(std::string(precision_name(Precision::Bf16)) == "bf16");
   CHECK(parse_precision("fp32") == Precision::Fp32);
