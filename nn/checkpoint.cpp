@@ -447,6 +447,17 @@ void check_config(const nlohmann::json& saved, const nlohmann::json& expected, c
   compare_json(saved, expected, "", source);
 }
 
+void check_saved_precision(const nlohmann::json& saved, const std::string& precision, const std::string& source) {
+  std::string found = "fp32";
+  if (saved.contains("train") && saved["train"].is_object() && saved["train"].contains("precision") &&
+      saved["train"]["precision"].is_string())
+    found = saved["train"]["precision"].get<std::string>();
+  if (found != precision)
+    throw CheckpointError(CheckpointError::Kind::ConfigMismatch,
+                          source + ": made for a different configuration: field 'train.precision' is \"" + found +
+                              "\" in the file, expected \"" + precision + "\"");
+}
+
 namespace {
 // Checks that the file's entries and the model's match one to one with equal shapes.
 void check_named(const std::vector<NamedTensor>& file, const std::vector<NamedTensor>& model, const char* what,

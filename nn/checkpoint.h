@@ -134,6 +134,12 @@ Checkpoint load_checkpoint(const std::string& path);
 // only `saved` has are ignored: pass what must match (kind, character, architecture).
 void check_config(const nlohmann::json& saved, const nlohmann::json& expected, const std::string& source);
 
+// train.precision is part of a run: check_config compares only the fields the resuming config
+// has, and an fp32 config omits the field, so this refuses a bf16 checkpoint resumed as fp32
+// (and the other way): ConfigMismatch naming 'train.precision' unless `saved`'s (fp32 when
+// absent) equals `precision`.
+void check_saved_precision(const nlohmann::json& saved, const std::string& precision, const std::string& source);
+
 // Copies the checkpoint's parameters and buffers into `model` (same tensors, data replaced) and
 // restores its random streams. Every model entry must be in the file with its shape and vice
 // versa; throws MissingEntry / UnexpectedEntry / ShapeMismatch naming the entry, before

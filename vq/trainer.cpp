@@ -21,20 +21,6 @@ namespace mf::vq {
 
 namespace {
 
-// train.precision is part of a run: check_config compares the fields the resuming config has,
-// and an fp32 config omits the field, so a bf16 checkpoint resumed as fp32 is refused here.
-void check_saved_precision(const nlohmann::json& saved, const std::string& precision, const std::string& path) {
-  std::string found = "fp32";
-  if (saved.contains("train") && saved["train"].is_object() && saved["train"].contains("precision") &&
-      saved["train"]["precision"].is_string())
-    found = saved["train"]["precision"].get<std::string>();
-  if (found != precision)
-    throw CheckpointError(CheckpointError::Kind::ConfigMismatch,
-                          path + ": made for a different configuration: field 'train.precision' is \"" + found +
-                              "\" in the file, expected \"" + precision + "\"");
-}
-
-
 // The channels [offset, offset + count) of x [N, D, T] as a tensor with its grad path.
 Tensor channel_slice(const Tensor& x, int64_t offset, int64_t count) {
   const int64_t D = x.size(1);
