@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -44,6 +45,17 @@ Tensor random_windows(const flow::FlowRun& run, bool reverse, int64_t N, uint64_
 
 std::vector<int32_t> codes_of(const IndexTensor& t) { return std::vector<int32_t>(t.data(), t.data() + t.numel()); }
 
+// Forwards to the engine's sampler and counts the windows it was asked for: the comparisons
+// below mean something only if the fast path was taken.
+struct CountingSampler final : flow::FastTokenSampler {
+  std::shared_ptr<flow::FastTokenSampler> inner;
+  int64_t windows = 0;
+  void sample(const flow::TokenSampleRequest& r, const int32_t* in, int32_t* out) override {
+    ++windows;
+    inner->sample(r, in, out);
+  }
+};
+
 }  // namespace
 
 TEST_CASE("fast sampler: the same codes as the graph sampler for every condition, guidance and direction") {
@@ -51,7 +63,9 @@ TEST_CASE("fast sampler: the same codes as the graph sampler for every condition
   REQUIRE_FALSE(run.fast);
   REQUIRE(infer::attach_fast_sampler(run));
   REQUIRE(run.fast);
-  const std::shared_ptr<flow::FastTokenSampler> sampler = run.fast;
+  auto counting = std::make_shared<CountingSampler>();
+  counting->inner = run.fast;
+  const std::shared_ptr<flow::FastTokenSampler> sampler = counting;
   // the same run with the sampler detached (graph) and attached (fast)
   auto tokens = [&](bool fast, auto&&... args) {
     run.fast = fast ? sampler : nullptr;
@@ -89,12 +103,15 @@ TEST_CASE("fast sampler: the same codes as the graph sampler for every condition
         ++compared;
       }
   CHECK(compared == 2 * int64_t(graph.pair.conditions.size()) * 3);
+  CHECK(counting->windows == compared * 2 * 6);  // 6 windows, plain and held, per comparison
 }
 
 TEST_CASE("fast sampler: retarget_motion is bit-identical in every stitching mode and variations stay on the graph") {
   flow::FlowRun graph = tiny_run(8);
   REQUIRE(infer::attach_fast_sampler(graph));
-  const std::shared_ptr<flow::FastTokenSampler> sampler = graph.fast;
+  auto counting = std::make_shared<CountingSampler>();
+  counting->inner = graph.fast;
+  const std::shared_ptr<flow::FastTokenSampler> sampler = counting;
   auto motion = [&](bool fast, const kin::Motion& m, const flow::RetargetOptions& o) {
     graph.fast = fast ? sampler : nullptr;
     return flow::retarget_motion(graph, m, o);
@@ -124,8 +141,11 @@ TEST_CASE("fast sampler: retarget_motion is bit-identical in every stitching mod
   const flow::EncodedWindows e = flow::encode_windows(graph, windows, o);
   graph.fast = nullptr;
   const IndexTensor want = flow::retarget_tokens(graph, e.codes, e.phi, o);
+  CHECK(counting->windows > 0);  // the stitched clips went through the fast sampler
+  const int64_t before = counting->windows;
   graph.fast = sampler;
   CHECK(codes_of(flow::retarget_tokens(graph, e.codes, e.phi, o)) == codes_of(want));
+  CHECK(counting->windows == before);  // variations never reach it
 }
 
 TEST_CASE("fast sampler: the in-memory model equals the exported file and bad requests are refused") {
